@@ -1,0 +1,206 @@
+"""The overture spec: every choice that decides an overture's frames.
+
+Field names are the project's vocabulary, shared by the engine, the command line and the
+HTTP API: ``axis``, ``direction``, ``frames`` (the paper's N1), ``hold`` (N2), ``lead``,
+``fps``, ``interpolation``, ``composite``, ``background_color``, ``fit``, ``width``,
+``height``, ``edge``, ``sign``, ``angles``, ``easing``.
+
+The defaults are the paper's: vertical axis, image entering (angles 90 -> 0), nearest
+neighbour, black background, the edge at index 0 fixed with a positive tan (m' = m + n tan phi).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Any, Literal
+
+from engine.color import RGB, parse_color
+from engine.errors import SpecError
+
+Axis = Literal["vertical", "horizontal"]
+Direction = Literal["in", "out"]
+Interpolation = Literal["nearest", "bilinear", "bicubic"]
+Composite = Literal["mask", "paper-xor"]
+Fit = Literal["contain", "cover", "stretch"]
+Edge = Literal["left", "right", "top", "bottom"]
+Easing = Literal["linear", "ease-in", "ease-out", "ease-in-out"]
+
+AXES: tuple[str, ...] = ("vertical", "horizontal")
+DIRECTIONS: tuple[str, ...] = ("in", "out")
+INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear", "bicubic")
+COMPOSITES: tuple[str, ...] = ("mask", "paper-xor")
+FITS: tuple[str, ...] = ("contain", "cover", "stretch")
+EASINGS: tuple[str, ...] = ("linear", "ease-in", "ease-out", "ease-in-out")
+EDGES_BY_AXIS: dict[str, tuple[str, str]] = {
+    # The first edge of each pair is the paper's: the line at index 0 stays fixed.
+    "vertical": ("left", "right"),  # columns shift along m; column n = 0 or N-1 stays
+    "horizontal": ("top", "bottom"),  # rows shift along n; row m = 0 or M-1 stays
+}
+
+
+@dataclass(frozen=True)
+class OvertureSpec:
+    """What to render. Validated on construction; invalid fields raise :class:`SpecError`.
+
+    Parameters
+    ----------
+    axis : {'vertical', 'horizontal'}
+        Vertical skew: m' = m + n tan(phi), n' = n. Horizontal: m' = m, n' = m tan(phi) + n.
+    direction : {'in', 'out'}
+        ``in``: angles 90 -> 0, the image forms (the paper's "vertically downward" example),
+        hold frames after. ``out``: angles 0 -> 90, the image leaves, hold frames before.
+    frames : int
+        N1, the number of skew frames (at least 2).
+    hold : int
+        N2, repeats of the still full image (step 5 of the paper).
+    lead : int
+        Frames of the background alone, before the skew frames for ``in``, after them for
+        ``out`` (the paper's movie 2 uses 3).
+    fps : float
+        Frames per second of the video (24, as the paper says).
+    interpolation : {'nearest', 'bilinear', 'bicubic'}
+        ``nearest`` is the paper's; the others anti-alias the sheared edge by coverage.
+    composite : {'mask', 'paper-xor'}
+        How the skewed foreground meets an image background. ``mask``: the warp's coverage
+        (times the foreground's alpha) decides. ``paper-xor``: r2 (x) xor(r2, r1) + r1.
+    background_color : (r, g, b)
+        Fill of the uncovered region when there is no background image.
+    fit : {'contain', 'cover', 'stretch'}
+        How a foreground of another size is fitted to the output frame.
+    width, height : int or None
+        Output size; by default the background image's size, else the foreground's.
+    edge : {'left', 'right'} for vertical, {'top', 'bottom'} for horizontal, or None
+        The line of the image that stays fixed; None means the paper's (left / top).
+    sign : {1, -1}
+        Which way the image shears: 1 is the paper's positive tan (down for vertical,
+        right for horizontal), -1 the opposite.
+    angles : tuple of float or None
+        Explicit skew angles in degrees (each 0..90) replacing the schedule.
+    easing : {'linear', 'ease-in', 'ease-out', 'ease-in-out'}
+        Reshapes the schedule's spacing; ``linear`` is the paper's 90/(N1-1) step.
+    """
+
+    axis: Axis = "vertical"
+    direction: Direction = "in"
+    frames: int = 24
+    hold: int = 12
+    lead: int = 0
+    fps: float = 24.0
+    interpolation: Interpolation = "nearest"
+    composite: Composite = "mask"
+    background_color: RGB = (0, 0, 0)
+    fit: Fit = "contain"
+    width: int | None = None
+    height: int | None = None
+    edge: Edge | None = None
+    sign: int = 1
+    angles: tuple[float, ...] | None = None
+    easing: Easing = "linear"
+
+    def __post_init__(self) -> None:
+        _choice("axis", self.axis, AXES)
+        _choice("direction", self.direction, DIRECTIONS)
+        _choice("interpolation", self.interpolation, INTERPOLATIONS)
+        _choice("composite", self.composite, COMPOSITES)
+        _choice("fit", self.fit, FITS)
+        _choice("easing", self.easing, EASINGS)
+        _integer("frames", self.frames, minimum=2)
+        _integer("hold", self.hold, minimum=0)
+        _integer("lead", self.lead, minimum=0)
+        for name in ("width", "height"):
+            value = getattr(self, name)
+            if value is not None:
+                _integer(name, value, minimum=1)
+        if (self.width is None) != (self.height is None):
+            raise SpecError("width and height must be given together", field="width",
+                            value=(self.width, self.height))
+        if isinstance(self.fps, bool) or not isinstance(self.fps, (int, float)) or not (
+            math.isfinite(self.fps) and 0 < self.fps <= 240
+        ):
+            raise SpecError(f"fps must be a number in (0, 240], got {self.fps!r}",
+                            field="fps", value=self.fps)
+        if self.sign not in (1, -1) or isinstance(self.sign, bool):
+            raise SpecError(f"sign must be 1 or -1, got {self.sign!r}", field="sign",
+                            value=self.sign)
+        if self.edge is not None and self.edge not in EDGES_BY_AXIS[self.axis]:
+            allowed = " or ".join(EDGES_BY_AXIS[self.axis])
+            raise SpecError(f"edge for the {self.axis} axis must be {allowed}, got {self.edge!r}",
+                            field="edge", value=self.edge)
+        try:
+            object.__setattr__(self, "background_color", parse_color(self.background_color))
+        except SpecError as exc:
+            raise SpecError(exc.message, field="background_color", value=exc.value) from None
+        if self.angles is not None:
+            angles = tuple(self.angles)
+            if len(angles) < 1 or not all(
+                not isinstance(a, bool) and isinstance(a, (int, float)) and math.isfinite(a)
+                and 0 <= a <= 90 for a in angles
+            ):
+                raise SpecError("angles must be a non-empty list of degrees, each 0..90",
+                                field="angles", value=self.angles)
+            object.__setattr__(self, "angles", tuple(float(a) for a in angles))
+
+    @property
+    def fixed_edge(self) -> str:
+        """The edge that stays fixed, resolving None to the paper's (left / top)."""
+        return self.edge or EDGES_BY_AXIS[self.axis][0]
+
+    @property
+    def skew_frame_count(self) -> int:
+        """Number of skew frames: ``len(angles)`` if given, else N1."""
+        return len(self.angles) if self.angles is not None else self.frames
+
+    @property
+    def total_frames(self) -> int:
+        """lead + skew frames + hold: the paper's N1 + N2 (+ lead, 3 + 7 + 3 = 13 in movie 2)."""
+        return self.lead + self.skew_frame_count + self.hold
+
+    @classmethod
+    def from_mapping(cls, data: dict[str, Any]) -> OvertureSpec:
+        """Build a spec from a plain mapping (JSON, CLI); unknown keys raise SpecError."""
+        known = {f.name for f in fields(cls) if not f.name.startswith("_")}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise SpecError(f"unknown spec field(s): {', '.join(unknown)}", field=unknown[0],
+                            value=unknown)
+        values = {k: v for k, v in data.items() if v is not None or k in ("width", "height",
+                                                                           "edge", "angles")}
+        if "angles" in values and values["angles"] is not None:
+            values["angles"] = tuple(values["angles"])
+        try:
+            return cls(**values)
+        except TypeError as exc:  # a value of the wrong kind that comparisons choked on
+            raise SpecError(str(exc)) from None
+
+    def to_mapping(self) -> dict[str, Any]:
+        """The spec as JSON-ready plain values (background_color as ``#rrggbb``)."""
+        from engine.color import format_color
+
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name.startswith("_"):
+                continue
+            value = getattr(self, f.name)
+            if f.name == "background_color":
+                value = format_color(value)
+            elif f.name == "angles" and value is not None:
+                value = list(value)
+            out[f.name] = value
+        return out
+
+    def replace(self, **changes: Any) -> OvertureSpec:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+
+def _choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise SpecError(f"{name} must be one of {', '.join(allowed)}; got {value!r}",
+                        field=name, value=value)
+
+
+def _integer(name: str, value: object, *, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise SpecError(f"{name} must be an integer >= {minimum}, got {value!r}",
+                        field=name, value=value)

@@ -1,0 +1,10 @@
+#!/usr/bin/env bash
+# Everything the tests need, then lint and the whole test suite.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+VENV=${VENV:-.venv}
+bash scripts/setup.sh test
+bash scripts/services.sh
+"$VENV/bin/ruff" check .
+"$VENV/bin/ruff" format --check .
+exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider "$@"
