@@ -1,0 +1,87 @@
+"""One settings object decides where data, the database, the queue and the files live.
+
+Every field is read from an environment variable with the ``OVERTURE_`` prefix
+(``OVERTURE_DATA_DIR``, ``OVERTURE_DATABASE_URL``, ...). With none set, everything lives under
+``./data``: a SQLite job table, a SqliteHuey queue and the files, so nothing needs installing.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Where things live and the limits the service enforces."""
+
+    model_config = SettingsConfigDict(env_prefix="OVERTURE_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("data"), description="Root of everything kept locally.")
+    database_url: str | None = Field(
+        default=None,
+        description="SQLAlchemy URL of the job table; default sqlite:///<data_dir>/overture.db. "
+        "PostgreSQL: postgresql+psycopg://user@host/db.",
+    )
+    queue_url: str | None = Field(
+        default=None,
+        description="Queue: sqlite:///<path> (SqliteHuey, the default under data_dir), "
+        "redis://host:port/db (RedisHuey) or postgresql://... (PostgresHuey).",
+    )
+    files_dir: Path | None = Field(
+        default=None, description="Inputs, videos and thumbnails; default <data_dir>/files."
+    )
+    queue_name: str = Field(default="overture", description="huey's name: prefixes its keys.")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    workers: int | None = Field(
+        default=None, ge=1, description="Worker processes; default the number of cores."
+    )
+
+    # Limits: each exceeded one answers 413 / 422 / 429 with its name and value.
+    max_upload_bytes: int = Field(default=50 * 1024 * 1024, ge=1)
+    max_image_pixels: int = Field(default=40_000_000, ge=1)
+    max_frames: int = Field(default=2_000, ge=2)
+    max_output_pixels: int = Field(default=3840 * 2160, ge=1)
+    max_queued_jobs: int = Field(default=200, ge=1)
+
+    # The job table's delivery guarantee.
+    lease_seconds: float = Field(default=20.0, gt=0)
+    heartbeat_seconds: float = Field(default=2.0, gt=0)
+    max_attempts: int = Field(default=3, ge=1)
+    sweep_seconds: float = Field(default=5.0, gt=0)
+    requeue_after_seconds: float = Field(
+        default=30.0, gt=0, description="Re-enqueue a job queued but not picked up this long."
+    )
+
+    @property
+    def files_path(self) -> Path:
+        return self.files_dir if self.files_dir is not None else self.data_dir / "files"
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'overture.db').resolve()}"
+
+    @property
+    def resolved_queue_url(self) -> str:
+        if self.queue_url:
+            return self.queue_url
+        return f"sqlite:///{(self.data_dir / 'queue.db').resolve()}"
+
+    @property
+    def worker_count(self) -> int:
+        return self.workers or max(1, os.cpu_count() or 1)
+
+    def ensure_dirs(self) -> None:
+        """Create the data and files folders (the embedded default's only set-up)."""
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.files_path.mkdir(parents=True, exist_ok=True)
+
+
+def get_settings(**overrides: object) -> Settings:
+    """Read the settings from the environment now (never at import time)."""
+    return Settings(**overrides)  # type: ignore[arg-type]

@@ -1,0 +1,492 @@
+"""The job table: the source of truth for every job, on SQLite or PostgreSQL.
+
+huey deletes a task from its storage before running it and never acknowledges it, so a worker
+killed mid-job loses the task. The guarantee lives here instead:
+
+- a worker *claims* a job with one conditional UPDATE (queued, or running with an expired
+  lease, becomes running with attempts + 1); a claim that changes no row means someone else
+  has the job;
+- while it renders, the worker renews its lease and writes progress (``heartbeat``); a
+  heartbeat that changes no row means the job was canceled or taken over;
+- ``succeed`` / ``fail`` only apply while the worker still holds the lease;
+- the sweeper re-queues running jobs whose lease expired (or fails them after the attempt
+  limit) and re-enqueues queued jobs nobody picked up.
+
+Only this module speaks SQL about jobs. Times are stored as Unix seconds (float) so that lease
+arithmetic is the same on both databases.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
+
+import sqlalchemy as sa
+from sqlalchemy.engine import Connection, Engine
+
+STATUSES: tuple[str, ...] = ("queued", "running", "succeeded", "failed", "canceled")
+FINAL_STATUSES: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
+
+metadata = sa.MetaData()
+
+jobs = sa.Table(
+    "jobs",
+    metadata,
+    sa.Column("id", sa.String(32), primary_key=True),
+    sa.Column("status", sa.String(16), nullable=False, index=True),
+    sa.Column("spec", sa.Text, nullable=False),
+    sa.Column("inputs", sa.Text, nullable=False),
+    sa.Column("attempts", sa.Integer, nullable=False, default=0),
+    sa.Column("max_attempts", sa.Integer, nullable=False),
+    sa.Column("lease_owner", sa.String(128), nullable=True),
+    sa.Column("lease_expires_at", sa.Float, nullable=True),
+    sa.Column("frames_done", sa.Integer, nullable=False, default=0),
+    sa.Column("frames_total", sa.Integer, nullable=False, default=0),
+    sa.Column("error", sa.Text, nullable=True),
+    sa.Column("output", sa.Text, nullable=True),
+    sa.Column("idempotency_key", sa.String(256), nullable=True, unique=True),
+    sa.Column("created_at", sa.Float, nullable=False, index=True),
+    sa.Column("updated_at", sa.Float, nullable=False),
+    sa.Column("enqueued_at", sa.Float, nullable=True),
+    sa.Column("started_at", sa.Float, nullable=True),
+    sa.Column("finished_at", sa.Float, nullable=True),
+    sa.Column("render_seconds", sa.Float, nullable=True),
+)
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """One row of the job table, decoded."""
+
+    id: str
+    status: str
+    spec: dict[str, Any]
+    inputs: dict[str, Any]
+    attempts: int
+    max_attempts: int
+    lease_owner: str | None
+    lease_expires_at: float | None
+    frames_done: int
+    frames_total: int
+    error: dict[str, Any] | None
+    output: dict[str, Any] | None
+    idempotency_key: str | None
+    created_at: float
+    updated_at: float
+    enqueued_at: float | None
+    started_at: float | None
+    finished_at: float | None
+    render_seconds: float | None
+
+    @property
+    def is_final(self) -> bool:
+        return self.status in FINAL_STATUSES
+
+
+def _decode(row: sa.Row[Any]) -> JobRecord:
+    data = dict(row._mapping)
+    for name in ("spec", "inputs"):
+        data[name] = json.loads(data[name])
+    for name in ("error", "output"):
+        data[name] = json.loads(data[name]) if data[name] is not None else None
+    return JobRecord(**data)
+
+
+def _encode_cursor(created_at: float, job_id: str) -> str:
+    return base64.urlsafe_b64encode(f"{created_at!r}:{job_id}".encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str) -> tuple[float, str]:
+    """Parse a pagination cursor; raises ValueError for a malformed one."""
+    try:
+        padded = cursor + "=" * (-len(cursor) % 4)
+        created, job_id = base64.urlsafe_b64decode(padded.encode()).decode().split(":", 1)
+        return float(created), job_id
+    except Exception as exc:  # any decoding failure means the client sent garbage
+        raise ValueError(f"malformed cursor {cursor!r}") from exc
+
+
+def create_db_engine(url: str) -> Engine:
+    """An SQLAlchemy engine tuned for the job table's short transactions."""
+    if url.startswith("sqlite"):
+        engine = sa.create_engine(
+            url, connect_args={"check_same_thread": False, "timeout": 30}, pool_pre_ping=True
+        )
+
+        @sa.event.listens_for(engine, "connect")
+        def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+            # WAL lets the API read while a worker writes; busy_timeout waits out a writer.
+            cursor = dbapi_connection.cursor()
+            cursor.execute("PRAGMA journal_mode=WAL")
+            cursor.execute("PRAGMA synchronous=NORMAL")
+            cursor.execute("PRAGMA busy_timeout=30000")
+            cursor.close()
+
+        return engine
+    return sa.create_engine(url, pool_pre_ping=True, pool_size=5, max_overflow=10)
+
+
+class JobStore:
+    """All reads and writes of the job table."""
+
+    def __init__(self, engine: Engine, *, clock: Any = time.time) -> None:
+        self.engine = engine
+        self._clock = clock
+
+    @classmethod
+    def from_url(cls, url: str) -> JobStore:
+        return cls(create_db_engine(url))
+
+    def close(self) -> None:
+        self.engine.dispose()
+
+    @contextmanager
+    def _begin(self) -> Iterator[Connection]:
+        with self.engine.begin() as conn:
+            yield conn
+
+    def ping(self) -> None:
+        """Raise if the database cannot be reached."""
+        with self.engine.connect() as conn:
+            conn.execute(sa.text("SELECT 1"))
+
+    # -- the API's side ---------------------------------------------------------------------
+
+    def create(
+        self,
+        spec: dict[str, Any],
+        inputs: dict[str, Any],
+        *,
+        frames_total: int,
+        max_attempts: int,
+        idempotency_key: str | None = None,
+        job_id: str | None = None,
+    ) -> tuple[JobRecord, bool]:
+        """Insert a queued job. Returns ``(job, created)``; with an ``idempotency_key`` that
+        was used before, the first job comes back with ``created=False``."""
+        if idempotency_key is not None:
+            existing = self.get_by_idempotency_key(idempotency_key)
+            if existing is not None:
+                return existing, False
+        now = self._clock()
+        row = {
+            "id": job_id or uuid.uuid4().hex,
+            "status": "queued",
+            "spec": json.dumps(spec, sort_keys=True),
+            "inputs": json.dumps(inputs, sort_keys=True),
+            "attempts": 0,
+            "max_attempts": max_attempts,
+            "frames_done": 0,
+            "frames_total": frames_total,
+            "idempotency_key": idempotency_key,
+            "created_at": now,
+            "updated_at": now,
+            "enqueued_at": now,
+        }
+        try:
+            with self._begin() as conn:
+                conn.execute(jobs.insert().values(**row))
+        except sa.exc.IntegrityError:
+            if idempotency_key is None:
+                raise
+            existing = self.get_by_idempotency_key(idempotency_key)
+            if existing is None:
+                raise
+            return existing, False
+        job = self.get(row["id"])
+        assert job is not None
+        return job, True
+
+    def get(self, job_id: str) -> JobRecord | None:
+        with self.engine.connect() as conn:
+            row = conn.execute(sa.select(jobs).where(jobs.c.id == job_id)).first()
+        return _decode(row) if row is not None else None
+
+    def get_by_idempotency_key(self, key: str) -> JobRecord | None:
+        with self.engine.connect() as conn:
+            row = conn.execute(sa.select(jobs).where(jobs.c.idempotency_key == key)).first()
+        return _decode(row) if row is not None else None
+
+    def list(
+        self, *, status: str | None = None, limit: int = 20, cursor: str | None = None
+    ) -> tuple[list[JobRecord], str | None]:
+        """Jobs newest first, ``limit`` at a time; returns the page and the next cursor."""
+        query = sa.select(jobs).order_by(jobs.c.created_at.desc(), jobs.c.id.desc())
+        if status is not None:
+            query = query.where(jobs.c.status == status)
+        if cursor is not None:
+            created, job_id = decode_cursor(cursor)
+            query = query.where(
+                sa.or_(
+                    jobs.c.created_at < created,
+                    sa.and_(jobs.c.created_at == created, jobs.c.id < job_id),
+                )
+            )
+        with self.engine.connect() as conn:
+            rows = conn.execute(query.limit(limit + 1)).all()
+        page = [_decode(r) for r in rows[:limit]]
+        next_cursor = (
+            _encode_cursor(page[-1].created_at, page[-1].id) if len(rows) > limit else None
+        )
+        return page, next_cursor
+
+    def count_by_status(self) -> dict[str, int]:
+        query = sa.select(jobs.c.status, sa.func.count()).group_by(jobs.c.status)
+        with self.engine.connect() as conn:
+            counts = {status: int(n) for status, n in conn.execute(query)}
+        return {status: counts.get(status, 0) for status in STATUSES}
+
+    def count_queued(self) -> int:
+        query = sa.select(sa.func.count()).where(jobs.c.status == "queued")
+        with self.engine.connect() as conn:
+            return int(conn.execute(query).scalar_one())
+
+    def render_seconds_total(self) -> tuple[float, int]:
+        """Sum and count of render times of succeeded jobs (for /metrics)."""
+        query = sa.select(
+            sa.func.coalesce(sa.func.sum(jobs.c.render_seconds), 0.0),
+            sa.func.count(jobs.c.render_seconds),
+        )
+        with self.engine.connect() as conn:
+            total, count = conn.execute(query).one()
+        return float(total), int(count)
+
+    def cancel(self, job_id: str) -> bool:
+        """Queued or running becomes canceled; the worker notices at its next heartbeat."""
+        now = self._clock()
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(jobs.c.id == job_id, jobs.c.status.in_(("queued", "running")))
+                .values(
+                    status="canceled",
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    finished_at=now,
+                    updated_at=now,
+                )
+            )
+        return result.rowcount == 1
+
+    def delete(self, job_id: str) -> bool:
+        """Delete a finished job's row (its files are the caller's)."""
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.delete().where(jobs.c.id == job_id, jobs.c.status.in_(FINAL_STATUSES))
+            )
+        return result.rowcount == 1
+
+    # -- the worker's side ------------------------------------------------------------------
+
+    def claim(self, job_id: str, worker: str, lease_seconds: float) -> JobRecord | None:
+        """Take the job: queued (or running with an expired lease) becomes running, attempts
+        + 1. Returns the claimed job, or None if it is not claimable (someone else has it,
+        it is finished, or it has used up its attempts)."""
+        now = self._clock()
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(
+                    jobs.c.id == job_id,
+                    jobs.c.attempts < jobs.c.max_attempts,
+                    sa.or_(
+                        jobs.c.status == "queued",
+                        sa.and_(jobs.c.status == "running", jobs.c.lease_expires_at < now),
+                    ),
+                )
+                .values(
+                    status="running",
+                    attempts=jobs.c.attempts + 1,
+                    lease_owner=worker,
+                    lease_expires_at=now + lease_seconds,
+                    started_at=sa.func.coalesce(jobs.c.started_at, now),
+                    frames_done=0,
+                    updated_at=now,
+                )
+            )
+        return self.get(job_id) if result.rowcount == 1 else None
+
+    def heartbeat(
+        self,
+        job_id: str,
+        worker: str,
+        lease_seconds: float,
+        *,
+        frames_done: int | None = None,
+        frames_total: int | None = None,
+    ) -> bool:
+        """Renew the lease and record progress. False means the job is no longer ours
+        (canceled, or its lease expired and another worker took it)."""
+        now = self._clock()
+        values: dict[str, Any] = {"lease_expires_at": now + lease_seconds, "updated_at": now}
+        if frames_done is not None:
+            values["frames_done"] = frames_done
+        if frames_total is not None:
+            values["frames_total"] = frames_total
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(
+                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
+                )
+                .values(**values)
+            )
+        return result.rowcount == 1
+
+    def succeed(
+        self, job_id: str, worker: str, output: dict[str, Any], *, render_seconds: float
+    ) -> bool:
+        now = self._clock()
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(
+                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
+                )
+                .values(
+                    status="succeeded",
+                    output=json.dumps(output, sort_keys=True),
+                    frames_done=jobs.c.frames_total,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    finished_at=now,
+                    updated_at=now,
+                    render_seconds=render_seconds,
+                    error=None,
+                )
+            )
+        return result.rowcount == 1
+
+    def fail(self, job_id: str, worker: str | None, error: dict[str, Any]) -> bool:
+        """Mark the job failed with a reason; with ``worker`` only while it holds the lease."""
+        now = self._clock()
+        condition = [jobs.c.id == job_id, jobs.c.status.in_(("queued", "running"))]
+        if worker is not None:
+            condition.append(jobs.c.lease_owner == worker)
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(*condition)
+                .values(
+                    status="failed",
+                    error=json.dumps(error, sort_keys=True),
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    finished_at=now,
+                    updated_at=now,
+                )
+            )
+        return result.rowcount == 1
+
+    def release(self, job_id: str, worker: str) -> bool:
+        """Give a running job back to the queue without counting the attempt (a graceful
+        shutdown interrupted it; the job did nothing wrong)."""
+        now = self._clock()
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(
+                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
+                )
+                .values(
+                    status="queued",
+                    attempts=jobs.c.attempts - 1,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                    frames_done=0,
+                    enqueued_at=now,
+                    updated_at=now,
+                )
+            )
+        return result.rowcount == 1
+
+    # -- the sweeper's side -----------------------------------------------------------------
+
+    def sweep(self, *, requeue_after_seconds: float) -> tuple[list[str], list[str]]:
+        """Recover jobs nobody is working on.
+
+        Running jobs whose lease expired go back to queued, or to failed when they have used
+        all their attempts (a job that kills its worker every time must not loop). Queued jobs
+        enqueued longer than ``requeue_after_seconds`` ago are stamped again. Returns
+        ``(to_enqueue, failed)`` job ids; the caller enqueues the first list.
+        """
+        now = self._clock()
+        to_enqueue: list[str] = []
+        failed: list[str] = []
+        with self._begin() as conn:
+            expired = conn.execute(
+                sa.select(jobs.c.id, jobs.c.attempts, jobs.c.max_attempts).where(
+                    jobs.c.status == "running", jobs.c.lease_expires_at < now
+                )
+            ).all()
+            for job_id, attempts, max_attempts in expired:
+                lost = [
+                    jobs.c.id == job_id,
+                    jobs.c.status == "running",
+                    jobs.c.lease_expires_at < now,
+                ]
+                if attempts >= max_attempts:
+                    error = {
+                        "type": "worker-lost",
+                        "detail": f"the worker stopped answering during each of {attempts} "
+                        "attempts (it crashed or was killed)",
+                    }
+                    done = conn.execute(
+                        jobs.update()
+                        .where(*lost)
+                        .values(
+                            status="failed",
+                            error=json.dumps(error),
+                            lease_owner=None,
+                            lease_expires_at=None,
+                            finished_at=now,
+                            updated_at=now,
+                        )
+                    )
+                    if done.rowcount == 1:
+                        failed.append(job_id)
+                else:
+                    done = conn.execute(
+                        jobs.update()
+                        .where(*lost)
+                        .values(
+                            status="queued",
+                            lease_owner=None,
+                            lease_expires_at=None,
+                            frames_done=0,
+                            enqueued_at=now,
+                            updated_at=now,
+                        )
+                    )
+                    if done.rowcount == 1:
+                        to_enqueue.append(job_id)
+            stale = (
+                conn.execute(
+                    sa.select(jobs.c.id).where(
+                        jobs.c.status == "queued",
+                        jobs.c.enqueued_at < now - requeue_after_seconds,
+                    )
+                )
+                .scalars()
+                .all()
+            )
+            if stale:
+                conn.execute(
+                    jobs.update()
+                    .where(jobs.c.id.in_(stale), jobs.c.status == "queued")
+                    .values(enqueued_at=now, updated_at=now)
+                )
+                to_enqueue.extend(stale)
+        return to_enqueue, failed
+
+    def queued_ids(self) -> list[str]:
+        """Every queued job, oldest first (re-enqueued when a service starts)."""
+        query = sa.select(jobs.c.id).where(jobs.c.status == "queued").order_by(jobs.c.created_at)
+        with self.engine.connect() as conn:
+            return list(conn.execute(query).scalars())
