@@ -113,20 +113,30 @@ class OvertureSpec:
             if value is not None:
                 _integer(name, value, minimum=1)
         if (self.width is None) != (self.height is None):
-            raise SpecError("width and height must be given together", field="width",
-                            value=(self.width, self.height))
-        if isinstance(self.fps, bool) or not isinstance(self.fps, (int, float)) or not (
-            math.isfinite(self.fps) and 0 < self.fps <= 240
+            raise SpecError(
+                "width and height must be given together",
+                field="width",
+                value=(self.width, self.height),
+            )
+        if (
+            isinstance(self.fps, bool)
+            or not isinstance(self.fps, (int, float))
+            or not (math.isfinite(self.fps) and 0 < self.fps <= 240)
         ):
-            raise SpecError(f"fps must be a number in (0, 240], got {self.fps!r}",
-                            field="fps", value=self.fps)
+            raise SpecError(
+                f"fps must be a number in (0, 240], got {self.fps!r}", field="fps", value=self.fps
+            )
         if self.sign not in (1, -1) or isinstance(self.sign, bool):
-            raise SpecError(f"sign must be 1 or -1, got {self.sign!r}", field="sign",
-                            value=self.sign)
+            raise SpecError(
+                f"sign must be 1 or -1, got {self.sign!r}", field="sign", value=self.sign
+            )
         if self.edge is not None and self.edge not in EDGES_BY_AXIS[self.axis]:
             allowed = " or ".join(EDGES_BY_AXIS[self.axis])
-            raise SpecError(f"edge for the {self.axis} axis must be {allowed}, got {self.edge!r}",
-                            field="edge", value=self.edge)
+            raise SpecError(
+                f"edge for the {self.axis} axis must be {allowed}, got {self.edge!r}",
+                field="edge",
+                value=self.edge,
+            )
         try:
             object.__setattr__(self, "background_color", parse_color(self.background_color))
         except SpecError as exc:
@@ -134,11 +144,17 @@ class OvertureSpec:
         if self.angles is not None:
             angles = tuple(self.angles)
             if len(angles) < 1 or not all(
-                not isinstance(a, bool) and isinstance(a, (int, float)) and math.isfinite(a)
-                and 0 <= a <= 90 for a in angles
+                not isinstance(a, bool)
+                and isinstance(a, (int, float))
+                and math.isfinite(a)
+                and 0 <= a <= 90
+                for a in angles
             ):
-                raise SpecError("angles must be a non-empty list of degrees, each 0..90",
-                                field="angles", value=self.angles)
+                raise SpecError(
+                    "angles must be a non-empty list of degrees, each 0..90",
+                    field="angles",
+                    value=self.angles,
+                )
             object.__setattr__(self, "angles", tuple(float(a) for a in angles))
 
     @property
@@ -162,10 +178,14 @@ class OvertureSpec:
         known = {f.name for f in fields(cls) if not f.name.startswith("_")}
         unknown = sorted(set(data) - known)
         if unknown:
-            raise SpecError(f"unknown spec field(s): {', '.join(unknown)}", field=unknown[0],
-                            value=unknown)
-        values = {k: v for k, v in data.items() if v is not None or k in ("width", "height",
-                                                                           "edge", "angles")}
+            raise SpecError(
+                f"unknown spec field(s): {', '.join(unknown)}", field=unknown[0], value=unknown
+            )
+        values = {
+            k: v
+            for k, v in data.items()
+            if v is not None or k in ("width", "height", "edge", "angles")
+        }
         if "angles" in values and values["angles"] is not None:
             values["angles"] = tuple(values["angles"])
         try:
@@ -196,11 +216,13 @@ class OvertureSpec:
 
 def _choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
-        raise SpecError(f"{name} must be one of {', '.join(allowed)}; got {value!r}",
-                        field=name, value=value)
+        raise SpecError(
+            f"{name} must be one of {', '.join(allowed)}; got {value!r}", field=name, value=value
+        )
 
 
 def _integer(name: str, value: object, *, minimum: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise SpecError(f"{name} must be an integer >= {minimum}, got {value!r}",
-                        field=name, value=value)
+        raise SpecError(
+            f"{name} must be an integer >= {minimum}, got {value!r}", field=name, value=value
+        )
