@@ -1,0 +1,67 @@
+"""Where a job's files live: under the files folder, addressed by job id only.
+
+A client never chooses a name that reaches the file system: uploads are stored as
+``foreground`` / ``background`` plus an extension taken from the decoded format.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+
+VIDEO_EXTENSIONS: dict[str, str] = {
+    "mp4": ".mp4",
+    "webm": ".webm",
+    "avi": ".avi",
+    "gif": ".gif",
+    "zip": ".zip",
+}
+MEDIA_TYPES: dict[str, str] = {
+    "mp4": "video/mp4",
+    "webm": "video/webm",
+    "avi": "video/x-msvideo",
+    "gif": "image/gif",
+    "zip": "application/zip",
+}
+
+
+@dataclass(frozen=True)
+class JobFiles:
+    """The folder of one job and the names inside it."""
+
+    root: Path
+    job_id: str
+
+    def __post_init__(self) -> None:
+        if not _JOB_ID.match(self.job_id):
+            raise ValueError(f"not a job id: {self.job_id!r}")
+
+    @property
+    def folder(self) -> Path:
+        # Two levels of fan-out keep any one folder small with many jobs.
+        return self.root / self.job_id[:2] / self.job_id
+
+    def input_path(self, role: str, extension: str) -> Path:
+        """``role`` is 'foreground' or 'background'; ``extension`` like '.png'."""
+        if role not in ("foreground", "background"):
+            raise ValueError(f"unknown input role {role!r}")
+        return self.folder / "inputs" / f"{role}{extension}"
+
+    def video_path(self, format: str) -> Path:
+        return self.folder / f"overture{VIDEO_EXTENSIONS[format]}"
+
+    @property
+    def thumbnails_dir(self) -> Path:
+        return self.folder / "thumbnails"
+
+    @property
+    def work_dir(self) -> Path:
+        """Scratch space for an attempt's temporary outputs (renamed into place on success)."""
+        return self.folder / "work"
+
+    def remove(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
