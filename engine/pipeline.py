@@ -1,18 +1,40 @@
-"""Render an overture from image files to a video file: the engine's edge that wires media to
-the pure core. (Contract stub: implemented by the media/pipeline work.)"""
+"""Render an overture from image files to a video file: the edge that wires media to the core.
+
+:func:`render_overture` decodes and fits the images (:mod:`engine.media`, :mod:`engine.fit`),
+takes the frames one at a time from :func:`engine.frames.iter_frames` (the paper's steps 3-6)
+and streams each into the encoder, so memory does not grow with the number of frames. It
+writes a thumbnail per frame and a sprite sheet of them all, reports progress after each
+frame, and stops between frames when asked. On any failure, cancellation included, the
+partial output and thumbnails are removed.
+"""
 
 from __future__ import annotations
 
+import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
+from engine import media
+from engine.errors import RenderCanceled
+from engine.fit import output_size
 from engine.spec import OvertureSpec
+
+# JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
+_JPEG_MAX_SIDE = 65_500
 
 
 @dataclass(frozen=True)
 class ThumbnailSpec:
-    """Where and how to write one thumbnail per frame (and a sprite sheet of them all)."""
+    """Where and how to write one thumbnail per frame (and a sprite sheet of them all).
+
+    Thumbnails are ``{folder}/{k:05d}.jpg`` (``.webp`` for ``format="webp"``), ``width``
+    pixels wide with the frame's aspect ratio; the sprite sheet is ``{folder}/sprite.jpg``,
+    tiles row by row, ``sprite_columns`` per row.
+    """
 
     folder: Path
     width: int = 160
@@ -23,7 +45,8 @@ class ThumbnailSpec:
 
 @dataclass(frozen=True)
 class SpriteSheet:
-    """A grid of all thumbnails in frame order, row by row."""
+    """A grid of all thumbnails in frame order, row by row: frame ``k`` is the tile at
+    ``x = (k % columns) * tile_width``, ``y = (k // columns) * tile_height``."""
 
     path: Path
     columns: int
@@ -31,9 +54,25 @@ class SpriteSheet:
     tile_width: int
     tile_height: int
 
+    def tile(self, k: int) -> tuple[int, int, int, int]:
+        """``(x, y, w, h)`` of frame ``k``'s tile (a WebVTT ``#xywh=`` fragment)."""
+        return (
+            (k % self.columns) * self.tile_width,
+            (k // self.columns) * self.tile_height,
+            self.tile_width,
+            self.tile_height,
+        )
+
 
 @dataclass(frozen=True)
 class RenderResult:
+    """What was written.
+
+    ``width`` and ``height`` are the video's as a decoder reads them back: the frame size,
+    except that ``mp4`` pads an odd side by one black row or column (:func:`media.encoded_size`).
+    ``frame_width`` / ``frame_height`` are the rendered frames' size.
+    """
+
     output: Path
     format: str
     frames: int
@@ -42,6 +81,8 @@ class RenderResult:
     fps: float
     thumbnails: list[Path] = field(default_factory=list)
     sprite: SpriteSheet | None = None
+    frame_width: int = 0
+    frame_height: int = 0
 
     @property
     def duration(self) -> float:
@@ -50,17 +91,152 @@ class RenderResult:
 
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)
 StopCallback = Callable[[], bool]
+Source = str | os.PathLike[str] | bytes
 
 
 def render_overture(
-    foreground: str | Path,
-    output: str | Path,
+    foreground: Source,
+    output: str | os.PathLike[str],
     spec: OvertureSpec,
     *,
-    background: str | Path | None = None,
+    background: Source | None = None,
     thumbnails: ThumbnailSpec | None = None,
     on_progress: ProgressCallback | None = None,
     should_stop: StopCallback | None = None,
     max_image_pixels: int | None = None,
 ) -> RenderResult:
-    raise NotImplementedError
+    """Render the overture of ``foreground`` (over ``background`` or a colour) to ``output``.
+
+    Parameters
+    ----------
+    foreground, background : path or bytes
+        Image files (see :func:`engine.media.load_image`). Without a background the uncovered
+        region is ``spec.background_color``.
+    output : path
+        ``.mp4``, ``.webm``, ``.avi``, ``.gif``, ``.zip``, or a folder (an existing one, or a
+        path without suffix) for ``frame_00000.png``, ... (:func:`engine.media.output_format`).
+    spec : OvertureSpec
+        The overture. The frame size is :func:`engine.fit.output_size`; a foreground of
+        another size is fitted by ``spec.fit``, a background by ``cover``.
+    thumbnails : ThumbnailSpec, optional
+        Write a thumbnail per frame and a sprite sheet.
+    on_progress : callable(frames_done, frames_total), optional
+        Called after each frame is handed to the encoder.
+    should_stop : callable() -> bool, optional
+        Polled before each frame; true raises :class:`RenderCanceled`.
+    max_image_pixels : int, optional
+        Decompression-bomb limit for each input (:class:`engine.errors.ImageTooLargeError`).
+
+    Returns
+    -------
+    RenderResult
+    """
+    # Imported here so that media-only callers (the service's probe) skip the numba core.
+    from engine.frames import frame_count, iter_frames
+
+    output = Path(output)
+    fmt = media.output_format(output)  # refuse an unknown suffix before decoding anything
+    if thumbnails is not None:
+        media.thumbnail_size((1, 1), thumbnails.width)  # validate before the work starts
+        media.encode_still(np.zeros((1, 1, 3), np.uint8), thumbnails.format)
+    fg = media.load_image(foreground, max_image_pixels)
+    bg = None if background is None else media.load_image(background, max_image_pixels)
+    fg_size = (fg.shape[1], fg.shape[0])
+    bg_size = None if bg is None else (bg.shape[1], bg.shape[0])
+    width, height = output_size(fg_size, bg_size, spec)
+    fg = media.fit_image(fg, (width, height), spec.fit)
+    if bg is not None:
+        bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
+    total = frame_count(spec)
+
+    writer = media.open_writer(output, width, height, spec.fps)
+    sheet = _Thumbnails(thumbnails, (width, height), total) if thumbnails else None
+    done = 0
+    try:
+        frames = iter_frames(fg, bg, spec)
+        while True:
+            # Asked before each frame is computed, so a cancel does not wait for a frame.
+            if should_stop is not None and should_stop():
+                raise RenderCanceled(f"render canceled after {done} of {total} frames", value=done)
+            frame = next(frames, None)
+            if frame is None:
+                break
+            writer.write(frame)
+            if sheet is not None:
+                sheet.add(done, frame)
+            done += 1
+            if on_progress is not None:
+                on_progress(done, total)
+        path = writer.close()
+        sprite = sheet.finish() if sheet is not None else None
+    except BaseException:
+        writer.abort()
+        if sheet is not None:
+            sheet.abort()
+        raise
+    encoded_w, encoded_h = media.encoded_size(fmt, width, height)
+    return RenderResult(
+        output=path,
+        format=fmt,
+        frames=done,
+        width=encoded_w,
+        height=encoded_h,
+        fps=float(spec.fps),
+        thumbnails=sheet.paths if sheet is not None else [],
+        sprite=sprite,
+        frame_width=width,
+        frame_height=height,
+    )
+
+
+class _Thumbnails:
+    """Writes each frame's thumbnail as it comes and pastes it into the sprite sheet."""
+
+    def __init__(self, spec: ThumbnailSpec, frame_size: tuple[int, int], total: int) -> None:
+        self.spec = spec
+        self.folder = Path(spec.folder)
+        self.suffix = media.THUMBNAIL_FORMATS[spec.format]
+        self.tile_w, self.tile_h = media.thumbnail_size(frame_size, spec.width)
+        self.columns = max(1, min(spec.sprite_columns, total))
+        self.rows = max(1, -(-total // self.columns))
+        self.paths: list[Path] = []
+        self._made_folder = not self.folder.exists()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._last: tuple[np.ndarray, np.ndarray, bytes] | None = None
+        fits = max(self.rows * self.tile_h, self.columns * self.tile_w) <= _JPEG_MAX_SIDE
+        self._sprite = (
+            np.zeros((self.rows * self.tile_h, self.columns * self.tile_w, 3), np.uint8)
+            if spec.sprite and fits
+            else None
+        )
+        self._sprite_path = self.folder / "sprite.jpg"
+
+    def add(self, k: int, frame: np.ndarray) -> None:
+        if self._last is not None and self._last[0] is frame:
+            # A hold or lead frame: iter_frames yields the same array again.
+            small, data = self._last[1], self._last[2]
+        else:
+            small = media.shrink(frame, self.spec.width)
+            data = media.encode_still(small, self.spec.format)
+            self._last = (frame, small, data)
+        path = self.folder / f"{k:05d}.{self.suffix}"
+        path.write_bytes(data)
+        self.paths.append(path)
+        if self._sprite is not None:
+            y, x = (k // self.columns) * self.tile_h, (k % self.columns) * self.tile_w
+            self._sprite[y : y + self.tile_h, x : x + self.tile_w] = small
+
+    def finish(self) -> SpriteSheet | None:
+        self._last = None
+        if self._sprite is None:
+            return None
+        self._sprite_path.write_bytes(media.encode_still(self._sprite, "jpeg", quality=75))
+        self._sprite = None
+        return SpriteSheet(self._sprite_path, self.columns, self.rows, self.tile_w, self.tile_h)
+
+    def abort(self) -> None:
+        for path in self.paths:
+            path.unlink(missing_ok=True)
+        self._sprite_path.unlink(missing_ok=True)
+        if self._made_folder:
+            shutil.rmtree(self.folder, ignore_errors=True)

@@ -1,0 +1,605 @@
+"""The engine's media edge: decoding input images, resampling them, encoding frames.
+
+Everything that touches Pillow, imageio-ffmpeg or the file system lives here so that the core
+(:mod:`engine.frames` and below) stays arrays in, arrays out.
+
+Decoding
+    :func:`probe_image` and :func:`load_image` accept JPEG (and MPO), PNG, WebP, BMP, TIFF and
+    GIF (first frame). Every input becomes an ``(M, N, 3)`` uint8 array, or ``(M, N, 4)`` when
+    it carries transparency (RGBA, LA, palette or PNG colour-key transparency). Greyscale,
+    1-bit, palette, CMYK and YCbCr are converted to RGB; 16-bit greyscale is scaled
+    (``round(v * 255 / 65535)``), not clipped. The EXIF orientation is applied.
+
+Encoding
+    :func:`open_writer` picks the format from the output path (see :data:`FORMATS`) and returns
+    a :class:`FrameWriter` fed one frame at a time from a bounded queue by a thread, so that
+    rendering the next frame overlaps encoding this one and memory stays flat.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import queue
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+import zipfile
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from PIL import ExifTags, Image, ImageOps
+
+from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
+from engine.fit import Size, placement
+
+# Formats Pillow may open. Restricting the list keeps Pillow's other plugins (EPS, which runs
+# Ghostscript; PSD; ICO; ...) away from untrusted uploads.
+INPUT_FORMATS: tuple[str, ...] = ("JPEG", "MPO", "PNG", "WEBP", "BMP", "TIFF", "GIF")
+
+#: Output formats by path suffix; ``frames`` is a folder of PNG files.
+FORMATS: dict[str, str] = {
+    ".mp4": "mp4",
+    ".webm": "webm",
+    ".avi": "avi",
+    ".gif": "gif",
+    ".zip": "zip",
+}
+
+_RESAMPLE = Image.Resampling.LANCZOS
+_BOMB_PIXELS = re.compile(r"\((\d+) pixels\)")
+
+
+@dataclass(frozen=True)
+class ImageInfo:
+    """What :func:`probe_image` learns: the size after EXIF orientation, Pillow's format name
+    (``PNG``, ``JPEG``, ...) and the image's original mode (``RGB``, ``P``, ``I;16``, ...)."""
+
+    width: int
+    height: int
+    format: str
+    mode: str
+
+
+# -- decoding ----------------------------------------------------------------------------------
+
+
+def probe_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
+    """Decode ``data`` completely and describe it.
+
+    Parameters
+    ----------
+    data : bytes
+        The file's bytes.
+    max_pixels : int or None
+        Refuse images with more than ``width * height`` pixels (the decompression-bomb guard).
+        The header's size is checked before any pixel is decoded. Pillow's own hard ceiling,
+        ``2 * PIL.Image.MAX_IMAGE_PIXELS``, still applies when this is None or larger.
+
+    Raises
+    ------
+    ImageDecodeError
+        Empty, corrupt, truncated or mislabelled data (an HTML page named ``.png``).
+    ImageTooLargeError
+        More pixels than ``max_pixels`` (``.pixels``, ``.limit``).
+    """
+    with _open(data, max_pixels) as im:
+        return _info(im)
+
+
+def load_image(source: str | os.PathLike[str] | bytes, max_pixels: int | None = None) -> np.ndarray:
+    """Decode an image file (a path or its bytes) into an ``(M, N, 3|4)`` uint8 array.
+
+    The EXIF orientation is applied; images with transparency keep it as a fourth channel.
+    Raises like :func:`probe_image`, and :class:`ImageError` for a file that cannot be read.
+    """
+    return decode_image(_read(source), max_pixels)[0]
+
+
+def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray, ImageInfo]:
+    """Decode once and return both the pixels (as :func:`load_image`) and the
+    :class:`ImageInfo` (as :func:`probe_image`)."""
+    with _open(data, max_pixels) as im:
+        info = _info(im)
+        try:
+            oriented = ImageOps.exif_transpose(im)
+            pixels = _to_array(oriented)
+        except ImageError:
+            raise
+        except Exception as exc:  # Pillow reports bad EXIF or exotic modes many ways
+            raise ImageDecodeError(
+                f"cannot convert the {im.mode} image: {exc}", value=im.mode
+            ) from None
+    return pixels, info
+
+
+def _read(source: str | os.PathLike[str] | bytes) -> bytes:
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        return bytes(source)
+    try:
+        return Path(source).read_bytes()
+    except OSError as exc:
+        raise ImageError(
+            f"cannot read {os.fspath(source)!r}: {exc.strerror}", value=os.fspath(source)
+        ) from None
+
+
+def _open(data: bytes, max_pixels: int | None) -> Image.Image:
+    if not data:
+        raise ImageDecodeError("the image file is empty", value=0)
+    try:
+        im = Image.open(io.BytesIO(data), formats=list(INPUT_FORMATS))
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
+        # Pillow's own ceiling, hit before we could read the size ourselves.
+        match = _BOMB_PIXELS.search(str(exc))
+        pixels = int(match.group(1)) if match else -1
+        factor = 2 if isinstance(exc, Image.DecompressionBombError) else 1
+        ceiling = factor * (Image.MAX_IMAGE_PIXELS or 0)
+        limit = ceiling if max_pixels is None else min(max_pixels, ceiling)
+        raise _too_large(pixels, limit) from None
+    except Exception as exc:
+        raise ImageDecodeError(
+            f"not a supported image ({', '.join(INPUT_FORMATS)}): {exc}", value=_head(data)
+        ) from None
+    pixels = im.width * im.height
+    if max_pixels is not None and pixels > max_pixels:
+        im.close()
+        raise _too_large(pixels, max_pixels, (im.width, im.height))
+    try:
+        # Loading decodes every pixel: a truncated or corrupt file fails here, not later.
+        # (Pillow's LOAD_TRUNCATED_IMAGES stays at its default, False: it is never set here.)
+        im.load()
+    except Exception as exc:
+        im.close()
+        raise ImageDecodeError(
+            f"corrupt or truncated {im.format} image: {exc}", value=im.format
+        ) from None
+    return im
+
+
+def _too_large(pixels: int, limit: int, size: Size | None = None) -> ImageTooLargeError:
+    what = f"{size[0]}x{size[1]} = {pixels}" if size else str(pixels)
+    return ImageTooLargeError(
+        f"image has {what} pixels, more than the limit of {limit}", pixels=pixels, limit=limit
+    )
+
+
+def _head(data: bytes) -> bytes:
+    return bytes(data[:16])
+
+
+def _info(im: Image.Image) -> ImageInfo:
+    width, height = im.size
+    orientation = im.getexif().get(ExifTags.Base.Orientation)
+    if orientation in (5, 6, 7, 8):  # the transposing orientations swap the axes
+        width, height = height, width
+    return ImageInfo(width=width, height=height, format=im.format or "", mode=im.mode)
+
+
+def _to_array(im: Image.Image) -> np.ndarray:
+    mode = im.mode
+    if mode.startswith("I;16") or mode in ("I", "F"):
+        values = np.asarray(im)
+        if mode == "F":
+            grey = np.clip(np.rint(values), 0, 255).astype(np.uint8)
+        else:
+            # 16-bit samples (mode I is read as 16-bit data too): scale to 8 bits with
+            # rounding so that 65535 -> 255 and mid-grey stays mid-grey.
+            wide = np.clip(values.astype(np.int64), 0, 65535)
+            grey = ((wide * 255 + 32767) // 65535).astype(np.uint8)
+        return np.repeat(grey[:, :, None], 3, axis=2)
+    target = "RGBA" if im.has_transparency_data else "RGB"
+    return np.asarray(im.convert(target))
+
+
+# -- resampling --------------------------------------------------------------------------------
+
+
+def fit_image(image: np.ndarray, size: Size, fit: str) -> np.ndarray:
+    """Resample ``image`` to a frame of ``size`` = ``(width, height)`` under ``fit``.
+
+    ``contain`` returns an ``(H, W, 4)`` array whose uncovered margin is transparent (alpha 0),
+    so the background shows through; ``cover`` (centre crop) and ``stretch`` keep the input's
+    channels. An image already of that size is returned as is. Alpha is resampled
+    premultiplied (Pillow's rule), so transparent pixels do not bleed their colour.
+    """
+    height, width = image.shape[:2]
+    if (width, height) == tuple(size):
+        return image
+    place = placement((width, height), size, fit)
+    resized = np.asarray(Image.fromarray(image).resize(place.size, _RESAMPLE, box=place.box))
+    if place.size == tuple(size):
+        return resized
+    canvas = np.zeros((size[1], size[0], 4), np.uint8)
+    window = canvas[place.y : place.y + place.height, place.x : place.x + place.width]
+    window[..., : resized.shape[2]] = resized
+    if resized.shape[2] == 3:
+        window[..., 3] = 255
+    return canvas
+
+
+def flatten(image: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
+    """Composite an ``(M, N, 4)`` image over a solid colour; RGB input is returned as is."""
+    if image.shape[2] == 3:
+        return image
+    alpha = image[..., 3:4].astype(np.float32) / 255.0
+    rgb = image[..., :3] * alpha + np.asarray(color, np.float32) * (1.0 - alpha)
+    return np.rint(rgb).astype(np.uint8)
+
+
+THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}  # format -> suffix
+
+
+def shrink(frame: np.ndarray, width: int) -> np.ndarray:
+    """A copy of ``frame`` ``width`` pixels wide, aspect ratio kept (see :func:`thumbnail_size`)."""
+    size = thumbnail_size((frame.shape[1], frame.shape[0]), width)
+    small = Image.fromarray(frame).resize(size, Image.Resampling.BILINEAR, reducing_gap=2.0)
+    return np.asarray(small)
+
+
+def encode_still(image: np.ndarray, format: str = "jpeg", quality: int = 80) -> bytes:
+    """Encode an RGB array as one ``jpeg`` or ``webp`` image."""
+    if format not in THUMBNAIL_FORMATS:
+        raise OutputFormatError(
+            f"thumbnail format must be jpeg or webp, got {format!r}", field="format", value=format
+        )
+    out = io.BytesIO()
+    Image.fromarray(image).save(out, format=format.upper(), quality=quality)
+    return out.getvalue()
+
+
+def thumbnail_size(frame_size: Size, width: int) -> Size:
+    """``(width, round(width * H / W))``, at least one pixel high."""
+    if isinstance(width, bool) or not isinstance(width, int) or width < 1:
+        raise ValueError(f"thumbnail width must be a positive integer, got {width!r}")
+    return (width, max(1, round(width * frame_size[1] / frame_size[0])))
+
+
+# -- encoding ----------------------------------------------------------------------------------
+
+
+def output_format(path: str | os.PathLike[str]) -> str:
+    """The format written to ``path``: ``mp4``, ``webm``, ``avi``, ``gif``, ``zip``, or
+    ``frames`` (PNG files in a folder) for an existing folder or a path with no suffix.
+
+    Raises :class:`OutputFormatError` for any other suffix.
+    """
+    path = Path(path)
+    if path.is_dir() or not path.suffix:
+        return "frames"
+    try:
+        return FORMATS[path.suffix.lower()]
+    except KeyError:
+        known = ", ".join(FORMATS)
+        raise OutputFormatError(
+            f"unknown output format {path.suffix!r}: use {known} or a folder",
+            field="output",
+            value=str(path),
+        ) from None
+
+
+def encoded_size(fmt: str, width: int, height: int) -> Size:
+    """The size a decoder reads back: H.264 in yuv420p needs even sizes, so ``mp4`` pads an odd
+    width or height by one black column / row at the right / bottom."""
+    if fmt == "mp4":
+        return (width + width % 2, height + height % 2)
+    return (width, height)
+
+
+def ffmpeg_output_args(fmt: str, width: int, height: int) -> list[str]:
+    """The ffmpeg encoder and muxer arguments used for ``fmt`` (after ``-i``).
+
+    ``mp4``: H.264 (libx264, preset veryfast, CRF 20), yuv420p with the BT.709 matrix and tags,
+    ``+faststart`` so browsers start playing before the download ends. ``webm``: VP9 (libvpx,
+    CRF 32, constant quality, ``-deadline good -cpu-used 4 -row-mt 1``), yuv420p. ``avi``:
+    uncompressed ``rawvideo`` bgr24, like the paper's movies. ``gif``: a palette per frame
+    (``palettegen=stats_mode=single`` / ``paletteuse=new=1``) so nothing is buffered.
+    """
+    bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
+    tags = [
+        "-colorspace",
+        "bt709",
+        "-color_primaries",
+        "bt709",
+        "-color_trc",
+        "bt709",
+        "-color_range",
+        "tv",
+    ]
+    if fmt == "mp4":
+        pad = "pad=ceil(iw/2)*2:ceil(ih/2)*2," if width % 2 or height % 2 else ""
+        return [
+            "-vf",
+            pad + bt709,
+            "-c:v",
+            "libx264",
+            "-preset",
+            "veryfast",
+            "-crf",
+            "20",
+            "-pix_fmt",
+            "yuv420p",
+            *tags,
+            "-movflags",
+            "+faststart",
+            "-f",
+            "mp4",
+        ]
+    if fmt == "webm":
+        return [
+            "-vf",
+            bt709,
+            "-c:v",
+            "libvpx-vp9",
+            "-crf",
+            "32",
+            "-b:v",
+            "0",
+            "-deadline",
+            "good",
+            "-cpu-used",
+            "4",
+            "-row-mt",
+            "1",
+            "-pix_fmt",
+            "yuv420p",
+            *tags,
+            "-f",
+            "webm",
+        ]
+    if fmt == "avi":
+        return ["-c:v", "rawvideo", "-pix_fmt", "bgr24", "-f", "avi"]
+    if fmt == "gif":
+        return [
+            "-vf",
+            "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1",
+            "-loop",
+            "0",
+            "-f",
+            "gif",
+        ]
+    raise OutputFormatError(f"ffmpeg does not write {fmt!r}", value=fmt)
+
+
+def ffmpeg_command(
+    fmt: str, width: int, height: int, fps: float, output: str, source: str = "-"
+) -> list[str]:
+    """The whole ffmpeg command reading raw rgb24 frames from ``source`` (stdin by default)."""
+    import imageio_ffmpeg
+
+    rate = Fraction(fps).limit_denominator(1001)
+    return [
+        imageio_ffmpeg.get_ffmpeg_exe(),
+        "-hide_banner",
+        "-loglevel",
+        "error",
+        "-y",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{width}x{height}",
+        "-r",
+        f"{rate.numerator}/{rate.denominator}",
+        "-i",
+        source,
+        *ffmpeg_output_args(fmt, width, height),
+        output,
+    ]
+
+
+class FrameWriter:
+    """Receives ``(H, W, 3)`` uint8 frames in order and writes them to one output.
+
+    Use as a context manager, or call :meth:`close` after the last frame (which moves the
+    output into place) or :meth:`abort` on failure (which removes everything written).
+    """
+
+    format: str
+    path: Path
+
+    def write(self, frame: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def close(self) -> Path:
+        raise NotImplementedError
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def interrupt(self) -> None:
+        """Unblock a :meth:`write` stuck in another thread (before :meth:`abort`)."""
+
+    def __enter__(self) -> FrameWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def open_writer(
+    path: str | os.PathLike[str], width: int, height: int, fps: float, *, queue_frames: int = 2
+) -> FrameWriter:
+    """Open the writer for ``path`` (format from :func:`output_format`).
+
+    Files are written under a temporary name beside ``path`` and renamed on :meth:`close`; a
+    PNG folder receives ``frame_00000.png``, ``frame_00001.png``, ... directly. Frames are
+    handed to the encoder by a thread through a queue of ``queue_frames`` frames.
+    """
+    path = Path(path)
+    fmt = output_format(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer: FrameWriter
+    if fmt == "frames":
+        writer = _PngWriter(path, fmt, None)
+    elif fmt == "zip":
+        writer = _PngWriter(path, fmt, _partial(path))
+    else:
+        writer = _FfmpegWriter(path, fmt, width, height, fps)
+    return _ThreadedWriter(writer, queue_frames) if queue_frames > 0 else writer
+
+
+def _partial(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
+
+
+class _FfmpegWriter(FrameWriter):
+    def __init__(self, path: Path, fmt: str, width: int, height: int, fps: float) -> None:
+        self.path, self.format, self._size = path, fmt, (width, height)
+        self._partial = _partial(path)
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as ffmpeg)
+        command = ffmpeg_command(fmt, width, height, fps, str(self._partial))
+        self._process = subprocess.Popen(
+            command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr
+        )
+
+    def write(self, frame: np.ndarray) -> None:
+        _check_frame(frame, self._size)
+        assert self._process.stdin is not None
+        try:
+            self._process.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
+        except (BrokenPipeError, ValueError):
+            raise self._failure() from None
+
+    def close(self) -> Path:
+        assert self._process.stdin is not None
+        with contextlib.suppress(BrokenPipeError):
+            self._process.stdin.close()
+        if self._process.wait() != 0:
+            error = self._failure()
+            self.abort()
+            raise error
+        self._stderr.close()
+        os.replace(self._partial, self.path)
+        return self.path
+
+    def interrupt(self) -> None:
+        self._process.kill()
+
+    def abort(self) -> None:
+        self._process.kill()
+        self._process.wait()
+        if self._process.stdin is not None:
+            with contextlib.suppress(BrokenPipeError):
+                self._process.stdin.close()
+        self._stderr.close()
+        self._partial.unlink(missing_ok=True)
+
+    def _failure(self) -> RuntimeError:
+        self._process.wait()
+        self._stderr.seek(0)
+        lines = self._stderr.read().decode(errors="replace").strip().splitlines()
+        detail = lines[-1] if lines else f"exit status {self._process.returncode}"
+        return RuntimeError(f"ffmpeg could not write {self.format}: {detail}")
+
+
+class _PngWriter(FrameWriter):
+    """PNG frames, sorted by name, into a folder or (``partial`` given) a zip archive."""
+
+    def __init__(self, path: Path, fmt: str, partial: Path | None) -> None:
+        self.path, self.format, self._partial = path, fmt, partial
+        self._count = 0
+        self._written: list[Path] = []
+        self._made_folder = False
+        self._zip: zipfile.ZipFile | None = None
+        if partial is not None:
+            # PNG is already deflated: storing avoids compressing twice.
+            self._zip = zipfile.ZipFile(partial, "w", compression=zipfile.ZIP_STORED)
+        else:
+            self._made_folder = not path.exists()
+            path.mkdir(parents=True, exist_ok=True)
+
+    def write(self, frame: np.ndarray) -> None:
+        name = f"frame_{self._count:05d}.png"
+        self._count += 1
+        buffer = io.BytesIO()
+        # Level 1: most of the size for a fraction of the default level's time.
+        Image.fromarray(frame).save(buffer, format="PNG", compress_level=1)
+        if self._zip is not None:
+            self._zip.writestr(name, buffer.getvalue())
+        else:
+            target = self.path / name
+            target.write_bytes(buffer.getvalue())
+            self._written.append(target)
+
+    def close(self) -> Path:
+        if self._zip is not None and self._partial is not None:
+            self._zip.close()
+            os.replace(self._partial, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        if self._zip is not None and self._partial is not None:
+            self._zip.close()
+            self._partial.unlink(missing_ok=True)
+            return
+        for written in self._written:
+            written.unlink(missing_ok=True)
+        if self._made_folder:
+            shutil.rmtree(self.path, ignore_errors=True)
+
+
+class _ThreadedWriter(FrameWriter):
+    """Hands frames to ``inner`` from a thread through a bounded queue."""
+
+    _DONE = None
+
+    def __init__(self, inner: FrameWriter, depth: int) -> None:
+        self.inner, self.format, self.path = inner, inner.format, inner.path
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, name="overture-writer", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while (frame := self._queue.get()) is not None:
+            if self._error is None and not self._stopping:
+                try:
+                    self.inner.write(frame)
+                except BaseException as exc:  # re-raised in the caller's thread
+                    self._error = exc
+
+    def write(self, frame: np.ndarray) -> None:
+        if self._error is not None:
+            raise self._error
+        self._queue.put(frame)
+
+    def close(self) -> Path:
+        self._queue.put(self._DONE)
+        self._thread.join()
+        if self._error is not None:
+            self.inner.abort()
+            raise self._error
+        return self.inner.close()
+
+    def abort(self) -> None:
+        self._stopping = True
+        self._drain()
+        self.inner.interrupt()
+        self._queue.put(self._DONE)
+        self._thread.join()
+        self.inner.abort()
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                self._queue.get_nowait()
+            except queue.Empty:
+                return
+
+
+def _check_frame(frame: np.ndarray, size: Size) -> None:
+    if frame.dtype != np.uint8 or frame.shape != (size[1], size[0], 3):
+        raise ValueError(
+            f"frame must be ({size[1]}, {size[0]}, 3) uint8, got {frame.shape} {frame.dtype}"
+        )
