@@ -1,0 +1,5 @@
+"""Placeholder until the service commands land (serve, api, worker, migrate)."""
+
+
+def add_parsers(commands):
+    pass
