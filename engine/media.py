@@ -4,7 +4,7 @@ Everything that touches Pillow, imageio-ffmpeg or the file system lives here so 
 (:mod:`engine.frames` and below) stays arrays in, arrays out.
 
 Decoding
-    :func:`probe_image` and :func:`load_image` accept JPEG (and MPO), PNG, WebP, BMP, TIFF and
+    :func:`probe_image` and :func:`load_image` accept JPEG (MPO too), PNG, WebP, BMP, TIFF and
     GIF (first frame). Every input becomes an ``(M, N, 3)`` uint8 array, or ``(M, N, 4)`` when
     it carries transparency (RGBA, LA, palette or PNG colour-key transparency). Greyscale,
     1-bit, palette, CMYK and YCbCr are converted to RGB; 16-bit greyscale is scaled
@@ -40,7 +40,7 @@ from engine.fit import Size, placement
 
 # Formats Pillow may open. Restricting the list keeps Pillow's other plugins (EPS, which runs
 # Ghostscript; PSD; ICO; ...) away from untrusted uploads.
-INPUT_FORMATS: tuple[str, ...] = ("JPEG", "MPO", "PNG", "WEBP", "BMP", "TIFF", "GIF")
+INPUT_FORMATS: tuple[str, ...] = ("JPEG", "PNG", "WEBP", "BMP", "TIFF", "GIF")
 
 #: Output formats by path suffix; ``frames`` is a folder of PNG files.
 FORMATS: dict[str, str] = {
@@ -53,6 +53,7 @@ FORMATS: dict[str, str] = {
 
 _RESAMPLE = Image.Resampling.LANCZOS
 _BOMB_PIXELS = re.compile(r"\((\d+) pixels\)")
+_PNG_END = b"IEND\xaeB`\x82"  # the IEND chunk type and its fixed CRC
 
 
 @dataclass(frozen=True)
@@ -159,6 +160,10 @@ def _open(data: bytes, max_pixels: int | None) -> Image.Image:
         raise ImageDecodeError(
             f"corrupt or truncated {im.format} image: {exc}", value=im.format
         ) from None
+    if im.format == "PNG" and _PNG_END not in data:
+        # Pillow accepts a PNG cut off after its last image data; the file is still truncated.
+        im.close()
+        raise ImageDecodeError("truncated PNG image: no IEND chunk", value=im.format)
     return im
 
 

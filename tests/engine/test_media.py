@@ -1,0 +1,381 @@
+"""engine.media: decoding every input kind, refusing bad ones, fitting, and the writers read
+back by independent decoders (Pillow, ffmpeg through imageio, OpenCV, zipfile)."""
+
+from __future__ import annotations
+
+import io
+import struct
+import subprocess
+import zipfile
+import zlib
+from pathlib import Path
+
+import imageio.v3 as iio
+import imageio_ffmpeg
+import numpy as np
+import pytest
+from PIL import Image
+
+from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
+from engine.media import (
+    decode_image,
+    encoded_size,
+    fit_image,
+    load_image,
+    open_writer,
+    output_format,
+    probe_image,
+)
+
+
+def pattern(width: int = 64, height: int = 48) -> np.ndarray:
+    rows, cols = np.mgrid[0:height, 0:width]
+    return np.stack([cols * 3 + 10, rows * 4 + 20, (rows * 7 + cols * 5) % 200 + 30], 2).astype(
+        np.uint8
+    )
+
+
+def encoded(image: Image.Image, format: str, **options: object) -> bytes:
+    buffer = io.BytesIO()
+    image.save(buffer, format=format, **options)
+    return buffer.getvalue()
+
+
+def png_chunk(kind: bytes, body: bytes) -> bytes:
+    return struct.pack(">I", len(body)) + kind + body + struct.pack(">I", zlib.crc32(kind + body))
+
+
+def png_header_only(width: int, height: int) -> bytes:
+    """A PNG whose IHDR claims ``width x height`` (8-bit RGB) and one tiny IDAT."""
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + png_chunk(b"IHDR", ihdr)
+        + png_chunk(b"IDAT", zlib.compress(b"\0" * 16))
+        + png_chunk(b"IEND", b"")
+    )
+
+
+# -- decoding ----------------------------------------------------------------------------------
+
+RGB = pattern()
+
+
+@pytest.mark.parametrize("format", ["PNG", "BMP", "TIFF", "WEBP"])
+def test_lossless_formats_decode_to_the_same_pixels(format: str) -> None:
+    options = {"lossless": True} if format == "WEBP" else {}
+    data = encoded(Image.fromarray(RGB), format, **options)
+    pixels, info = decode_image(data)
+    assert (info.width, info.height, info.format, info.mode) == (64, 48, format, "RGB")
+    np.testing.assert_array_equal(pixels, RGB)
+
+
+def test_jpeg_decodes_close_to_its_source() -> None:
+    pixels = load_image(encoded(Image.fromarray(RGB), "JPEG", quality=95, subsampling=0))
+    assert pixels.shape == (48, 64, 3) and pixels.dtype == np.uint8
+    assert np.abs(pixels.astype(int) - RGB).mean() < 3
+
+
+def test_greyscale_becomes_three_equal_channels() -> None:
+    grey = RGB[..., 0]
+    pixels = load_image(encoded(Image.fromarray(grey, "L"), "PNG"))
+    assert pixels.shape == (48, 64, 3)
+    for c in range(3):
+        np.testing.assert_array_equal(pixels[..., c], grey)
+
+
+def test_one_bit_image_is_black_and_white() -> None:
+    bits = (np.indices((48, 64)).sum(axis=0) % 2).astype(bool)
+    pixels = load_image(encoded(Image.fromarray(bits), "PNG"))
+    np.testing.assert_array_equal(pixels[..., 1], np.where(bits, 255, 0))
+
+
+def test_palette_without_transparency_is_rgb() -> None:
+    palette_image = Image.fromarray(RGB).quantize(16)
+    pixels = load_image(encoded(palette_image, "PNG"))
+    np.testing.assert_array_equal(pixels, np.asarray(palette_image.convert("RGB")))
+
+
+def test_palette_with_transparency_keeps_alpha() -> None:
+    palette_image = Image.new("P", (4, 2))
+    palette_image.putpalette([255, 0, 0, 0, 0, 255] + [0] * 762)
+    palette_image.putdata([0, 1, 0, 1, 1, 1, 0, 0])
+    pixels = load_image(encoded(palette_image, "PNG", transparency=1))
+    assert pixels.shape == (2, 4, 4)
+    np.testing.assert_array_equal(pixels[0, :, 3], [255, 0, 255, 0])
+    np.testing.assert_array_equal(pixels[0, 0], [255, 0, 0, 255])
+
+
+def test_sixteen_bit_greyscale_is_scaled_not_clipped() -> None:
+    values = np.array([[0, 257, 32768, 65535]], dtype=np.uint16)
+    data = encoded(Image.fromarray(values), "PNG")
+    pixels, info = decode_image(data)
+    assert info.mode.startswith("I")
+    # round(v * 255 / 65535): 257 is exactly 1, 32768 rounds to 128.
+    np.testing.assert_array_equal(pixels[0, :, 0], [0, 1, 128, 255])
+
+
+def test_sixteen_bit_tiff_is_scaled() -> None:
+    values = np.array([[65535, 0], [1000, 60000]], dtype=np.uint16)
+    pixels = load_image(encoded(Image.fromarray(values), "TIFF"))
+    np.testing.assert_array_equal(pixels[..., 2], np.rint(values.astype(float) * 255 / 65535))
+
+
+def test_cmyk_jpeg_is_converted_to_rgb() -> None:
+    cmyk = Image.new("CMYK", (16, 8), (0, 255, 255, 0))  # no cyan or black: red
+    pixels = load_image(encoded(cmyk, "JPEG", quality=95))
+    assert pixels.shape == (8, 16, 3)
+    assert (pixels[..., 0] > 240).all() and (pixels[..., 1:] < 15).all()
+
+
+def test_rgba_keeps_its_alpha_channel() -> None:
+    rgba = np.dstack([RGB, (np.arange(64)[None, :] * 4).repeat(48, 0).astype(np.uint8)])
+    np.testing.assert_array_equal(load_image(encoded(Image.fromarray(rgba), "PNG")), rgba)
+
+
+def test_exif_orientation_is_applied() -> None:
+    # A landscape image tagged "rotate 90 clockwise to display" (orientation 6): red on the
+    # left half, blue on the right. Displayed, it is portrait with red on top.
+    image = np.zeros((40, 80, 3), np.uint8)
+    image[:, :40] = (255, 0, 0)
+    image[:, 40:] = (0, 0, 255)
+    exif = Image.Exif()
+    exif[0x0112] = 6
+    data = encoded(Image.fromarray(image), "JPEG", exif=exif, quality=95)
+    pixels, info = decode_image(data)
+    assert (info.width, info.height) == (40, 80)
+    assert pixels.shape == (80, 40, 3)
+    assert pixels[10, 20, 0] > 200 and pixels[10, 20, 2] < 50  # top: red
+    assert pixels[70, 20, 2] > 200 and pixels[70, 20, 0] < 50  # bottom: blue
+
+
+def test_gif_gives_its_first_frame() -> None:
+    first = Image.new("RGB", (8, 6), (255, 0, 0))
+    second = Image.new("RGB", (8, 6), (0, 0, 255))
+    data = encoded(first, "GIF", save_all=True, append_images=[second], duration=100)
+    assert Image.open(io.BytesIO(data)).n_frames == 2
+    pixels = load_image(data)
+    assert pixels.shape == (6, 8, 3)
+    assert (pixels == (255, 0, 0)).all()
+
+
+def test_load_image_reads_paths(tmp_path: Path) -> None:
+    path = tmp_path / "in.png"
+    Image.fromarray(RGB).save(path)
+    np.testing.assert_array_equal(load_image(path), RGB)
+    np.testing.assert_array_equal(load_image(str(path)), RGB)
+
+
+# -- refusing bad input ------------------------------------------------------------------------
+
+PNG = encoded(Image.fromarray(RGB), "PNG")
+JPEG = encoded(Image.fromarray(RGB), "JPEG")
+
+
+@pytest.mark.parametrize(
+    "data",
+    [
+        pytest.param(b"", id="empty"),
+        pytest.param(PNG[: len(PNG) // 2], id="png-cut-in-half"),
+        pytest.param(PNG[:-12], id="png-without-iend"),
+        pytest.param(JPEG[: len(JPEG) // 2], id="jpeg-cut-in-half"),
+        pytest.param(JPEG[:-2], id="jpeg-without-eoi"),
+        pytest.param(b"<!doctype html><html><body>not a picture</body></html>", id="html"),
+        pytest.param(PNG[:100] + b"\0" * 50 + PNG[150:], id="png-corrupt-data"),
+        pytest.param(b"%!PS-Adobe-3.0 EPSF-3.0\n%%BoundingBox: 0 0 10 10\n", id="eps-refused"),
+    ],
+)
+def test_bad_bytes_raise_image_decode_error(data: bytes) -> None:
+    with pytest.raises(ImageDecodeError):
+        probe_image(data, max_pixels=10_000_000)
+    with pytest.raises(ImageDecodeError):
+        load_image(data)
+
+
+def test_html_named_png_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "photo.png"
+    path.write_text("<html><head><title>404</title></head></html>")
+    with pytest.raises(ImageDecodeError):
+        load_image(path)
+
+
+def test_missing_file_is_an_image_error(tmp_path: Path) -> None:
+    with pytest.raises(ImageError) as caught:
+        load_image(tmp_path / "nowhere.png")
+    assert "nowhere.png" in str(caught.value)
+
+
+def test_more_pixels_than_the_limit() -> None:
+    with pytest.raises(ImageTooLargeError) as caught:
+        probe_image(PNG, max_pixels=64 * 48 - 1)
+    assert (caught.value.pixels, caught.value.limit) == (64 * 48, 64 * 48 - 1)
+    assert probe_image(PNG, max_pixels=64 * 48).width == 64
+
+
+def test_huge_dimensions_in_the_header_are_refused_before_decoding() -> None:
+    data = png_header_only(100_000, 100_000)  # ten gigapixels claimed in 80 bytes
+    with pytest.raises(ImageTooLargeError) as caught:
+        probe_image(data, max_pixels=50_000_000)
+    assert caught.value.pixels == 10**10 and caught.value.limit == 50_000_000
+    with pytest.raises(ImageTooLargeError):
+        probe_image(data, max_pixels=None)  # Pillow's own ceiling, reported as ours
+
+
+def test_header_over_our_limit_but_under_pillows() -> None:
+    with pytest.raises(ImageTooLargeError) as caught:
+        probe_image(png_header_only(5000, 4000), max_pixels=1_000_000)
+    assert caught.value.pixels == 20_000_000
+
+
+# -- fitting -----------------------------------------------------------------------------------
+
+
+def test_contain_letterboxes_with_transparent_margins() -> None:
+    fitted = fit_image(RGB, (100, 100), "contain")  # 64x48 scaled by 100/64 -> 100x75
+    assert fitted.shape == (100, 100, 4)
+    alpha = fitted[..., 3]
+    assert (alpha[:12] == 0).all() and (alpha[87:] == 0).all()
+    assert (alpha[12:87] == 255).all()
+
+
+def test_cover_crops_the_centre() -> None:
+    fitted = fit_image(RGB, (48, 48), "cover")  # scale 1: columns 8..55 kept
+    np.testing.assert_array_equal(fitted, RGB[:, 8:56])
+
+
+def test_stretch_fills_the_frame() -> None:
+    fitted = fit_image(RGB, (32, 96), "stretch")
+    assert fitted.shape == (96, 32, 3)
+
+
+def test_same_size_is_untouched() -> None:
+    assert fit_image(RGB, (64, 48), "cover") is RGB
+
+
+# -- writers -----------------------------------------------------------------------------------
+
+FRAMES = [np.roll(pattern(63, 47), 5 * k, axis=1) for k in range(6)]  # odd size on purpose
+
+
+def write_all(path: Path, frames: list[np.ndarray], fps: float = 24.0) -> Path:
+    height, width = frames[0].shape[:2]
+    with open_writer(path, width, height, fps) as writer:
+        for frame in frames:
+            writer.write(frame)
+    return path
+
+
+def ffmpeg_stream_info(path: Path) -> str:
+    """The ``Stream #0:0: Video: ...`` line ffmpeg prints for ``path``."""
+    run = subprocess.run(
+        [imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(path)],
+        capture_output=True,
+        text=True,
+    )
+    return next(line for line in run.stderr.splitlines() if "Video:" in line)
+
+
+@pytest.mark.parametrize(
+    ("suffix", "codec"), [(".mp4", "h264"), (".webm", "vp9"), (".avi", "rawvideo")]
+)
+def test_ffmpeg_formats_read_back(tmp_path: Path, suffix: str, codec: str) -> None:
+    path = write_all(tmp_path / f"out{suffix}", FRAMES)
+    decoded = list(iio.imiter(path, plugin="FFMPEG"))
+    width, height = encoded_size(output_format(path), 63, 47)
+    assert len(decoded) == len(FRAMES)
+    assert decoded[0].shape == (height, width, 3)
+    info = ffmpeg_stream_info(path)
+    assert f"Video: {codec}" in info
+    if suffix != ".avi":
+        assert "yuv420p" in info
+
+
+def test_mp4_pads_odd_sizes_to_even_and_starts_fast(tmp_path: Path) -> None:
+    path = write_all(tmp_path / "out.mp4", FRAMES)
+    assert encoded_size("mp4", 63, 47) == (64, 48)
+    data = path.read_bytes()
+    assert data.index(b"moov") < data.index(b"mdat")  # +faststart: the index comes first
+    first = next(iter(iio.imiter(path, plugin="FFMPEG")))
+    assert np.abs(first[:47, :63].astype(int) - FRAMES[0]).mean() < 6
+    # The padding is black (up to the colour that 4:2:0 chroma shares with the last row).
+    assert first[47].mean() < 25 and first[:, 63].mean() < 25 < first[:47, :63].mean()
+
+
+def test_avi_is_uncompressed_and_exact(tmp_path: Path) -> None:
+    cv2 = pytest.importorskip("cv2")
+
+    path = write_all(tmp_path / "out.avi", FRAMES)
+    decoded = list(iio.imiter(path, plugin="FFMPEG"))
+    for got, want in zip(decoded, FRAMES, strict=True):
+        np.testing.assert_array_equal(got, want)
+    capture = cv2.VideoCapture(str(path))  # a second decoder: rows not flipped, BGR order
+    ok, bgr = capture.read()
+    capture.release()
+    assert ok
+    np.testing.assert_array_equal(bgr[..., ::-1], FRAMES[0])
+    payload = len(FRAMES) * 63 * 47 * 3
+    assert payload <= path.stat().st_size <= payload + 16_384
+
+
+def test_gif_has_every_frame(tmp_path: Path) -> None:
+    path = write_all(tmp_path / "out.gif", FRAMES)
+    with Image.open(path) as gif:
+        assert gif.n_frames == len(FRAMES)
+        assert gif.size == (63, 47)
+        gif.seek(3)
+        got = np.asarray(gif.convert("RGB"))
+    assert np.abs(got.astype(int) - FRAMES[3]).mean() < 12
+
+
+def test_zip_holds_png_frames_in_order(tmp_path: Path) -> None:
+    path = write_all(tmp_path / "out.zip", FRAMES)
+    with zipfile.ZipFile(path) as archive:
+        names = archive.namelist()
+        assert names == sorted(names) == [f"frame_{k:05d}.png" for k in range(len(FRAMES))]
+        for name, want in zip(names, FRAMES, strict=True):
+            got = np.asarray(Image.open(io.BytesIO(archive.read(name))))
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", ["frames", "existing"])
+def test_folder_receives_png_frames(tmp_path: Path, name: str) -> None:
+    folder = tmp_path / name
+    if name == "existing":
+        folder = tmp_path / "existing.dir"
+        folder.mkdir()
+    write_all(folder, FRAMES)
+    files = sorted(folder.iterdir())
+    assert [f.name for f in files] == [f"frame_{k:05d}.png" for k in range(len(FRAMES))]
+    np.testing.assert_array_equal(np.asarray(Image.open(files[4])), FRAMES[4])
+
+
+def test_unknown_suffix_is_an_output_format_error(tmp_path: Path) -> None:
+    with pytest.raises(OutputFormatError) as caught:
+        open_writer(tmp_path / "out.mkv", 8, 8, 24)
+    assert caught.value.value == str(tmp_path / "out.mkv")
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".zip", ""])
+def test_abort_leaves_nothing_behind(tmp_path: Path, suffix: str) -> None:
+    writer = open_writer(tmp_path / f"out{suffix}", 63, 47, 24)
+    writer.write(FRAMES[0])
+    writer.write(FRAMES[1])
+    writer.abort()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_files_appear_only_when_closed(tmp_path: Path) -> None:
+    writer = open_writer(tmp_path / "out.avi", 63, 47, 24)
+    writer.write(FRAMES[0])
+    assert not (tmp_path / "out.avi").exists()
+    writer.close()
+    assert (tmp_path / "out.avi").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["out.avi"]
+
+
+def test_a_frame_of_the_wrong_size_fails_and_cleans_up(tmp_path: Path) -> None:
+    writer = open_writer(tmp_path / "out.mp4", 63, 47, 24)
+    writer.write(np.zeros((10, 10, 3), np.uint8))
+    with pytest.raises(ValueError, match="frame must be"):
+        writer.close()
+    assert list(tmp_path.iterdir()) == []
