@@ -1,0 +1,402 @@
+"""Fixtures for the scaled-out tests: the machine's real PostgreSQL and Redis, and real processes.
+
+Each test gets its own PostgreSQL schema (the job table, Alembic's version table and
+PostgresHuey's tables all land in it through ``search_path``) and its own huey name (which
+prefixes every Redis key and every PostgresHuey row), so runs never see each other's jobs;
+both are removed at the end.
+
+A server that does not answer skips these tests on a developer's machine and fails them when
+the ``CI`` environment variable is set (``scripts/services.sh`` starts both servers before
+``make test``, so a missing one in CI is a broken set-up, not a reason to go green).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import uuid
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+import httpx
+import psycopg
+import pytest
+import redis
+from PIL import Image
+
+PG_HOST = "127.0.0.1"
+PG_PORT = 5432
+PG_DATABASE = "test"
+PG_USERS = ("root", "postgres")
+REDIS_HOST = "127.0.0.1"
+REDIS_PORT = 6379
+
+REPO = Path(__file__).resolve().parents[2]
+OVERTURE = [sys.executable, "-m", "service.cli"]
+
+# Short enough that a lost worker is noticed within seconds, long enough that a busy 2-core
+# machine does not expire a healthy worker's lease between two heartbeats.
+FAST_RECOVERY = {
+    "OVERTURE_LEASE_SECONDS": "4",
+    "OVERTURE_HEARTBEAT_SECONDS": "0.5",
+    "OVERTURE_SWEEP_SECONDS": "0.5",
+    "OVERTURE_REQUEUE_AFTER_SECONDS": "3",
+    "OVERTURE_MAX_ATTEMPTS": "3",
+}
+
+
+def unavailable(what: str, error: object) -> NoReturn:
+    """Skip, or fail when CI is set: CI must never pass by skipping the scaled-out proof."""
+    message = f"{what} is not reachable: {error}"
+    if os.environ.get("CI"):
+        pytest.fail(f"{message} (CI is set: scripts/services.sh should have started it)")
+    pytest.skip(message)
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def wait_for(
+    condition: Callable[[], Any], *, timeout: float, interval: float = 0.1, what: str = ""
+) -> Any:
+    """Poll ``condition`` until it returns something truthy; fail after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    last_error: BaseException | None = None
+    while True:
+        try:
+            value = condition()
+        except Exception as exc:  # the condition may fail while a server is coming up
+            last_error, value = exc, None
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            detail = f" (last error: {last_error!r})" if last_error else ""
+            raise AssertionError(f"timed out after {timeout}s waiting for {what}{detail}")
+        time.sleep(interval)
+
+
+# -- servers ---------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="session")
+def pg_user() -> str:
+    """The PostgreSQL role that can connect to the test database (trust auth)."""
+    errors = []
+    for user in PG_USERS:
+        try:
+            with psycopg.connect(
+                host=PG_HOST, port=PG_PORT, dbname=PG_DATABASE, user=user, connect_timeout=3
+            ) as conn:
+                conn.execute("SELECT 1")
+            return user
+        except psycopg.Error as exc:
+            errors.append(f"{user}: {exc}")
+    unavailable(f"PostgreSQL on {PG_HOST}:{PG_PORT}/{PG_DATABASE}", "; ".join(errors))
+
+
+@pytest.fixture(scope="session")
+def redis_client() -> Iterator[redis.Redis]:
+    client = redis.Redis(host=REDIS_HOST, port=REDIS_PORT, socket_connect_timeout=3)
+    try:
+        client.ping()
+    except redis.RedisError as exc:
+        unavailable(f"Redis on {REDIS_HOST}:{REDIS_PORT}", exc)
+    yield client
+    client.close()
+
+
+@dataclass(frozen=True)
+class PgSchema:
+    """One test's private schema in the shared test database."""
+
+    name: str
+    user: str
+    host: str = PG_HOST
+    port: int = PG_PORT
+
+    def libpq_url(self, *, port: int | None = None, application: str = "") -> str:
+        """A libpq URL whose connections use the schema and name themselves after it (so
+        the test can find and end them: ``application_name`` starts with the schema)."""
+        query = urllib.parse.urlencode(
+            {
+                "options": f"-csearch_path={self.name}",
+                "application_name": f"{self.name}{application}",
+            },
+            quote_via=urllib.parse.quote,
+        )
+        return f"postgresql://{self.user}@{self.host}:{port or self.port}/{PG_DATABASE}?{query}"
+
+    def sqlalchemy_url(self, *, port: int | None = None, application: str = "") -> str:
+        url = self.libpq_url(port=port, application=application)
+        return url.replace("postgresql://", "postgresql+psycopg://", 1)
+
+    def terminate(self, application: str = "") -> int:
+        """End every server connection whose application name starts with the schema's name
+        plus ``application``; returns how many were ended."""
+        with psycopg.connect(self.libpq_url(application="-admin"), autocommit=True) as conn:
+            rows = conn.execute(
+                "SELECT pg_terminate_backend(pid) FROM pg_stat_activity "
+                "WHERE application_name LIKE %s AND application_name NOT LIKE %s "
+                "AND pid <> pg_backend_pid()",
+                (f"{self.name}{application}%", f"{self.name}-admin%"),
+            ).fetchall()
+        return sum(1 for (ended,) in rows if ended)
+
+    def connect(self) -> psycopg.Connection:
+        return psycopg.connect(self.libpq_url(application="-admin"), autocommit=True)
+
+    def jobs(self) -> list[dict[str, Any]]:
+        """Every row of the job table, decoded, read directly (not through our code)."""
+        with self.connect() as conn, conn.cursor(row_factory=psycopg.rows.dict_row) as cur:
+            rows = cur.execute("SELECT * FROM jobs ORDER BY created_at").fetchall()
+        for row in rows:
+            for name in ("spec", "inputs", "output", "error"):
+                if row[name] is not None:
+                    row[name] = json.loads(row[name])
+        return rows
+
+
+@pytest.fixture
+def pg_schema(pg_user: str) -> Iterator[PgSchema]:
+    schema = PgSchema(name=f"overture_scale_{uuid.uuid4().hex[:12]}", user=pg_user)
+    with schema.connect() as conn:
+        conn.execute(f'CREATE SCHEMA "{schema.name}"')
+    yield schema
+    # A process that outlived its test must not hold locks that DROP SCHEMA waits for.
+    schema.terminate()
+    with schema.connect() as conn:
+        conn.execute(f'DROP SCHEMA "{schema.name}" CASCADE')
+
+
+@pytest.fixture
+def queue_name(redis_client: redis.Redis) -> Iterator[str]:
+    """A huey name of its own: every Redis key huey writes contains it."""
+    name = f"overturescale{uuid.uuid4().hex[:12]}"
+    yield name
+    keys = list(redis_client.scan_iter(match=f"*{name}*", count=1000))
+    if keys:
+        redis_client.delete(*keys)
+
+
+# -- processes -------------------------------------------------------------------------------
+
+
+@dataclass
+class Proc:
+    """One ``overture`` process started as a separate host would start it."""
+
+    name: str
+    args: list[str]
+    popen: subprocess.Popen[bytes]
+    log: Path
+    port: int | None = None
+
+    @property
+    def url(self) -> str:
+        assert self.port is not None, f"{self.name} is not an API process"
+        return f"http://127.0.0.1:{self.port}"
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def kill(self) -> None:
+        """SIGKILL the whole process group: the host is gone, with every child it had."""
+        if self.alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(self.popen.pid, signal.SIGKILL)
+        self.popen.wait(timeout=30)
+
+    def stop(self, timeout: float = 30) -> None:
+        """SIGTERM, as an orchestrator stops a container; SIGKILL if it does not end."""
+        if self.alive():
+            try:
+                os.killpg(self.popen.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                return
+            try:
+                self.popen.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.kill()
+        # Children of a stopped group must not outlive the test.
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(self.popen.pid, signal.SIGKILL)
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace") if self.log.exists() else ""
+
+
+@dataclass
+class Cluster:
+    """API and worker processes sharing one environment, like hosts sharing a deployment."""
+
+    env: dict[str, str]
+    logs: Path
+    procs: list[Proc] = field(default_factory=list)
+
+    def _start(self, name: str, args: list[str], **popen: Any) -> Proc:
+        log = self.logs / f"{name}.log"
+        handle = log.open("ab")
+        popen_proc = subprocess.Popen(
+            OVERTURE + args,
+            env=self.env,
+            cwd=REPO,
+            stdin=subprocess.DEVNULL,
+            stdout=handle,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            **popen,
+        )
+        handle.close()
+        proc = Proc(name=name, args=args, popen=popen_proc, log=log)
+        self.procs.append(proc)
+        return proc
+
+    def migrate(self) -> None:
+        result = subprocess.run(
+            OVERTURE + ["migrate"], env=self.env, cwd=REPO, capture_output=True, timeout=120
+        )
+        assert result.returncode == 0, result.stderr.decode(errors="replace")
+
+    def api(self, name: str = "api", port: int | None = None, *, wait: bool = True) -> Proc:
+        port = port or free_port()
+        proc = self._start(name, ["api", "--host", "127.0.0.1", "--port", str(port)])
+        proc.port = port
+        if wait:
+            self.wait_ready(proc)
+        return proc
+
+    def worker(self, name: str = "worker", workers: int = 1, **popen: Any) -> Proc:
+        return self._start(name, ["worker", "--workers", str(workers)], **popen)
+
+    def wait_ready(self, proc: Proc, timeout: float = 60) -> None:
+        def ready() -> bool:
+            assert proc.alive(), f"{proc.name} exited:\n{proc.output()}"
+            return httpx.get(f"{proc.url}/readyz", timeout=2).status_code == 200
+
+        wait_for(ready, timeout=timeout, interval=0.2, what=f"{proc.name} to be ready")
+
+    def close(self) -> None:
+        for proc in self.procs:
+            proc.stop(timeout=10)
+
+    def dump_logs(self) -> str:
+        return "\n".join(f"===== {p.name} {p.args}\n{p.output()[-4000:]}" for p in self.procs)
+
+
+def base_env(tmp_path: Path, **overrides: str) -> dict[str, str]:
+    """The environment every process of one deployment shares (nothing from the caller's)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")}
+    env.update(
+        {
+            "PYTHONUNBUFFERED": "1",
+            "OVERTURE_DATA_DIR": str(tmp_path / "data"),
+            # The folder every host mounts: one files tree for APIs and workers alike.
+            "OVERTURE_FILES_DIR": str(tmp_path / "shared-files"),
+            **FAST_RECOVERY,
+        }
+    )
+    env.update(overrides)
+    return env
+
+
+@pytest.fixture
+def make_cluster(
+    tmp_path: Path, request: pytest.FixtureRequest
+) -> Iterator[Callable[..., Cluster]]:
+    clusters: list[Cluster] = []
+
+    def make(**env: str) -> Cluster:
+        logs = tmp_path / f"logs-{len(clusters)}"
+        logs.mkdir()
+        cluster = Cluster(env=base_env(tmp_path, **env), logs=logs)
+        clusters.append(cluster)
+        return cluster
+
+    yield make
+    failed = getattr(request.node, "rep_call", None)
+    for cluster in clusters:
+        cluster.close()
+        if failed is not None and failed.failed:
+            print(cluster.dump_logs(), file=sys.stderr)
+
+
+@pytest.hookimpl(hookwrapper=True, tryfirst=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) -> Iterator[None]:
+    # Lets fixtures see whether the test failed, to print the processes' logs only then.
+    outcome = yield
+    report = outcome.get_result()
+    setattr(item, f"rep_{report.when}", report)
+
+
+@pytest.fixture(params=["redis", "postgres"])
+def queue_kind(request: pytest.FixtureRequest) -> str:
+    return str(request.param)
+
+
+@pytest.fixture
+def scaled_env(
+    pg_schema: PgSchema, queue_name: str, queue_kind: str, redis_client: redis.Redis
+) -> dict[str, str]:
+    """OVERTURE_* settings of a scaled-out deployment: PostgreSQL jobs, Redis or PG queue."""
+    queue_url = (
+        f"redis://{REDIS_HOST}:{REDIS_PORT}/0" if queue_kind == "redis" else pg_schema.libpq_url()
+    )
+    return {
+        "OVERTURE_DATABASE_URL": pg_schema.sqlalchemy_url(),
+        "OVERTURE_QUEUE_URL": queue_url,
+        "OVERTURE_QUEUE_NAME": queue_name,
+    }
+
+
+# -- jobs ------------------------------------------------------------------------------------
+
+
+def png_bytes(width: int, height: int, seed: int = 0) -> bytes:
+    """A small picture with structure (a gradient and a band), so frames differ."""
+    image = Image.new("RGB", (width, height))
+    pixels = image.load()
+    for y in range(height):
+        for x in range(width):
+            band = 255 if (x + seed) % 16 < 8 else 0
+            pixels[x, y] = ((x * 255) // max(1, width - 1), (y * 255) // max(1, height - 1), band)
+    buffer = io.BytesIO()
+    image.save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+SMALL_SPEC = {"frames": 4, "hold": 1, "fps": 12, "format": "gif", "thumbnail_width": 16}
+
+
+def submit(
+    api_url: str,
+    *,
+    image: bytes,
+    spec: dict[str, Any] | None = None,
+    client: httpx.Client | None = None,
+) -> dict[str, Any]:
+    """POST /v1/jobs as a client would; returns the Job (asserts 202)."""
+    files = {"foreground": ("fg.png", image, "image/png")}
+    data = {"spec": json.dumps(spec if spec is not None else SMALL_SPEC)}
+    post = client.post if client is not None else httpx.post
+    response = post(f"{api_url}/v1/jobs", files=files, data=data, timeout=30)
+    assert response.status_code == 202, response.text
+    return response.json()
+
+
+def get_job(api_url: str, job_id: str) -> dict[str, Any]:
+    response = httpx.get(f"{api_url}/v1/jobs/{job_id}", timeout=10)
+    assert response.status_code == 200, response.text
+    return response.json()
