@@ -1,5 +1,103 @@
-"""Placeholder until the service commands land (serve, api, worker, migrate)."""
+"""``overture serve | api | worker | migrate``: parse the arguments, hand them to
+:mod:`service.runner`.
+
+Settings come from the ``OVERTURE_*`` environment (:mod:`service.settings`); a flag given here
+overrides its setting.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from service import runner
+from service.settings import get_settings
 
 
-def add_parsers(commands):
-    pass
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def _port(text: str) -> int:
+    value = _positive(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"must be a port number 1..65535, got {text!r}")
+    return value
+
+
+def _listen_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--host", help="address to listen on (default OVERTURE_HOST, 127.0.0.1)")
+    parser.add_argument(
+        "--port", type=_port, help="port to listen on (default OVERTURE_PORT, 8000)"
+    )
+
+
+def _workers_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--workers",
+        type=_positive,
+        help="worker processes (default OVERTURE_WORKERS, else the number of cores)",
+    )
+
+
+def _no_migrate_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--no-migrate",
+        dest="migrate",
+        action="store_false",
+        help="do not bring the job table's schema up to date first",
+    )
+
+
+def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    serve = commands.add_parser(
+        "serve",
+        help="run the API and its worker processes (SQLite and local files by default)",
+        description="Migrate the job table, then run the HTTP API and huey's consumer with "
+        "process workers until SIGTERM or Ctrl-C.",
+    )
+    _listen_arguments(serve)
+    _workers_argument(serve)
+    serve.set_defaults(handler=_serve)
+
+    api = commands.add_parser("api", help="run only the HTTP API (uvicorn)")
+    _listen_arguments(api)
+    _no_migrate_argument(api)
+    api.set_defaults(handler=_api)
+
+    worker = commands.add_parser(
+        "worker", help="run only the workers (huey's consumer), e.g. on another machine"
+    )
+    _workers_argument(worker)
+    _no_migrate_argument(worker)
+    worker.set_defaults(handler=_worker)
+
+    migrate = commands.add_parser("migrate", help="bring the job table's schema up to date")
+    migrate.set_defaults(handler=_migrate)
+
+
+def _serve(args: argparse.Namespace) -> int:
+    runner.configure_logging()
+    return runner.serve(get_settings(), host=args.host, port=args.port, workers=args.workers)
+
+
+def _api(args: argparse.Namespace) -> int:
+    runner.configure_logging()
+    return runner.run_api(get_settings(), host=args.host, port=args.port, migrate=args.migrate)
+
+
+def _worker(args: argparse.Namespace) -> int:
+    runner.configure_logging()
+    return runner.run_worker(get_settings(), workers=args.workers, migrate=args.migrate)
+
+
+def _migrate(args: argparse.Namespace) -> int:
+    runner.configure_logging()
+    revision = runner.migrate_database(get_settings())
+    print(f"job table at revision {revision}")
+    return 0

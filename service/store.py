@@ -339,6 +339,15 @@ class JobStore:
             )
         return result.rowcount == 1
 
+    def is_held(self, job_id: str, worker: str) -> bool:
+        """Whether ``worker`` still holds the job's lease: a read cheap enough to ask between
+        two frames, so that a cancel stops the render at once."""
+        query = sa.select(jobs.c.id).where(
+            jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
+        )
+        with self.engine.connect() as conn:
+            return conn.execute(query).first() is not None
+
     def succeed(
         self, job_id: str, worker: str, output: dict[str, Any], *, render_seconds: float
     ) -> bool:

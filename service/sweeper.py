@@ -1,0 +1,94 @@
+"""The sweeper: finds jobs nobody is working on and puts them back on the queue.
+
+huey drops a task the moment a worker takes it, so a worker killed mid-job (SIGKILL, OOM,
+a lost host) takes the task with it. Every ``sweep_seconds`` the sweeper asks the job table
+(:meth:`JobStore.sweep`) for
+
+- running jobs whose lease expired: back to queued and enqueued again, or failed
+  (``worker-lost``) once they have used ``max_attempts`` (a job that crashes its worker every
+  time ends failed instead of looping);
+- queued jobs enqueued more than ``requeue_after_seconds`` ago: enqueued again (their task
+  was lost with a queue storage, or never written).
+
+Every consumer process runs one, on every host: the store's conditional updates make two
+sweeps at once harmless, and an extra task only costs a failed claim.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from dataclasses import dataclass, field
+
+from service.queue import JobQueue
+from service.settings import Settings
+from service.store import JobStore
+
+logger = logging.getLogger("overture.sweeper")
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """Job ids the sweep enqueued again and job ids it failed."""
+
+    requeued: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+
+
+def sweep_once(store: JobStore, queue: JobQueue, settings: Settings) -> SweepResult:
+    """One sweep: recover lost and stale jobs, enqueue what the store hands back."""
+    to_enqueue, failed = store.sweep(requeue_after_seconds=settings.requeue_after_seconds)
+    for job_id in to_enqueue:
+        queue.enqueue(job_id)
+    if to_enqueue:
+        logger.info("sweep re-enqueued %d job(s): %s", len(to_enqueue), ", ".join(to_enqueue))
+    for job_id in failed:
+        logger.warning("job %s failed: its worker was lost on every attempt", job_id)
+    return SweepResult(requeued=list(to_enqueue), failed=list(failed))
+
+
+def requeue_queued(store: JobStore, queue: JobQueue) -> int:
+    """Enqueue every queued job of the table (a starting consumer does this, so a restart
+    loses nothing even when the queue storage was lost). Returns how many."""
+    ids = store.queued_ids()
+    for job_id in ids:
+        queue.enqueue(job_id)
+    if ids:
+        logger.info("enqueued %d queued job(s) found in the job table", len(ids))
+    return len(ids)
+
+
+class Sweeper(threading.Thread):
+    """Runs :func:`sweep_once` now and every ``settings.sweep_seconds`` until stopped.
+
+    It builds its own store and queue connections: it runs beside huey's consumer, which
+    forks workers, and they must not share a connection (or a lock) with this thread.
+    """
+
+    def __init__(
+        self,
+        settings: Settings,
+        *,
+        store: JobStore | None = None,
+        queue: JobQueue | None = None,
+    ) -> None:
+        super().__init__(name="overture-sweeper", daemon=True)
+        self.settings = settings
+        self.store = store or JobStore.from_url(settings.resolved_database_url)
+        self.queue = queue or JobQueue(settings)
+        self._stopped = threading.Event()
+
+    def run(self) -> None:
+        while True:
+            try:
+                sweep_once(self.store, self.queue, self.settings)
+            except Exception:
+                # The database or the queue is away for a moment: try again next round.
+                logger.exception("sweep failed")
+            if self._stopped.wait(self.settings.sweep_seconds):
+                return
+
+    def stop(self, timeout: float | None = 10) -> None:
+        self._stopped.set()
+        if self.is_alive():
+            self.join(timeout)

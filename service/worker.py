@@ -1,0 +1,358 @@
+"""What a worker process does with one job id: claim, render with a heartbeat, publish, finish.
+
+The job table carries the delivery guarantee (huey forgets a task once a worker takes it):
+
+1. **Claim** with the store's conditional update. No row changed means another worker has
+   the job, or it is finished or canceled: return quietly.
+2. **Render** through :func:`engine.pipeline.render_overture` into an attempt folder under
+   :attr:`JobFiles.work_dir`, while a heartbeat thread renews the lease and writes progress.
+   ``should_stop`` asks the table (cheaply, at most every :data:`STOP_CHECK_SECONDS`) whether
+   the lease is still ours, so a cancel stops the render within a frame or two.
+3. **Publish** by renaming the video and the thumbnails into place, then mark the job
+   succeeded with its ``output``; the API never sees ``succeeded`` before the files exist.
+
+A render that raises ends the job failed with ``{"type", "detail"}``; it never stays running.
+A worker interrupted by SIGTERM (huey raises KeyboardInterrupt in the task and sends
+``SIGNAL_INTERRUPTED``) gives the job back with :meth:`JobStore.release` and enqueues it
+again at once; a worker killed outright is recovered by the sweeper when its lease expires.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import shutil
+import socket
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+from engine.errors import (
+    EngineError,
+    ImageError,
+    ImageTooLargeError,
+    OutputFormatError,
+    RenderCanceled,
+    SpecError,
+)
+from service.files import JobFiles
+from service.queue import JobQueue
+from service.settings import Settings
+from service.store import JobRecord, JobStore
+
+logger = logging.getLogger("overture.worker")
+
+# How often should_stop may ask the table whether the job is still ours: a cancel is seen
+# within this (a frame or two), while a frame of a few milliseconds does not pay a query each.
+STOP_CHECK_SECONDS = 0.05
+# Progress is written at least this often while it changes (the lease at heartbeat_seconds).
+PROGRESS_SECONDS = 0.5
+DEFAULT_FORMAT = "mp4"
+DEFAULT_THUMBNAIL_WIDTH = 160
+THUMBNAIL_FORMAT = "jpeg"
+
+
+def worker_name() -> str:
+    """A lease owner unique to one attempt: host and pid (to find the process) and a nonce."""
+    return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+
+
+def split_spec(stored: dict[str, Any]) -> tuple[dict[str, Any], str, int]:
+    """The stored spec mapping is the engine spec's plus ``format`` and ``thumbnail_width``;
+    return ``(engine mapping, format, thumbnail_width)``."""
+    mapping = dict(stored)
+    fmt = mapping.pop("format", None) or DEFAULT_FORMAT
+    width = mapping.pop("thumbnail_width", None) or DEFAULT_THUMBNAIL_WIDTH
+    return mapping, str(fmt), int(width)
+
+
+def error_of(exc: BaseException) -> dict[str, str]:
+    """The ``{"type", "detail"}`` a failed job carries, with the API's problem slugs."""
+    if isinstance(exc, ImageTooLargeError):
+        slug = "limit-exceeded"
+    elif isinstance(exc, ImageError):
+        slug = "invalid-image"
+    elif isinstance(exc, (SpecError, OutputFormatError)):
+        slug = "validation-error"
+    elif isinstance(exc, EngineError):
+        slug = "render-failed"
+    else:
+        return {"type": "internal-error", "detail": f"{type(exc).__name__}: {exc}"}
+    detail = exc.message if isinstance(exc, EngineError) else str(exc)
+    if isinstance(exc, EngineError) and exc.field and exc.field not in detail:
+        detail = f"{exc.field}: {detail}"
+    return {"type": slug, "detail": detail}
+
+
+class Heartbeat(threading.Thread):
+    """Renews the lease and writes progress while the render runs in the main thread.
+
+    Writes when progress changed (at most every :data:`PROGRESS_SECONDS`) and at least every
+    ``heartbeat_seconds``. A heartbeat that changes no row sets :attr:`lost`: the job was
+    canceled or another worker took it over.
+    """
+
+    def __init__(self, store: JobStore, job_id: str, owner: str, settings: Settings) -> None:
+        super().__init__(name=f"heartbeat-{job_id[:8]}", daemon=True)
+        self.store = store
+        self.job_id = job_id
+        self.owner = owner
+        self.lease_seconds = settings.lease_seconds
+        self.heartbeat_seconds = settings.heartbeat_seconds
+        self.frames_done = 0
+        self.frames_total: int | None = None
+        self.lost = threading.Event()
+        self._stopped = threading.Event()
+
+    def progress(self, frames_done: int, frames_total: int) -> None:
+        # Two attribute stores: the thread reads them as a pair at its next beat.
+        self.frames_total = frames_total
+        self.frames_done = frames_done
+
+    def run(self) -> None:
+        written: tuple[int, int | None] = (0, None)
+        last = time.monotonic()
+        interval = min(self.heartbeat_seconds, PROGRESS_SECONDS)
+        while not self._stopped.wait(interval):
+            snapshot = (self.frames_done, self.frames_total)
+            if snapshot == written and time.monotonic() - last < self.heartbeat_seconds:
+                continue
+            try:
+                held = self.store.heartbeat(
+                    self.job_id,
+                    self.owner,
+                    self.lease_seconds,
+                    frames_done=snapshot[0],
+                    frames_total=snapshot[1],
+                )
+            except Exception:
+                # The lease has slack for a missed beat or two; the next one retries.
+                logger.exception("heartbeat of job %s failed", self.job_id)
+                continue
+            written, last = snapshot, time.monotonic()
+            if not held:
+                self.lost.set()
+                return
+
+    def stop(self) -> None:
+        self._stopped.set()
+        if self.is_alive() and threading.current_thread() is not self:
+            self.join()
+
+
+class JobRunner:
+    """Runs jobs in one worker process (the huey task handler).
+
+    The store and the queue are made on first use in the process that runs jobs, so a
+    runner built in the consumer before it forks shares no connection with its workers.
+    """
+
+    def __init__(
+        self, settings: Settings, *, store: JobStore | None = None, queue: JobQueue | None = None
+    ) -> None:
+        self.settings = settings
+        self._store = store
+        self._queue = queue
+        self._pid = os.getpid()
+        # job id -> lease owner of the attempt running here (read by on_interrupted).
+        self.running: dict[str, str] = {}
+
+    # -- resources, per process -------------------------------------------------------------
+
+    def _fresh(self) -> None:
+        if os.getpid() != self._pid:
+            self._pid = os.getpid()
+            self._store = None
+            self._queue = None
+            self.running = {}
+
+    @property
+    def store(self) -> JobStore:
+        self._fresh()
+        if self._store is None:
+            self._store = JobStore.from_url(self.settings.resolved_database_url)
+        return self._store
+
+    @property
+    def queue(self) -> JobQueue:
+        self._fresh()
+        if self._queue is None:
+            self._queue = JobQueue(self.settings)
+        return self._queue
+
+    # -- one job ----------------------------------------------------------------------------
+
+    def run(self, job_id: str) -> str:
+        """Run one job; returns what happened: ``succeeded``, ``failed``, ``canceled``,
+        ``lost`` (another worker took over) or ``skipped`` (not claimable here)."""
+        owner = worker_name()
+        store = self.store
+        self.running[job_id] = owner
+        interrupted = False
+        try:
+            job = store.claim(job_id, owner, self.settings.lease_seconds)
+            if job is None:
+                logger.debug("job %s is not claimable (taken, finished or canceled)", job_id)
+                return "skipped"
+            logger.info("job %s: attempt %d by %s", job_id, job.attempts, owner)
+            return self._attempt(job, owner)
+        except KeyboardInterrupt:
+            # on_interrupted (huey's SIGNAL_INTERRUPTED) still needs the owner to release.
+            interrupted = True
+            raise
+        finally:
+            if not interrupted:
+                self.running.pop(job_id, None)
+
+    def _attempt(self, job: JobRecord, owner: str) -> str:
+        from engine.pipeline import ThumbnailSpec, render_overture
+        from engine.spec import OvertureSpec
+
+        files = JobFiles(self.settings.files_path, job.id)
+        # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
+        shutil.rmtree(files.work_dir, ignore_errors=True)
+        attempt = files.work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
+        attempt.mkdir(parents=True)
+        heartbeat = Heartbeat(self.store, job.id, owner, self.settings)
+        stop = _StopCheck(self.store, job.id, owner, heartbeat)
+        started = time.monotonic()
+        heartbeat.start()
+        try:
+            mapping, fmt, thumbnail_width = split_spec(job.spec)
+            spec = OvertureSpec.from_mapping(mapping)
+            background = job.inputs.get("background")
+            video = attempt / files.video_path(fmt).name
+            result = render_overture(
+                files.folder / job.inputs["foreground"],
+                video,
+                spec,
+                background=files.folder / background if background else None,
+                thumbnails=ThumbnailSpec(
+                    folder=attempt / "thumbnails", width=thumbnail_width, format=THUMBNAIL_FORMAT
+                ),
+                on_progress=heartbeat.progress,
+                should_stop=stop,
+                max_image_pixels=self.settings.max_image_pixels,
+            )
+            output = self._publish(files, attempt, result, fmt, thumbnail_width)
+            render_seconds = time.monotonic() - started
+            if self.store.succeed(job.id, owner, output, render_seconds=render_seconds):
+                logger.info("job %s succeeded in %.2fs", job.id, render_seconds)
+                return "succeeded"
+            return self._stopped(job.id, files, published=True)
+        except RenderCanceled:
+            return self._stopped(job.id, files, published=False)
+        except Exception as exc:
+            if isinstance(exc, EngineError):
+                logger.info("job %s failed: %s", job.id, exc)
+            else:
+                logger.exception("job %s failed unexpectedly", job.id)
+            self.store.fail(job.id, owner, error_of(exc))
+            return "failed"
+        finally:
+            heartbeat.stop()
+            shutil.rmtree(attempt, ignore_errors=True)
+            _remove_if_empty(files.work_dir)
+
+    def _publish(
+        self, files: JobFiles, attempt: Path, result: Any, fmt: str, thumbnail_width: int
+    ) -> dict[str, Any]:
+        """Rename the attempt's outputs into the job folder; return the job's ``output``."""
+        from engine.media import thumbnail_size
+
+        video = files.video_path(fmt)
+        os.replace(result.output, video)
+        if files.thumbnails_dir.exists():
+            shutil.rmtree(files.thumbnails_dir)
+        os.replace(attempt / "thumbnails", files.thumbnails_dir)
+        thumb_w, thumb_h = thumbnail_size(
+            (result.frame_width, result.frame_height), thumbnail_width
+        )
+        sprite = result.sprite
+        return {
+            "format": fmt,
+            "width": result.width,
+            "height": result.height,
+            "frames": result.frames,
+            "fps": result.fps,
+            "duration": result.duration,
+            "bytes": video.stat().st_size,
+            "video": video.name,
+            "thumbnails": {
+                "count": len(result.thumbnails),
+                "width": thumb_w,
+                "height": thumb_h,
+                "format": THUMBNAIL_FORMAT,
+            },
+            "sprite": None
+            if sprite is None
+            else {
+                "path": f"{files.thumbnails_dir.name}/{Path(sprite.path).name}",
+                "columns": sprite.columns,
+                "rows": sprite.rows,
+                "tile_width": sprite.tile_width,
+                "tile_height": sprite.tile_height,
+            },
+        }
+
+    def _stopped(self, job_id: str, files: JobFiles, *, published: bool) -> str:
+        """The lease is no longer ours: canceled, or taken over after it expired."""
+        job = self.store.get(job_id)
+        if job is not None and job.status == "canceled":
+            logger.info("job %s canceled; its partial files are removed", job_id)
+            if published:
+                files.video_path(split_spec(job.spec)[1]).unlink(missing_ok=True)
+                shutil.rmtree(files.thumbnails_dir, ignore_errors=True)
+            return "canceled"
+        logger.warning("job %s: lease lost to another worker; stopping this attempt", job_id)
+        return "lost"
+
+    # -- huey hooks -------------------------------------------------------------------------
+
+    def on_interrupted(self, signal: str, task: Any) -> None:
+        """huey's ``SIGNAL_INTERRUPTED`` (the worker got SIGTERM mid-task): give the job back
+        without counting the attempt and enqueue it again, so another worker starts it now."""
+        job_id = task.args[0] if getattr(task, "args", None) else None
+        owner = self.running.pop(job_id, None) if job_id else None
+        if owner is None:
+            return
+        try:
+            if self.store.release(job_id, owner):
+                self.queue.enqueue(job_id)
+                logger.info("job %s released and re-enqueued (worker shutting down)", job_id)
+        except Exception:
+            # The sweeper re-queues it when the lease expires.
+            logger.exception("could not release job %s", job_id)
+
+
+class _StopCheck:
+    """``should_stop`` for the render: the heartbeat's verdict, or a cheap read of the lease
+    at most every :data:`STOP_CHECK_SECONDS`."""
+
+    def __init__(self, store: JobStore, job_id: str, owner: str, heartbeat: Heartbeat) -> None:
+        self.store = store
+        self.job_id = job_id
+        self.owner = owner
+        self.heartbeat = heartbeat
+        self._checked = time.monotonic()
+
+    def __call__(self) -> bool:
+        if self.heartbeat.lost.is_set():
+            return True
+        now = time.monotonic()
+        if now - self._checked < STOP_CHECK_SECONDS:
+            return False
+        self._checked = now
+        try:
+            return not self.store.is_held(self.job_id, self.owner)
+        except Exception:
+            logger.exception("lease check of job %s failed", self.job_id)
+            return False
+
+
+def _remove_if_empty(folder: Path) -> None:
+    with contextlib.suppress(OSError):  # not empty: another attempt's, or already gone
+        folder.rmdir()
