@@ -52,8 +52,9 @@ services:
       retries: 20
     restart: unless-stopped
 
-  # Runs the Alembic migrations once and exits; api and worker start after it. (Several
-  # processes migrating at once would also be safe: service/migrate.py takes an advisory lock.)
+  # Runs the Alembic migrations once and exits; api and worker start after it, with
+  # --no-migrate. (Leaving that flag out is also safe: service/migrate.py takes a PostgreSQL
+  # advisory lock, so processes starting together migrate one at a time.)
   migrate:
     <<: *overture
     command: ["overture", "migrate"]
@@ -66,7 +67,7 @@ services:
 
   api:
     <<: *overture
-    command: ["overture", "api", "--host", "0.0.0.0", "--port", "8000"]
+    command: ["overture", "api", "--host", "0.0.0.0", "--port", "8000", "--no-migrate"]
     environment:
       <<: *overture-env
     ports:
@@ -94,7 +95,7 @@ services:
   # expires and another worker takes the job).
   worker:
     <<: *overture
-    command: ["overture", "worker"]
+    command: ["overture", "worker", "--no-migrate"]
     environment:
       <<: *overture-env
       OVERTURE_WORKERS: "2"

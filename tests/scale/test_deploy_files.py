@@ -338,6 +338,15 @@ def test_compose_waits_for_healthy_dependencies() -> None:
             if rule["condition"] == "service_healthy":
                 assert "healthcheck" in services[dependency], dependency
         assert "healthcheck" in services[name], name
+        if not parse(overture_command(name)).migrate:
+            # --no-migrate is only right after a one-shot `overture migrate` has finished.
+            migrators = [
+                dep
+                for dep, rule in depends.items()
+                if rule["condition"] == "service_completed_successfully"
+                and parse(overture_command(dep)).command == "migrate"
+            ]
+            assert migrators, f"{name} skips migrations but waits for no `overture migrate`"
 
 
 @pytest.mark.scale
