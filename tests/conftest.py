@@ -13,12 +13,11 @@ from PIL import Image
 
 def gradient(width: int = 64, height: int = 48, seed: int = 0) -> np.ndarray:
     """An ``(height, width, 3)`` uint8 image with distinct, known pixels: red follows the
-    column, green the row, blue a seeded pattern (no pixel is black)."""
+    column, green the row, blue a smooth wave shifted by ``seed`` (no pixel is black)."""
     rows, cols = np.mgrid[0:height, 0:width]
-    rng = np.random.default_rng(seed)
     red = 10 + (cols * 240 // max(width - 1, 1))
     green = 10 + (rows * 240 // max(height - 1, 1))
-    blue = rng.integers(20, 250, size=(height, width))
+    blue = np.rint(130 + 100 * np.sin(cols / 5 + rows / 7 + seed))
     return np.stack([red, green, blue], axis=2).astype(np.uint8)
 
 
