@@ -1,0 +1,75 @@
+"""The queue: which huey class a URL picks, and a task that carries a job id only."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from huey import RedisHuey, SqliteHuey
+
+from service.queue import TASK_NAME, JobQueue, make_huey
+from service.settings import Settings
+
+
+def test_default_queue_is_a_sqlite_file_in_the_data_folder(settings: Settings) -> None:
+    huey = make_huey(settings)
+    assert type(huey) is SqliteHuey
+    assert Path(huey.storage.filename) == (settings.data_dir / "queue.db").resolve()
+    assert huey.name == settings.queue_name
+
+
+def test_redis_url_picks_redis_huey_without_connecting(tmp_path: Path) -> None:
+    # Port 1 on loopback: nothing listens, and nothing must be dialled before first use.
+    huey = make_huey(Settings(data_dir=tmp_path, queue_url="redis://127.0.0.1:1/3"))
+    assert type(huey) is RedisHuey
+    assert huey.storage.pool.connection_kwargs["db"] == 3
+
+
+def test_unreachable_redis_fails_ping(tmp_path: Path) -> None:
+    queue = JobQueue(Settings(data_dir=tmp_path, queue_url="redis://127.0.0.1:1/0"))
+    with pytest.raises(Exception, match="(?i)connect"):
+        queue.ping()
+
+
+@pytest.mark.parametrize("url", ["amqp://127.0.0.1/", "sqlite://", "file:///tmp/q"])
+def test_unknown_queue_url_is_refused_with_the_url(tmp_path: Path, url: str) -> None:
+    with pytest.raises(ValueError, match=url.replace("/", ".")):
+        make_huey(Settings(data_dir=tmp_path, queue_url=url))
+
+
+def test_enqueue_counts_in_depth_and_ping_answers(job_queue: JobQueue) -> None:
+    job_queue.ping()
+    assert job_queue.depth() == 0
+    job_queue.enqueue("a" * 32)
+    job_queue.enqueue("b" * 32)
+    assert job_queue.depth() == 2
+
+
+def test_task_payload_is_the_job_id_and_reaches_another_process_handler(
+    settings: Settings,
+) -> None:
+    """The API's queue (no handler) and a worker's (with one) are separate huey instances
+    on the same storage, as in two processes: the task must match by name and carry only the
+    id."""
+    api_side = JobQueue(settings)
+    seen: list[str] = []
+    worker_side = JobQueue(settings, handler=seen.append)
+    api_side.enqueue("0123456789abcdef0123456789abcdef")
+
+    task = worker_side.huey.dequeue()
+    assert task is not None
+    assert task.name == TASK_NAME
+    assert task.args == ("0123456789abcdef0123456789abcdef",)
+    assert task.kwargs == {}
+    worker_side.huey.execute(task)
+    assert seen == ["0123456789abcdef0123456789abcdef"]
+    assert worker_side.depth() == 0
+
+
+def test_a_queue_without_handler_does_not_run_tasks(settings: Settings) -> None:
+    queue = JobQueue(settings)
+    queue.enqueue("c" * 32)
+    task = queue.huey.dequeue()
+    # huey records the error instead of raising; the job table is untouched either way.
+    with pytest.raises(RuntimeError, match="c" * 32):
+        task.execute()
