@@ -1,0 +1,81 @@
+"""The application factory: ``create_app(settings)`` -> FastAPI.
+
+Nothing is built at import time. ``create_app`` wires the routers and the one error handler;
+the job store and the queue are opened in the lifespan (so generating the OpenAPI document
+touches no database) and closed at shutdown. With the embedded SQLite default, the lifespan
+also brings the job table's schema to head, which is a no-op once it is there.
+
+``overture api`` runs ``uvicorn --factory service.api.app:create_app``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from importlib import metadata
+
+from fastapi import FastAPI
+from starlette.concurrency import run_in_threadpool
+
+from service.api import health, jobs, outputs, web
+from service.api.openapi import build_openapi
+from service.errors import install_error_handler
+from service.migrate import upgrade
+from service.queue import JobQueue
+from service.settings import Settings, get_settings
+from service.store import JobStore
+
+DESCRIPTION = """Skew-transition ("overture") videos from still images, after Nuruzzaman,
+*Digitally Animated Overture using Skewing in Two Dimensions*. Submit a job with
+`POST /v1/jobs`, follow it with `GET /v1/jobs/{id}` or its Server-Sent Events, then fetch the
+video, its thumbnails, sprite sheet and WebVTT track. Every error is
+`application/problem+json` with a stable `type`."""
+
+
+def _version() -> str:
+    try:
+        return metadata.version("overture")
+    except metadata.PackageNotFoundError:
+        return "0.0.0"
+
+
+def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
+    """The job store (migrated, for the embedded SQLite default) and the queue."""
+    settings.ensure_dirs()
+    store = JobStore.from_url(settings.resolved_database_url)
+    if store.engine.dialect.name == "sqlite":
+        upgrade(store.engine)
+    return store, JobQueue(settings)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The Overture API for ``settings`` (read from the environment when None)."""
+    settings = settings if settings is not None else get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store, queue = await run_in_threadpool(open_backends, settings)
+        app.state.store, app.state.queue = store, queue
+        try:
+            yield
+        finally:
+            queue.close()
+            store.close()
+
+    app = FastAPI(
+        title="Overture",
+        version=_version(),
+        description=DESCRIPTION,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    install_error_handler(app)
+    app.include_router(jobs.router)
+    app.include_router(outputs.router)
+    app.include_router(health.router)
+    app.include_router(web.router)
+    mount_static = getattr(web, "mount_static", None)
+    if callable(mount_static):
+        mount_static(app)
+    app.openapi = lambda: build_openapi(app)  # type: ignore[method-assign]
+    return app

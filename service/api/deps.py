@@ -1,0 +1,65 @@
+"""Dependencies of the routes, as ``Annotated`` aliases.
+
+The settings, job store and queue are built once by :func:`service.api.app.create_app` (in its
+lifespan) and kept on ``app.state``; these functions only hand them out. :data:`JobDep` loads
+the job named by the path, so no handler repeats the 404 check. The trivial ones are ``async``
+so that FastAPI does not send them through the thread pool.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Protocol
+
+from fastapi import Depends, Path, Request
+from starlette.concurrency import run_in_threadpool
+
+from service.errors import NotFound
+from service.settings import Settings
+from service.store import JobRecord, JobStore
+
+
+class Queue(Protocol):
+    """What the API needs of :class:`service.queue.JobQueue`."""
+
+    def enqueue(self, job_id: str) -> None: ...
+
+    def ping(self) -> None: ...
+
+    def depth(self) -> int: ...
+
+
+_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+
+
+async def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+async def get_store(request: Request) -> JobStore:
+    return request.app.state.store
+
+
+async def get_queue(request: Request) -> Queue:
+    return request.app.state.queue
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[JobStore, Depends(get_store)]
+QueueDep = Annotated[Queue, Depends(get_queue)]
+
+
+async def get_job(
+    store: StoreDep,
+    job_id: Annotated[str, Path(description="The job's id (32 hex digits).")],
+) -> JobRecord:
+    """The job of the path, or a 404 problem (malformed ids too: they name no job)."""
+    if not _JOB_ID.match(job_id):
+        raise NotFound(f"no job {job_id!r}: a job id is 32 hexadecimal digits")
+    record = await run_in_threadpool(store.get, job_id)
+    if record is None:
+        raise NotFound(f"no job {job_id!r}")
+    return record
+
+
+JobDep = Annotated[JobRecord, Depends(get_job)]

@@ -1,0 +1,237 @@
+"""The outputs of a succeeded job: the video, its thumbnails, the sprite sheet and the WebVTT
+track that maps time ranges to the sprite's tiles (what players use for scrubbing previews).
+
+Files are served by Starlette's ``FileResponse``, which does ``Accept-Ranges``, single and
+multiple ``Range`` requests and ``If-Range``; this module adds what it leaves out:
+``If-None-Match`` / ``If-Modified-Since`` (304) and problem+json for a bad or unsatisfiable
+range (Starlette answers those in plain text).
+"""
+
+from __future__ import annotations
+
+import os
+from email.utils import parsedate_to_datetime
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
+from starlette.concurrency import run_in_threadpool
+from starlette.responses import MalformedRangeHeader
+from starlette.responses import RangeNotSatisfiable as StarletteRangeNotSatisfiable
+
+from service.api.deps import JobDep, SettingsDep
+from service.api.problems import problems
+from service.errors import BadRequest, JobNotDone, NotFound, RangeNotSatisfiable
+from service.files import MEDIA_TYPES, JobFiles
+from service.schemas import ThumbnailList, video_filename
+from service.store import JobRecord
+
+router = APIRouter(prefix="/v1/jobs", tags=["outputs"])
+
+_THUMBNAIL_TYPES = {"jpeg": ("jpg", "image/jpeg"), "webp": ("webp", "image/webp")}
+# Outputs never change once a job succeeded; a client still revalidates with the ETag, since
+# a deleted job's id could in principle be reused.
+_CACHE_CONTROL = "private, max-age=0, must-revalidate"
+
+
+def _output(job: JobRecord) -> dict[str, Any]:
+    if job.status != "succeeded" or job.output is None:
+        raise JobNotDone(
+            f"job {job.id} is {job.status}; its outputs exist once it has succeeded",
+            job_status=job.status,
+        )
+    return job.output
+
+
+def _etag_matches(header: str, etag: str) -> bool:
+    # Weak comparison (RFC 9110 13.1.2): W/ prefixes do not count.
+    tags = [t.strip().removeprefix("W/") for t in header.split(",")]
+    return "*" in tags or etag.removeprefix("W/") in tags
+
+
+def _not_modified(request: Request, response: FileResponse, stat: os.stat_result) -> bool:
+    if_none_match = request.headers.get("if-none-match")
+    if if_none_match is not None:
+        return _etag_matches(if_none_match, response.headers["etag"])
+    if_modified_since = request.headers.get("if-modified-since")
+    if if_modified_since is not None:
+        try:
+            since = parsedate_to_datetime(if_modified_since).timestamp()
+        except (TypeError, ValueError):
+            return False
+        return int(stat.st_mtime) <= since
+    return False
+
+
+async def file_response(
+    request: Request,
+    path: Path,
+    media_type: str,
+    *,
+    filename: str | None = None,
+    disposition: str = "attachment",
+) -> Response:
+    """Serve a file with ETag / Last-Modified, 304 on a matching validator, ranges by
+    Starlette, and a 404 problem if the file is missing."""
+    try:
+        stat = await run_in_threadpool(os.stat, path)
+    except FileNotFoundError:
+        raise NotFound(f"the file {path.name} of this job is missing") from None
+    response = FileResponse(
+        path,
+        media_type=media_type,
+        filename=filename,
+        stat_result=stat,
+        content_disposition_type=disposition,
+        headers={"Cache-Control": _CACHE_CONTROL},
+    )
+    if _not_modified(request, response, stat):
+        keep = ("etag", "last-modified", "cache-control")
+        return Response(
+            status_code=304, headers={k: v for k, v in response.headers.items() if k in keep}
+        )
+    http_range = request.headers.get("range")
+    if http_range is not None:
+        # Starlette's own parser, so that this check and the ranges it serves agree.
+        try:
+            FileResponse._parse_range_header(http_range, stat.st_size)
+        except StarletteRangeNotSatisfiable:
+            raise RangeNotSatisfiable(
+                f"range {http_range!r} starts past the end of the {stat.st_size}-byte file",
+                size=stat.st_size,
+            ) from None
+        except MalformedRangeHeader as exc:
+            raise BadRequest(f"malformed Range header {http_range!r}: {exc.content}") from None
+    return response
+
+
+def _file_responses(*media_types: str) -> dict[int | str, dict[str, Any]]:
+    content = {t: {"schema": {"type": "string", "format": "binary"}} for t in media_types}
+    return {
+        200: {"description": "The file.", "content": content},
+        206: {"description": "The requested byte range.", "content": content},
+        304: {"description": "Not modified (If-None-Match / If-Modified-Since)."},
+        **problems(404, 409, 416, 503),
+    }
+
+
+@router.get(
+    "/{job_id}/video",
+    operation_id="get_video",
+    response_class=FileResponse,
+    responses=_file_responses(*sorted(set(MEDIA_TYPES.values()))),
+    summary="The rendered video (Range requests supported)",
+)
+async def video(
+    request: Request,
+    job: JobDep,
+    settings: SettingsDep,
+    inline: Annotated[bool, Query(description="inline instead of attachment")] = False,
+) -> Response:
+    output = _output(job)
+    folder = JobFiles(settings.files_path, job.id).folder
+    return await file_response(
+        request,
+        folder / output["video"],
+        MEDIA_TYPES[output["format"]],
+        filename=video_filename(job.id, output["format"]),
+        disposition="inline" if inline else "attachment",
+    )
+
+
+def _thumbnail_count(output: dict[str, Any]) -> int:
+    thumbnails = output.get("thumbnails") or {}
+    return int(thumbnails.get("count", 0))
+
+
+@router.get(
+    "/{job_id}/thumbnails",
+    operation_id="list_thumbnails",
+    response_model=ThumbnailList,
+    responses=problems(404, 409, 503),
+    summary="URLs of the per-frame thumbnails, in frame order",
+)
+async def thumbnails(job: JobDep) -> Response:
+    count = _thumbnail_count(_output(job))
+    items = [f"/v1/jobs/{job.id}/thumbnails/{k}" for k in range(count)]
+    return JSONResponse(ThumbnailList(count=count, items=items).model_dump())
+
+
+@router.get(
+    "/{job_id}/thumbnails/{k}",
+    operation_id="get_thumbnail",
+    response_class=FileResponse,
+    responses=_file_responses("image/jpeg", "image/webp"),
+    summary="The thumbnail of frame k (from 0)",
+)
+async def thumbnail(request: Request, job: JobDep, settings: SettingsDep, k: int) -> Response:
+    output = _output(job)
+    count = _thumbnail_count(output)
+    if not 0 <= k < count:
+        raise NotFound(f"job {job.id} has {count} thumbnails (0..{count - 1}); no {k}")
+    suffix, media_type = _THUMBNAIL_TYPES[output["thumbnails"].get("format", "jpeg")]
+    files = JobFiles(settings.files_path, job.id)
+    return await file_response(request, files.thumbnails_dir / f"{k:05d}.{suffix}", media_type)
+
+
+def _sprite(job: JobRecord) -> dict[str, Any]:
+    sprite = _output(job).get("sprite")
+    if not sprite:
+        raise NotFound(f"job {job.id} has no sprite sheet")
+    return sprite
+
+
+@router.get(
+    "/{job_id}/sprite.jpg",
+    operation_id="get_sprite",
+    response_class=FileResponse,
+    responses=_file_responses("image/jpeg"),
+    summary="All thumbnails on one sheet, row by row",
+)
+async def sprite(request: Request, job: JobDep, settings: SettingsDep) -> Response:
+    path = JobFiles(settings.files_path, job.id).folder / _sprite(job)["path"]
+    return await file_response(request, path, "image/jpeg")
+
+
+def _timestamp(seconds: float) -> str:
+    millis = round(seconds * 1000)
+    hours, millis = divmod(millis, 3_600_000)
+    minutes, millis = divmod(millis, 60_000)
+    secs, millis = divmod(millis, 1000)
+    return f"{hours:02d}:{minutes:02d}:{secs:02d}.{millis:03d}"
+
+
+def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
+    """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite."""
+    columns, tile_w, tile_h = sprite["columns"], sprite["tile_width"], sprite["tile_height"]
+    lines = ["WEBVTT", ""]
+    for k in range(frames):
+        x, y = (k % columns) * tile_w, (k // columns) * tile_h
+        lines += [
+            f"{_timestamp(k / fps)} --> {_timestamp((k + 1) / fps)}",
+            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{tile_w},{tile_h}",
+            "",
+        ]
+    return "\n".join(lines)
+
+
+@router.get(
+    "/{job_id}/thumbnails.vtt",
+    operation_id="get_thumbnails_vtt",
+    response_class=PlainTextResponse,
+    responses={
+        200: {
+            "description": "WebVTT: frame k covers k/fps .. (k+1)/fps.",
+            "content": {"text/vtt": {"schema": {"type": "string"}}},
+        },
+        **problems(404, 409, 503),
+    },
+    summary="WebVTT track of sprite tiles, for scrubbing previews",
+)
+async def thumbnails_vtt(job: JobDep) -> Response:
+    sprite_info = _sprite(job)
+    output = _output(job)
+    frames = _thumbnail_count(output) or int(output["frames"])
+    text = webvtt(job.id, frames, float(output["fps"]), sprite_info)
+    return Response(text, media_type="text/vtt; charset=utf-8")

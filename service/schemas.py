@@ -1,0 +1,236 @@
+"""What the HTTP API reads and writes, kept apart from the job table's rows.
+
+:class:`JobSpec` mirrors :class:`engine.spec.OvertureSpec` field for field (plus the service's
+``format`` and ``thumbnail_width``) so that the OpenAPI schema documents them, but it holds no
+rules of its own: requests are validated by ``OvertureSpec.from_mapping`` and the defaults
+quoted in the descriptions are read from the engine's dataclass.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from datetime import UTC, datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from engine.pipeline import ThumbnailSpec
+from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
+from service.files import VIDEO_EXTENSIONS
+from service.store import JobRecord
+
+JobStatus = Literal["queued", "running", "succeeded", "failed", "canceled"]
+VideoFormat = Literal["mp4", "webm", "avi", "gif", "zip"]
+
+# The service's own spec fields, next to the engine's.
+DEFAULT_FORMAT: str = "mp4"
+DEFAULT_THUMBNAIL_WIDTH: int = ThumbnailSpec.__dataclass_fields__["width"].default
+THUMBNAIL_WIDTH_RANGE: tuple[int, int] = (16, 1024)
+SERVICE_SPEC_FIELDS: frozenset[str] = frozenset({"format", "thumbnail_width"})
+ENGINE_SPEC_FIELDS: frozenset[str] = frozenset(f.name for f in dataclasses.fields(OvertureSpec))
+assert set(VIDEO_EXTENSIONS) == set(VideoFormat.__args__)  # type: ignore[attr-defined]
+
+
+def _engine_default(name: str) -> str:
+    field = OvertureSpec.__dataclass_fields__[name]
+    return f"Default {field.default!r}."
+
+
+def _spec_field(name: str, description: str) -> Any:
+    return Field(default=None, description=f"{description} {_engine_default(name)}")
+
+
+class JobSpec(BaseModel):
+    """The overture to render; named like the command line's options. Omitted fields take
+    the engine's defaults (the paper's choices)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    axis: Axis | None = _spec_field("axis", "Skew axis: vertical m' = m + n tan(phi).")
+    direction: Direction | None = _spec_field(
+        "direction", "in: angles 90 -> 0, the image forms; out: 0 -> 90."
+    )
+    frames: int | None = _spec_field("frames", "N1, the number of skew frames (>= 2).")
+    hold: int | None = _spec_field("hold", "N2, repeats of the full image.")
+    lead: int | None = _spec_field("lead", "Frames of the background alone.")
+    fps: float | None = _spec_field("fps", "Frames per second, in (0, 240].")
+    interpolation: Interpolation | None = _spec_field("interpolation", "Resampling.")
+    composite: Composite | None = _spec_field(
+        "composite", "How the skewed foreground meets a background image."
+    )
+    background_color: str | list[int] | None = _spec_field(
+        "background_color", "Fill without a background image: #rrggbb, a CSS name or r,g,b."
+    )
+    fit: Fit | None = _spec_field("fit", "How a foreground of another size is fitted.")
+    width: int | None = _spec_field("width", "Output width (with height).")
+    height: int | None = _spec_field("height", "Output height (with width).")
+    edge: Edge | None = _spec_field("edge", "The fixed line; null is the paper's (left / top).")
+    sign: int | None = _spec_field("sign", "1 (the paper's positive tan) or -1.")
+    angles: list[float] | None = _spec_field("angles", "Explicit skew angles, each 0..90.")
+    easing: Easing | None = _spec_field("easing", "Spacing of the schedule.")
+    format: VideoFormat | None = Field(
+        default=None, description=f"Output container. Default {DEFAULT_FORMAT!r}."
+    )
+    thumbnail_width: int | None = Field(
+        default=None,
+        description=f"Width of the per-frame thumbnails, {THUMBNAIL_WIDTH_RANGE[0]}.."
+        f"{THUMBNAIL_WIDTH_RANGE[1]}. Default {DEFAULT_THUMBNAIL_WIDTH}.",
+    )
+
+
+class Progress(BaseModel):
+    frames_done: int
+    frames_total: int
+    eta_seconds: float | None = Field(
+        description="While running: seconds left at the rate so far; else null."
+    )
+
+
+class JobErrorInfo(BaseModel):
+    type: str = Field(description="Slug of the failure, e.g. invalid-image or worker-lost.")
+    detail: str
+
+
+class JobOutput(BaseModel):
+    format: str
+    width: int
+    height: int
+    frames: int
+    fps: float
+    duration: float
+    bytes: int
+    filename: str
+
+
+class JobLinks(BaseModel):
+    self: str
+    events: str
+    video: str
+    thumbnails: str
+    sprite: str
+    vtt: str
+
+
+class Job(BaseModel):
+    id: str
+    status: JobStatus
+    spec: JobSpec = Field(description="The spec as stored, every field filled in.")
+    attempts: int
+    progress: Progress
+    error: JobErrorInfo | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    updated_at: datetime
+    output: JobOutput | None
+    links: JobLinks
+
+
+class JobList(BaseModel):
+    items: list[Job]
+    next_cursor: str | None = Field(
+        description="Pass as cursor for the next page; null at the end."
+    )
+
+
+class ThumbnailList(BaseModel):
+    count: int
+    items: list[str] = Field(description="URLs of the thumbnails in frame order.")
+
+
+class Health(BaseModel):
+    status: str
+
+
+class ProblemItem(BaseModel):
+    field: str
+    message: str
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details; extensions depend on ``type``."""
+
+    model_config = ConfigDict(extra="allow")
+
+    type: str = Field(description="https://overture.dev/problems/<slug>")
+    title: str
+    status: int
+    detail: str
+    instance: str | None = None
+    field: str | None = Field(default=None, description="The one bad field, when there is one.")
+    errors: list[ProblemItem] | None = None
+    limit: str | None = Field(default=None, description="The setting that was exceeded.")
+    limit_value: float | None = Field(default=None, description="Its value.")
+
+
+def job_links(job_id: str) -> JobLinks:
+    base = f"/v1/jobs/{job_id}"
+    return JobLinks(
+        self=base,
+        events=f"{base}/events",
+        video=f"{base}/video",
+        thumbnails=f"{base}/thumbnails",
+        sprite=f"{base}/sprite.jpg",
+        vtt=f"{base}/thumbnails.vtt",
+    )
+
+
+def video_filename(job_id: str, format: str) -> str:
+    return f"overture-{job_id}{VIDEO_EXTENSIONS[format]}"
+
+
+def _time(seconds: float | None) -> datetime | None:
+    return datetime.fromtimestamp(seconds, UTC) if seconds is not None else None
+
+
+def eta_seconds(record: JobRecord, now: float) -> float | None:
+    """Seconds left at the rate so far: frames_done over the time since the start, measured
+    to the last progress report (``updated_at``) and less the time since that report."""
+    if record.status != "running" or record.started_at is None or record.frames_done <= 0:
+        return None
+    elapsed = record.updated_at - record.started_at
+    if elapsed <= 0:
+        return None
+    remaining = max(record.frames_total - record.frames_done, 0)
+    eta = remaining * elapsed / record.frames_done - (now - record.updated_at)
+    return round(max(eta, 0.0), 3)
+
+
+def job_from_record(record: JobRecord, now: float) -> Job:
+    """The public view of a job row."""
+    output = None
+    if record.output is not None:
+        out = record.output
+        output = JobOutput(
+            format=out["format"],
+            width=out["width"],
+            height=out["height"],
+            frames=out["frames"],
+            fps=out["fps"],
+            duration=out["duration"],
+            bytes=out["bytes"],
+            filename=video_filename(record.id, out["format"]),
+        )
+    error = None
+    if record.error is not None:
+        error = JobErrorInfo(
+            type=str(record.error.get("type", "error")), detail=str(record.error.get("detail", ""))
+        )
+    return Job(
+        id=record.id,
+        status=record.status,  # type: ignore[arg-type]
+        spec=JobSpec.model_validate(record.spec),
+        attempts=record.attempts,
+        progress=Progress(
+            frames_done=record.frames_done,
+            frames_total=record.frames_total,
+            eta_seconds=eta_seconds(record, now),
+        ),
+        error=error,
+        created_at=_time(record.created_at),  # type: ignore[arg-type]
+        started_at=_time(record.started_at),
+        finished_at=_time(record.finished_at),
+        updated_at=_time(record.updated_at),  # type: ignore[arg-type]
+        output=output,
+        links=job_links(record.id),
+    )

@@ -1,0 +1,161 @@
+"""Reading a job's multipart upload within the size limit, and checking that it holds images.
+
+The body is counted while it streams in: a declared ``Content-Length`` over
+``Settings.max_upload_bytes`` is refused before anything is read, and a body that turns out
+longer (chunked, or lying about its length) is cut off as soon as it passes the limit. File
+parts are spooled by Starlette's parser (memory up to 1 MB, then a temporary file), so memory
+stays bounded whatever is sent.
+
+An image is accepted only after :func:`engine.media.probe_image` decoded it completely, with
+the pixel limit as Pillow's decompression-bomb guard; its stored extension comes from the
+decoded format, never from the client's file name.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+
+from fastapi import Request
+from starlette.concurrency import run_in_threadpool
+from starlette.datastructures import UploadFile
+from starlette.formparsers import MultiPartException, MultiPartParser
+
+from engine.errors import ImageDecodeError, ImageTooLargeError
+from engine.media import ImageInfo, probe_image
+from service.errors import (
+    BadRequest,
+    InvalidImage,
+    LimitExceeded,
+    PayloadTooLarge,
+    UnsupportedMediaType,
+    ValidationFailed,
+)
+
+FILE_FIELDS: tuple[str, ...] = ("foreground", "background")
+TEXT_FIELDS: tuple[str, ...] = ("spec",)
+# The spec is a few hundred bytes; this only stops a huge text field from filling memory.
+MAX_TEXT_FIELD_BYTES = 64 * 1024
+
+# Pillow's format names -> the extension a stored input gets.
+_EXTENSIONS: dict[str, str] = {"JPEG": ".jpg", "TIFF": ".tif", "MPO": ".jpg"}
+
+
+@dataclass(frozen=True)
+class ImageUpload:
+    """One validated image: its bytes, what decoding found, and the extension to store it as."""
+
+    role: str
+    data: bytes
+    info: ImageInfo
+
+    @property
+    def extension(self) -> str:
+        fmt = self.info.format.upper()
+        return _EXTENSIONS.get(fmt, f".{fmt.lower()}" if fmt else ".img")
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.info.width, self.info.height)
+
+
+@dataclass(frozen=True)
+class JobForm:
+    foreground: ImageUpload
+    background: ImageUpload | None
+    spec_text: str | None
+
+
+def check_declared_length(request: Request, max_bytes: int) -> None:
+    """Refuse at once a body whose ``Content-Length`` is over the limit."""
+    declared = request.headers.get("content-length")
+    if declared is None:
+        return
+    try:
+        length = int(declared)
+    except ValueError:
+        raise BadRequest(f"Content-Length {declared!r} is not a number") from None
+    if length > max_bytes:
+        raise _too_large(max_bytes, f"the request body of {length} bytes")
+
+
+def _too_large(max_bytes: int, what: str) -> PayloadTooLarge:
+    return PayloadTooLarge(
+        f"{what} is over the upload limit of {max_bytes} bytes",
+        limit="max_upload_bytes",
+        limit_value=max_bytes,
+    )
+
+
+async def _limited(stream: AsyncIterator[bytes], max_bytes: int) -> AsyncIterator[bytes]:
+    total = 0
+    async for chunk in stream:
+        total += len(chunk)
+        if total > max_bytes:
+            raise _too_large(max_bytes, "the request body")
+        yield chunk
+
+
+async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) -> JobForm:
+    """Parse and check ``POST /v1/jobs``'s body: the images decoded, the spec still text."""
+    content_type = request.headers.get("content-type", "")
+    if not content_type.lower().startswith("multipart/form-data"):
+        raise UnsupportedMediaType(
+            f"send multipart/form-data with foreground, background and spec; got "
+            f"{content_type or 'no Content-Type'!r}"
+        )
+    check_declared_length(request, max_bytes)
+    parser = MultiPartParser(
+        request.headers,
+        _limited(request.stream(), max_bytes),
+        # A few more parts than we know, so that an unknown one is named (422), not refused
+        # by the parser as malformed; a flood of parts still is.
+        max_files=len(FILE_FIELDS) + 4,
+        max_fields=len(TEXT_FIELDS) + 4,
+        max_part_size=MAX_TEXT_FIELD_BYTES,
+    )
+    try:
+        form = await parser.parse()
+    except MultiPartException as exc:
+        raise BadRequest(f"malformed multipart body: {exc.message}") from None
+    try:
+        unknown = sorted(set(form.keys()) - set(FILE_FIELDS) - set(TEXT_FIELDS))
+        if unknown:
+            raise ValidationFailed(
+                f"unknown form field(s): {', '.join(unknown)}; expected foreground, "
+                "background and spec",
+                errors=[{"field": name, "message": "unknown form field"} for name in unknown],
+            )
+        foreground = await _image(form.get("foreground"), "foreground", max_pixels)
+        if foreground is None:
+            raise ValidationFailed("the foreground image is required", field="foreground")
+        background = await _image(form.get("background"), "background", max_pixels)
+        spec = form.get("spec")
+        if spec is not None and not isinstance(spec, str):
+            raise ValidationFailed("spec must be a text field holding JSON", field="spec")
+        return JobForm(foreground=foreground, background=background, spec_text=spec)
+    finally:
+        await form.close()
+
+
+async def _image(part: object, role: str, max_pixels: int) -> ImageUpload | None:
+    if part is None:
+        return None
+    if not isinstance(part, UploadFile):
+        raise ValidationFailed(f"{role} must be a file", field=role)
+    data = await part.read()
+    if not data and not part.filename:
+        # A browser form with no file chosen sends an empty, unnamed part: no file.
+        return None
+    try:
+        info = await run_in_threadpool(probe_image, data, max_pixels)
+    except ImageTooLargeError as exc:
+        raise LimitExceeded(
+            f"the {role} image has {exc.pixels} pixels, over the limit of {exc.limit}",
+            limit="max_image_pixels",
+            limit_value=exc.limit,
+            field=role,
+        ) from None
+    except ImageDecodeError as exc:
+        raise InvalidImage(f"the {role} is not a usable image: {exc.message}", field=role) from None
+    return ImageUpload(role=role, data=data, info=info)

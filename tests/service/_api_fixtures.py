@@ -1,0 +1,113 @@
+"""Helpers of the in-process API tests: an app on a temporary data folder, real images.
+
+Test modules import what they use (``from _api_fixtures import ...``); pytest finds the
+fixtures through that import (``client_fixture`` is the fixture ``client``: the other name
+keeps a test's parameter from shadowing the import).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from service.api.app import create_app
+from service.settings import Settings
+from service.worker import JobRunner
+
+PROBLEM = "application/problem+json"
+PROBLEMS = "https://overture.dev/problems/"
+
+
+def image_bytes(
+    width: int = 32, height: int = 24, format: str = "PNG", *, seed: int = 0, mode: str = "RGB"
+) -> bytes:
+    """A real image, noise so that it compresses like a photo, encoded by Pillow."""
+    rng = np.random.default_rng(seed)
+    channels = {"RGB": 3, "RGBA": 4, "L": 1}[mode]
+    pixels = rng.integers(0, 256, size=(height, width, channels), dtype=np.uint8)
+    image = Image.fromarray(pixels.squeeze(axis=2) if channels == 1 else pixels, mode=mode)
+    buffer = io.BytesIO()
+    image.save(buffer, format=format)
+    return buffer.getvalue()
+
+
+def make_settings(tmp_path: Path, **overrides: Any) -> Settings:
+    return Settings(data_dir=tmp_path / "data", **overrides)
+
+
+@contextmanager
+def api_client(settings: Settings) -> Iterator[TestClient]:
+    """A client of ``create_app(settings)`` with its lifespan running (store and queue open)."""
+    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+        client.settings = settings  # type: ignore[attr-defined]
+        yield client
+
+
+def submit(
+    client: TestClient,
+    spec: dict[str, Any] | str | None = None,
+    *,
+    foreground: bytes | None = None,
+    background: bytes | None = None,
+    filename: str = "foreground.png",
+    headers: dict[str, str] | None = None,
+) -> Any:
+    """POST /v1/jobs with the given parts (a small PNG foreground by default)."""
+    files: dict[str, Any] = {
+        "foreground": (filename, image_bytes() if foreground is None else foreground, "image/png")
+    }
+    if background is not None:
+        files["background"] = ("background.png", background, "image/png")
+    data = {}
+    if spec is not None:
+        data["spec"] = spec if isinstance(spec, str) else json.dumps(spec)
+    return client.post("/v1/jobs", files=files, data=data, headers=headers or {})
+
+
+def run_worker(client: TestClient, job_id: str) -> str:
+    """Run the real worker function on one job, in this process."""
+    runner = JobRunner(client.settings)  # type: ignore[attr-defined]
+    try:
+        return runner.run(job_id)
+    finally:
+        runner.store.close()
+
+
+def assert_problem(response: Any, status: int, slug: str) -> dict[str, Any]:
+    assert response.status_code == status, response.text
+    assert response.headers["content-type"].startswith(PROBLEM), response.headers
+    body = response.json()
+    assert body["type"] == PROBLEMS + slug, body
+    assert body["status"] == status
+    assert body["title"] and body["detail"]
+    return body
+
+
+@pytest.fixture(name="client")
+def client_fixture(tmp_path: Path) -> Iterator[TestClient]:
+    with api_client(make_settings(tmp_path)) as c:
+        yield c
+
+
+@pytest.fixture(name="client_with")
+def client_with_fixture(tmp_path: Path) -> Iterator[Callable[..., TestClient]]:
+    """``client_with(**settings)``: a client of an app with those settings."""
+    stack: list[Any] = []
+
+    def make(**overrides: Any) -> TestClient:
+        manager = api_client(make_settings(tmp_path / f"app{len(stack)}", **overrides))
+        stack.append(manager)
+        return manager.__enter__()
+
+    yield make
+    for manager in reversed(stack):
+        manager.__exit__(None, None, None)

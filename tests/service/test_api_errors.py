@@ -1,0 +1,364 @@
+"""Bad input never gets a 500: every limit, every kind of bad image, bad specs, unknown ids
+and routes each answer their problem+json, and nothing is stored or queued for them."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import uvicorn
+from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
+    PROBLEM,
+    api_client,
+    assert_problem,
+    client_fixture,
+    client_with_fixture,
+    image_bytes,
+    make_settings,
+    submit,
+)
+
+from service.api.app import create_app
+from service.store import JobStore
+
+
+def assert_nothing_stored(client) -> None:
+    assert client.get("/v1/jobs").json()["items"] == []
+    files = client.settings.files_path
+    assert not files.exists() or not any(files.iterdir())
+
+
+# -- limits ---------------------------------------------------------------------------------
+
+
+def test_body_over_upload_limit_is_413_with_the_limit(client_with) -> None:
+    c = client_with(max_upload_bytes=2_000)
+    body = assert_problem(submit(c, foreground=image_bytes(64, 64)), 413, "payload-too-large")
+    assert body["limit"] == "max_upload_bytes" and body["limit_value"] == 2_000
+    assert_nothing_stored(c)
+
+
+def test_chunked_body_over_upload_limit_is_cut_off_while_streaming(client_with) -> None:
+    c = client_with(max_upload_bytes=50_000)
+    boundary = "xyz"
+    head = (
+        f'--{boundary}\r\nContent-Disposition: form-data; name="foreground"; '
+        'filename="a.png"\r\nContent-Type: image/png\r\n\r\n'
+    ).encode()
+    sent = []
+
+    def body() -> Iterator[bytes]:
+        yield head
+        for _ in range(100):  # 6.4 MB with no Content-Length: only counting can stop it
+            sent.append(1)
+            yield b"\0" * 65_536
+
+    response = c.post(
+        "/v1/jobs",
+        content=body(),
+        headers={"Content-Type": f"multipart/form-data; boundary={boundary}"},
+    )
+    problem = assert_problem(response, 413, "payload-too-large")
+    assert problem["limit_value"] == 50_000
+    assert_nothing_stored(c)
+
+
+@pytest.fixture
+def live_server(tmp_path: Path) -> Iterator[tuple[str, int]]:
+    """The app under a real uvicorn on a loopback port, in a thread."""
+    settings = make_settings(tmp_path, max_upload_bytes=1_000_000)
+    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.01)
+    port = server.servers[0].sockets[0].getsockname()[1]
+    yield "127.0.0.1", port
+    server.should_exit = True
+    thread.join(timeout=10)
+
+
+def test_declared_length_over_limit_is_refused_before_the_body_is_sent(live_server) -> None:
+    host, port = live_server
+    with socket.create_connection((host, port), timeout=10) as sock:
+        sock.sendall(
+            b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\n"
+            b"Content-Type: multipart/form-data; boundary=xyz\r\n"
+            b"Content-Length: 10000000000\r\n\r\n"
+        )
+        answer = b""
+        while b"\r\n\r\n" not in answer or not answer.rstrip().endswith(b"}"):
+            chunk = sock.recv(65_536)
+            if not chunk:
+                break
+            answer += chunk
+    head, _, body = answer.partition(b"\r\n\r\n")
+    assert head.startswith(b"HTTP/1.1 413"), head
+    assert PROBLEM.encode() in head
+    problem = json.loads(body)
+    assert problem["limit"] == "max_upload_bytes" and problem["limit_value"] == 1_000_000
+
+
+@pytest.mark.parametrize("role", ["foreground", "background"])
+def test_image_over_pixel_limit_is_refused(client_with, role: str) -> None:
+    c = client_with(max_image_pixels=1_000)
+    small, big = image_bytes(30, 30), image_bytes(40, 30)  # 900 and 1200 pixels
+    parts = {"foreground": big, "background": small}
+    if role == "background":
+        parts = {"foreground": small, "background": big}
+    body = assert_problem(submit(c, **parts), 422, "limit-exceeded")
+    assert body["limit"] == "max_image_pixels" and body["limit_value"] == 1_000
+    assert body["field"] == role
+    assert_nothing_stored(c)
+
+
+def test_total_frames_over_limit(client_with) -> None:
+    c = client_with(max_frames=10)
+    assert submit(c, {"lead": 1, "frames": 6, "hold": 3}).status_code == 202  # 10 frames
+    body = assert_problem(submit(c, {"lead": 2, "frames": 6, "hold": 3}), 422, "limit-exceeded")
+    assert body["limit"] == "max_frames" and body["limit_value"] == 10
+    assert "11" in body["detail"]
+
+
+def test_angles_count_as_skew_frames_for_the_frame_limit(client_with) -> None:
+    c = client_with(max_frames=5)
+    body = assert_problem(submit(c, {"angles": [90, 60, 30, 0], "hold": 2}), 422, "limit-exceeded")
+    assert body["limit"] == "max_frames"
+
+
+@pytest.mark.parametrize(
+    ("spec", "background"),
+    [({}, None), ({"width": 40, "height": 40}, None), ({}, (40, 40))],
+    ids=["foreground-size", "explicit-size", "background-size"],
+)
+def test_output_pixels_over_limit(client_with, spec, background) -> None:
+    c = client_with(max_output_pixels=1_500)
+    bg = image_bytes(*background) if background else None
+    body = assert_problem(
+        submit(c, spec, foreground=image_bytes(50, 40), background=bg), 422, "limit-exceeded"
+    )
+    assert body["limit"] == "max_output_pixels" and body["limit_value"] == 1_500
+
+
+def test_output_pixels_under_limit_with_explicit_size_is_accepted(client_with) -> None:
+    c = client_with(max_output_pixels=1_500)
+    response = submit(c, {"width": 30, "height": 30}, foreground=image_bytes(50, 40))
+    assert response.status_code == 202
+
+
+def test_queue_limit_is_429_with_retry_after(client_with) -> None:
+    c = client_with(max_queued_jobs=2)
+    assert [submit(c).status_code for _ in range(2)] == [202, 202]
+    response = submit(c)
+    body = assert_problem(response, 429, "queue-full")
+    assert body["limit"] == "max_queued_jobs" and body["limit_value"] == 2
+    assert int(response.headers["retry-after"]) > 0
+    assert len(c.get("/v1/jobs").json()["items"]) == 2
+
+
+# -- bad images -----------------------------------------------------------------------------
+
+
+def _bad_images() -> dict[str, bytes]:
+    png = image_bytes(32, 24)
+    return {
+        "empty": b"",
+        "html-named-png": b"<!doctype html><html><body>not an image</body></html>",
+        "truncated": png[: len(png) // 2],
+        "corrupt": png[:40] + bytes(range(256)) * 4 + png[-20:],
+        "random": bytes((i * 37) % 256 for i in range(3000)),
+    }
+
+
+@pytest.mark.parametrize("kind", list(_bad_images()))
+@pytest.mark.parametrize("role", ["foreground", "background"])
+def test_bad_image_is_invalid_image_for_its_field(client, kind: str, role: str) -> None:
+    bad = _bad_images()[kind]
+    parts = {"foreground": bad} if role == "foreground" else {"background": bad}
+    body = assert_problem(submit(client, **parts), 422, "invalid-image")
+    assert body["field"] == role
+    assert body["errors"][0]["field"] == role
+    assert_nothing_stored(client)
+
+
+def test_missing_foreground(client) -> None:
+    response = client.post("/v1/jobs", files={"background": ("b.png", image_bytes(), "image/png")})
+    body = assert_problem(response, 422, "validation-error")
+    assert body["field"] == "foreground"
+
+
+def test_not_multipart_is_415(client) -> None:
+    response = client.post("/v1/jobs", json={"axis": "vertical"})
+    assert_problem(response, 415, "unsupported-media-type")
+
+
+def test_malformed_multipart_is_400(client) -> None:
+    response = client.post(
+        "/v1/jobs", content=b"garbage", headers={"Content-Type": "multipart/form-data"}
+    )
+    assert_problem(response, 400, "bad-request")
+
+
+def test_unknown_form_field_is_refused(client) -> None:
+    response = client.post(
+        "/v1/jobs",
+        files={"foreground": ("a.png", image_bytes(), "image/png")},
+        data={"spec": "{}", "colour": "red"},
+    )
+    body = assert_problem(response, 422, "validation-error")
+    assert body["field"] == "colour"
+
+
+# -- bad specs ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["{", "not json", '{"frames": }', "[1, 2]", '"text"', "3"])
+def test_spec_that_is_not_a_json_object(client, text: str) -> None:
+    body = assert_problem(submit(client, text), 422, "validation-error")
+    assert body["field"] == "spec"
+
+
+def test_unknown_spec_fields_are_all_named(client) -> None:
+    body = assert_problem(
+        submit(client, {"frames": 5, "colour": "red", "speed": 2}), 422, "unknown-spec-field"
+    )
+    assert sorted(e["field"] for e in body["errors"]) == ["colour", "speed"]
+    assert_nothing_stored(client)
+
+
+@pytest.mark.parametrize(
+    ("spec", "field"),
+    [
+        ({"frames": 1}, "frames"),
+        ({"frames": "24"}, "frames"),
+        ({"frames": 2.5}, "frames"),
+        ({"hold": -1}, "hold"),
+        ({"lead": True}, "lead"),
+        ({"fps": 0}, "fps"),
+        ({"fps": 1000}, "fps"),
+        ({"fps": "fast"}, "fps"),
+        ({"axis": "diagonal"}, "axis"),
+        ({"direction": "up"}, "direction"),
+        ({"interpolation": "lanczos"}, "interpolation"),
+        ({"composite": "add"}, "composite"),
+        ({"fit": "fill"}, "fit"),
+        ({"easing": "bounce"}, "easing"),
+        ({"sign": 2}, "sign"),
+        ({"axis": "vertical", "edge": "top"}, "edge"),
+        ({"angles": [90, 120]}, "angles"),
+        ({"angles": []}, "angles"),
+        ({"angles": ["a"]}, "angles"),
+        ({"background_color": "not-a-colour"}, "background_color"),
+        ({"background_color": [1, 2]}, "background_color"),
+        ({"width": 100}, "width"),
+        ({"width": 0, "height": 10}, "width"),
+        ({"format": "mov"}, "format"),
+        ({"thumbnail_width": 0}, "thumbnail_width"),
+        ({"thumbnail_width": "big"}, "thumbnail_width"),
+    ],
+)
+def test_bad_spec_value_names_its_field(client, spec: dict, field: str) -> None:
+    body = assert_problem(submit(client, spec), 422, "validation-error")
+    assert body["field"] == field
+    assert body["errors"] == [{"field": field, "message": body["detail"]}]
+    assert_nothing_stored(client)
+
+
+@pytest.mark.parametrize("spec", [{"angles": 5}, {"angles": {"a": 1}}, {"edge": []}])
+def test_spec_value_of_a_strange_kind_is_422_not_500(client, spec: dict) -> None:
+    assert_problem(submit(client, spec), 422, "validation-error")
+
+
+def test_idempotency_key_too_long(client) -> None:
+    body = assert_problem(
+        submit(client, headers={"Idempotency-Key": "k" * 257}), 422, "validation-error"
+    )
+    assert body["field"] == "Idempotency-Key"
+
+
+# -- unknown ids, routes, queries -----------------------------------------------------------
+
+JOB_PATHS = [
+    "/v1/jobs/{id}",
+    "/v1/jobs/{id}/events",
+    "/v1/jobs/{id}/video",
+    "/v1/jobs/{id}/thumbnails",
+    "/v1/jobs/{id}/thumbnails/0",
+    "/v1/jobs/{id}/sprite.jpg",
+    "/v1/jobs/{id}/thumbnails.vtt",
+]
+
+
+@pytest.mark.parametrize("path", JOB_PATHS)
+@pytest.mark.parametrize(
+    "job_id", ["0" * 32, "not-a-job", "A" * 32, "..%2F..%2Fetc", "0" * 31, "x" * 300]
+)
+def test_unknown_or_malformed_job_id_is_404(client, path: str, job_id: str) -> None:
+    assert_problem(client.get(path.format(id=job_id)), 404, "not-found")
+
+
+@pytest.mark.parametrize("job_id", ["0" * 32, "nope"])
+def test_delete_unknown_job_is_404(client, job_id: str) -> None:
+    assert_problem(client.delete(f"/v1/jobs/{job_id}"), 404, "not-found")
+
+
+def test_unknown_route_is_404_problem(client) -> None:
+    assert_problem(client.get("/v2/jobs"), 404, "not-found")
+    assert_problem(client.get("/v1/nothing/here"), 404, "not-found")
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "allow"),
+    [("PUT", "/v1/jobs", "GET, POST"), ("PATCH", "/v1/jobs/" + "0" * 32, "DELETE, GET")],
+)
+def test_wrong_method_is_405_problem(client, method: str, path: str, allow: str) -> None:
+    response = client.request(method, path)
+    assert_problem(response, 405, "method-not-allowed")
+    assert sorted(response.headers["allow"].replace(" ", "").split(",")) == allow.replace(
+        " ", ""
+    ).split(",")
+
+
+@pytest.mark.parametrize(
+    ("query", "field"),
+    [
+        ("cursor=garbage", "cursor"),
+        ("cursor=%00%01", "cursor"),
+        ("limit=0", "limit"),
+        ("limit=101", "limit"),
+        ("limit=ten", "limit"),
+        ("status=done", "status"),
+    ],
+)
+def test_bad_list_query_is_422(client, query: str, field: str) -> None:
+    body = assert_problem(client.get(f"/v1/jobs?{query}"), 422, "validation-error")
+    assert body["field"] == field
+
+
+def test_bad_thumbnail_index_is_not_a_500(client) -> None:
+    job_id = submit(client).json()["id"]
+    assert_problem(client.get(f"/v1/jobs/{job_id}/thumbnails/x"), 422, "validation-error")
+
+
+# -- outages --------------------------------------------------------------------------------
+
+
+def test_database_unreachable_is_503_with_retry_after(tmp_path: Path) -> None:
+    with api_client(make_settings(tmp_path)) as c:
+        # A real store on a database that cannot be opened (its folder does not exist).
+        c.app.state.store = JobStore.from_url(f"sqlite:///{tmp_path}/missing/dir/jobs.db")
+        response = c.get("/v1/jobs/" + "0" * 32)
+        body = assert_problem(response, 503, "service-unavailable")
+        assert int(response.headers["retry-after"]) > 0
+        assert "database" in body["detail"]
+        ready = assert_problem(c.get("/readyz"), 503, "service-unavailable")
+        assert "database" in ready["checks"]
+        assert c.get("/healthz").status_code == 200
