@@ -1,0 +1,64 @@
+"""The browser front end: ``GET /`` and the static files under ``/static/``.
+
+The page is plain HTML, CSS and JavaScript modules from ``service/static/`` with no build step
+and nothing fetched from another host, so it works on a machine with no internet. Everything is
+served by routes of :data:`router` (no ``Mount``), so ``app.include_router(web.router)`` is all
+an application needs. The routes stay out of the OpenAPI schema: they are not part of the API.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from fastapi import APIRouter, HTTPException
+from fastapi.responses import FileResponse
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+# Set here rather than guessed from the system's mime.types, which differs between machines and
+# may not know .js as JavaScript (a module script with another type is refused by the browser).
+_MEDIA_TYPES = {
+    ".html": "text/html; charset=utf-8",
+    ".css": "text/css; charset=utf-8",
+    ".js": "text/javascript; charset=utf-8",
+    ".svg": "image/svg+xml",
+    ".png": "image/png",
+    ".ico": "image/x-icon",
+}
+
+# The page may talk to its own origin only; blob: is for the previews of the chosen files.
+_CSP = (
+    "default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob:; "
+    "style-src 'self'; script-src 'self'; connect-src 'self'; object-src 'none'; "
+    "base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
+)
+
+router = APIRouter(include_in_schema=False)
+
+
+def _static_response(path: Path) -> FileResponse:
+    # no-cache still lets the browser reuse a file, after an ETag check, so a new release of the
+    # page is never mixed with cached modules of the old one.
+    return FileResponse(
+        path,
+        media_type=_MEDIA_TYPES.get(path.suffix, "application/octet-stream"),
+        headers={"Cache-Control": "no-cache", "X-Content-Type-Options": "nosniff"},
+    )
+
+
+@router.api_route("/", methods=["GET", "HEAD"])
+def index() -> FileResponse:
+    """The single page of the front end."""
+    response = _static_response(STATIC_DIR / "index.html")
+    response.headers["Content-Security-Policy"] = _CSP
+    return response
+
+
+@router.api_route("/static/{path:path}", methods=["GET", "HEAD"])
+def static_file(path: str) -> FileResponse:
+    """A file of the front end; 404 for anything outside ``service/static/``."""
+    candidate = (STATIC_DIR / path).resolve()
+    if not candidate.is_relative_to(STATIC_DIR) or not candidate.is_file():
+        # The application's one error handler turns this into problem+json.
+        raise HTTPException(status_code=404, detail=f"no static file {path!r}")
+    return _static_response(candidate)
