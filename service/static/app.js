@@ -142,6 +142,44 @@ function renderPreview() {
     `The frame at φ = ${phi}° with ${which}, computed here in the browser with nearest neighbour.`;
 }
 
+// Playing the preview steps the slider through the skew angles at the chosen fps (linear
+// spacing, or the explicit angles), so the motion can be judged before rendering.
+const play = $('preview-play');
+let playing = null;
+
+function skewAngles(spec) {
+  if (Array.isArray(spec.angles) && spec.angles.every(Number.isFinite)) return spec.angles;
+  const n = Math.max(2, Math.floor(Number(spec.frames) || 24));
+  const angles = Array.from({ length: n }, (_, k) => 90 - (90 * k) / (n - 1));
+  return spec.direction === 'out' ? angles.reverse() : angles;
+}
+
+function stopPlaying() {
+  clearInterval(playing);
+  playing = null;
+  play.setAttribute('aria-pressed', 'false');
+  play.textContent = 'Play the skew frames';
+}
+
+play.addEventListener('click', () => {
+  if (playing !== null) {
+    stopPlaying();
+    return;
+  }
+  const spec = form.spec();
+  const angles = skewAngles(spec);
+  const fps = Math.min(60, Math.max(1, Number(spec.fps) || 24));
+  let k = 0;
+  play.setAttribute('aria-pressed', 'true');
+  play.textContent = 'Stop';
+  playing = setInterval(() => {
+    angle.value = String(Math.round(angles[k]));
+    renderPreview();
+    k += 1;
+    if (k === angles.length) stopPlaying();
+  }, 1000 / fps);
+});
+
 /** A small built-in picture, so the preview shows the shear before any file is chosen. */
 function makeSample() {
   const c = new OffscreenCanvas(240, 160);
@@ -179,8 +217,10 @@ formEl.addEventListener('submit', async (event) => {
   event.preventDefault();
   form.clearErrors(general);
   const foreground = formEl.elements.foreground.files[0];
-  if (!foreground) {
-    form.showErrors({ field: 'foreground', detail: 'Choose a foreground image.' }, general);
+  const errors = form.unreadable();
+  if (!foreground) errors.unshift({ field: 'foreground', message: 'Choose a foreground image.' });
+  if (errors.length) {
+    form.showErrors({ title: 'Check the form', errors }, general);
     return;
   }
   const submit = $('submit');

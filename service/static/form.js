@@ -117,6 +117,12 @@ export class JobForm {
     return spec;
   }
 
+  /** Numbers the browser could not read (a number box keeps those as ''), as API-like errors. */
+  unreadable() {
+    return NUMBER_FIELDS.filter((name) => this.form.elements[name].validity.badInput)
+      .map((field) => ({ field, message: 'This is not a number.' }));
+  }
+
   /** Show each error next to its field; the rest (and errors without a field) in `general`. */
   showErrors(problem, general) {
     this.clearErrors(general);
@@ -142,7 +148,7 @@ export class JobForm {
       }
     }
     if (leftover.length) showMessage(general, `${problem.title || 'Refused'}: ${leftover.join('; ')}`, 'error');
-    else showMessage(general, 'The service refused the input; see the marked fields.', 'error');
+    else showMessage(general, 'Please fix the marked fields.', 'error');
     first?.focus();
   }
 

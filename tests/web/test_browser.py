@@ -287,7 +287,37 @@ def test_preview_changes_with_the_slider_and_composites_a_dropped_background(pag
     assert (xor != at_45).any()
 
 
-# Refusals from the service, shown next to the field concerned.
+def test_playing_the_preview_steps_through_the_skew_angles(page):
+    page.locator("#job-form").get_by_label("Skew frames (N1)").fill("4")
+    play = page.get_by_role("button", name="Play the skew frames")
+    play.focus()  # the edit's change event fires here
+    # Let the redraws the edit asked for happen, then record every angle drawn from now on.
+    page.evaluate(
+        """async () => {
+            await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
+            const canvas = document.getElementById('preview-canvas');
+            window.shownAngles = [];
+            new MutationObserver(() => window.shownAngles.push(canvas.dataset.angle))
+                .observe(canvas, {attributes: true, attributeFilter: ['data-angle']});
+        }"""
+    )
+    play.press("Enter")
+    page.get_by_role("button", name="Stop").wait_for()
+    play.wait_for()
+    assert page.evaluate("window.shownAngles") == ["90", "60", "30", "0"]
+
+
+# Refusals, shown next to the field concerned.
+
+
+def test_submitting_without_a_foreground_asks_for_one_without_a_request(page):
+    posts = []
+    page.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
+    page.get_by_role("button", name="Render overture").click()
+    error = page.locator("#error-foreground")
+    error.wait_for(state="visible")
+    assert "foreground" in error.text_content()
+    assert posts == []
 
 
 def test_a_file_that_is_no_image_shows_the_services_error_at_the_foreground(page, images):
@@ -413,7 +443,8 @@ def test_reopen_and_delete_a_job_on_a_phone(make_page, images, server_url, scree
     )
     assert answer.status == 202, answer.text()
     job_id = answer.json()["id"]
-    assert wait_job(page, server_url, job_id)["status"] == "succeeded"
+    job = wait_job(page, server_url, job_id)
+    assert job["status"] == "succeeded", job["error"]
 
     page.get_by_role("button", name="Refresh").click()
     page.get_by_role("button", name=f"Open job {job_id}").click()
