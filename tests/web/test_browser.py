@@ -123,6 +123,18 @@ def wait_job(page, server_url: str, job_id: str, timeout: float = 90) -> dict:
         time.sleep(0.2)  # polling interval of the status condition
 
 
+def wait_until_rendered(page) -> None:
+    """Wait for the progress panel to show a final status; it must be success."""
+    page.wait_for_function(
+        "() => ['succeeded', 'failed', 'canceled']"
+        ".includes(document.getElementById('progress-panel').dataset.status)",
+        timeout=60_000,
+    )
+    assert page.locator("#progress-panel").get_attribute("data-status") == "succeeded", (
+        page.locator("#general-message").text_content()
+    )
+
+
 def wait_for_own_preview(page) -> None:
     page.wait_for_function(
         "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
@@ -370,14 +382,7 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     set_angle(page, 40)
     page.get_by_role("button", name="Render overture").click()
 
-    page.wait_for_function(
-        "() => ['succeeded', 'failed', 'canceled']"
-        ".includes(document.getElementById('progress-panel').dataset.status)",
-        timeout=60_000,
-    )
-    assert page.locator("#progress-panel").get_attribute("data-status") == "succeeded", (
-        page.locator("#general-message").text_content()
-    )
+    wait_until_rendered(page)
     bar = page.locator("#progress-bar")
     assert bar.evaluate("(b) => [b.value, b.max]") == [6, 6]
     assert "6 of 6 frames" in page.locator("#progress-text").text_content()
@@ -431,6 +436,24 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     item = page.locator(f"#job-list [data-job-id='{job_id}']")
     item.wait_for()
     assert item.get_attribute("data-status") == "succeeded"
+
+
+def test_progress_falls_back_to_polling_when_the_event_stream_fails(page, images):
+    page.route("**/events", lambda route: route.abort())  # a proxy that refuses streams
+    polls = []
+    page.on(
+        "request",
+        lambda r: polls.append(r.url) if r.method == "GET" and "/v1/jobs/" in r.url else None,
+    )
+    page.get_by_label("Foreground image").set_input_files(images["foreground"])
+    form = page.locator("#job-form")
+    form.get_by_label("Skew frames (N1)").fill("2")
+    form.get_by_label("Hold frames (N2)").fill("0")
+    page.get_by_role("button", name="Render overture").click()
+    wait_until_rendered(page)
+    job_id = page.evaluate("decodeURIComponent(location.hash.slice('#job='.length))")
+    assert any(url.endswith(f"/v1/jobs/{job_id}") for url in polls)
+    assert page.locator("#progress-bar").evaluate("(b) => [b.value, b.max]") == [2, 2]
 
 
 def test_reopen_and_delete_a_job_on_a_phone(make_page, images, server_url, screenshot):
