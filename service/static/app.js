@@ -1,7 +1,7 @@
 // Wires the page: files and drop zones, the form and its presets, the instant preview, the
 // submission and its progress, the result and the recent jobs.
 
-import { createJob, getJob, watchJob, ProblemError } from './api.js';
+import { createJob, deleteJob, getJob, watchJob, ProblemError, FINAL_STATUSES } from './api.js';
 import { JobForm, PRESETS, showMessage } from './form.js';
 import { JobList } from './jobs.js';
 import { Player } from './player.js';
@@ -14,6 +14,7 @@ const form = new JobForm(formEl);
 const general = $('general-message');
 const player = new Player($('result-panel'));
 const images = { foreground: null, background: null };
+const undecodable = { foreground: null, background: null }; // names of files it cannot decode
 const sample = makeSample();
 let watcher = null;
 let currentJobId = null;
@@ -62,15 +63,19 @@ async function chooseFile(field) {
   if (field === 'background') $('background-clear').hidden = !file;
   clearFieldError(field);
   images[field] = null;
+  undecodable[field] = null;
   if (file) {
     thumb.src = URL.createObjectURL(file);
+    let bitmap = null;
     try {
-      images[field] = await decodeImage(file);
+      bitmap = await decodeImage(file);
     } catch {
-      thumb.hidden = true;
       // Only a note: the service decides whether the file is usable, and says so on the field.
-      $('preview-note').textContent = `The browser cannot show ${file.name} as an image.`;
+      if (input.files[0] === file) undecodable[field] = file.name;
     }
+    if (input.files[0] !== file) return; // another file was chosen meanwhile
+    images[field] = bitmap;
+    thumb.hidden = bitmap === null;
   }
   schedulePreview();
 }
@@ -137,9 +142,13 @@ function renderPreview() {
   canvas.dataset.angle = String(phi);
   canvas.dataset.composite = images.background ? form.spec().composite : 'colour';
   canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
-  const which = images.foreground ? 'your foreground' : 'a sample image (choose a foreground to see yours)';
-  $('preview-note').textContent =
-    `The frame at φ = ${phi}° with ${which}, computed here in the browser with nearest neighbour.`;
+  const which = images.foreground
+    ? 'your foreground'
+    : 'a sample image (choose a foreground to see yours)';
+  const problems = Object.values(undecodable).filter(Boolean)
+    .map((name) => ` The browser cannot read ${name} as an image.`).join('');
+  $('preview-note').textContent = `The frame at φ = ${phi}° with ${which}, computed here in the`
+    + ` browser with nearest neighbour.${problems}`;
 }
 
 // Playing the preview steps the slider through the skew angles at the chosen fps (linear
@@ -281,7 +290,17 @@ function showProgress(job) {
   const eta = job.progress?.eta_seconds;
   if (job.status === 'running' && eta != null) text += `, about ${formatSeconds(eta)} left`;
   $('progress-text').textContent = `${text}.`;
+  $('progress-cancel').hidden = FINAL_STATUSES.has(job.status);
 }
+
+$('progress-cancel').addEventListener('click', async () => {
+  if (!currentJobId) return;
+  try {
+    await deleteJob(currentJobId); // the job's updates then bring the canceled status
+  } catch (error) {
+    showMessage(general, `Could not cancel: ${error.message}`, 'error');
+  }
+});
 
 function statusWord(status) {
   return { queued: 'Queued', running: 'Rendering', succeeded: 'Done', failed: 'Failed',
