@@ -1,0 +1,221 @@
+"""The overture's frames, one at a time: what the encoder consumes.
+
+:func:`iter_frames` walks the frame plan (:mod:`engine.plan`) and yields finished RGB frames.
+The hold frame (the still full image) and the lead frame (background alone) are rendered once
+and the *same array* is yielded again for each repeat, so yielded arrays are read-only: a
+consumer that wants to draw on a frame must copy it. Apart from those two, one frame is alive
+at a time (each skew frame is a fresh array the generator does not keep).
+
+:class:`FrameRenderer` holds what does not change between frames (the foreground in the form
+the kernels read, the background rows) and renders any single angle, for the browser preview
+and for tests; :func:`render_frame` is its one-shot form.
+
+Compositing (see :mod:`engine.composite`): over ``spec.background_color`` when there is no
+background image, ``out = fg * cov + color * (1 - cov)``; over an image with
+``composite='mask'`` ``out = fg * a + bg * (1 - a)``, ``a = coverage * alpha``; with
+``'paper-xor'`` the paper's ``r2 (x) xor(r2, r1) + r1`` on the skewed foreground filled with 0
+(an RGBA foreground's alpha is ignored there: the paper's formula has none). With no
+background image the composite is always the colour fill, as in the paper's first kind.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from engine import _kernels
+from engine.composite import composite_paper_xor, premultiply
+from engine.errors import EngineError, ImageError
+from engine.plan import frame_count, frame_plan
+from engine.skew import (
+    EDGES_BY_AXIS,
+    line_shifts,
+    nearest_lines,
+    tap_lines,
+)
+from engine.spec import OvertureSpec
+
+__all__ = ["FrameRenderer", "frame_count", "iter_frames", "render_frame"]
+
+
+def _check_image(name: str, image: object, channels: tuple[int, ...]) -> np.ndarray:
+    if (
+        not isinstance(image, np.ndarray)
+        or image.dtype != np.uint8
+        or image.ndim != 3
+        or (image.shape[2] not in channels)
+        or image.shape[0] < 1
+        or image.shape[1] < 1
+    ):
+        shape = getattr(image, "shape", None)
+        want = " or ".join(f"(M, N, {c})" for c in channels)
+        raise ImageError(
+            f"{name} must be a {want} uint8 array, got {shape}", field=name, value=shape
+        )
+    return np.ascontiguousarray(image)
+
+
+class FrameRenderer:
+    """Renders frames of one overture: fixed foreground, background and spec.
+
+    Parameters
+    ----------
+    foreground : (M, N, 3) or (M, N, 4) uint8
+        Already fitted to the output size (by the media layer).
+    background : (M, N, 3) uint8 or None
+        The background image, or None for ``spec.background_color``.
+    spec : OvertureSpec
+    """
+
+    def __init__(
+        self, foreground: np.ndarray, background: np.ndarray | None, spec: OvertureSpec
+    ) -> None:
+        fg = _check_image("foreground", foreground, (3, 4))
+        rows, cols = fg.shape[:2]
+        if background is not None:
+            bg = _check_image("background", background, (3,))
+            if bg.shape[:2] != (rows, cols):
+                raise ImageError(
+                    f"background is {bg.shape[1]}x{bg.shape[0]} but the foreground is "
+                    f"{cols}x{rows}; fit both to the output size first",
+                    field="background",
+                    value=bg.shape,
+                )
+        self.spec = spec
+        self.shape = (rows, cols, 3)
+        self._vertical = spec.axis == "vertical"
+        edge = spec.fixed_edge
+        extent_axis = cols if self._vertical else rows
+        self._fixed = 0 if edge == EDGES_BY_AXIS[spec.axis][0] else extent_axis - 1
+        self._xor = background is not None and spec.composite == "paper-xor"
+        if self._xor:
+            self._src = np.ascontiguousarray(fg[..., :3])
+            self._alpha = False
+            self._bg_rows = np.zeros((1, cols * 3), dtype=np.uint8)
+            self._bg_step = 0
+            self._xor_bg = bg
+        else:
+            self._alpha = fg.shape[2] == 4
+            self._src = premultiply(fg) if self._alpha else fg
+            if background is None:
+                row = np.tile(np.asarray(spec.background_color, dtype=np.uint8), cols)
+                self._bg_rows, self._bg_step = row.reshape(1, cols * 3), 0
+            else:
+                self._bg_rows, self._bg_step = bg.reshape(rows, cols * 3), 1
+        self._background = None if background is None else bg
+
+    def render(self, phi: float, *, out: np.ndarray | None = None) -> np.ndarray:
+        """The frame skewed by ``phi`` degrees (0..90), composited; written into ``out``
+        (a C-contiguous (M, N, 3) uint8 array) when given."""
+        rows, cols, _ = self.shape
+        if (
+            isinstance(phi, bool)
+            or not isinstance(phi, (int, float, np.number))
+            or not (0 <= phi <= 90)
+        ):
+            raise EngineError(
+                f"skew angle must be 0..90 degrees, got {phi!r}", field="angles", value=phi
+            )
+        if out is None:
+            out = np.empty(self.shape, dtype=np.uint8)
+        elif out.shape != self.shape or out.dtype != np.uint8 or not out.flags.c_contiguous:
+            raise EngineError(
+                f"out must be a C-contiguous {self.shape} uint8 array", field="out", value=out.shape
+            )
+        channels = self._src.shape[2]
+        src2 = self._src.reshape(rows, cols * channels)
+        out2 = out.reshape(rows, cols * 3)
+        spec = self.spec
+        count, extent = (cols, rows) if self._vertical else (rows, cols)
+        shifts = line_shifts(count, extent, phi, fixed=self._fixed, sign=spec.sign)
+        # With integral shifts every interpolation reduces to the nearest copy (all weight on
+        # one tap), so take the exact, faster path.
+        if spec.interpolation == "nearest" or not shifts.f.any():
+            table = nearest_lines(shifts)
+            _kernels.nearest(
+                src2,
+                self._bg_rows,
+                self._bg_step,
+                out2,
+                channels,
+                self._vertical,
+                table.c,
+                table.lo,
+                table.hi,
+                alpha=self._alpha,
+            )
+        else:
+            taps = tap_lines(shifts, spec.interpolation)
+            _kernels.resample(
+                src2,
+                channels,
+                self._alpha,
+                self._bg_rows,
+                self._bg_step,
+                out2,
+                self._vertical,
+                taps.base,
+                taps.fixed_point(),
+                np.zeros_like(taps.base),
+            )
+        if self._xor:
+            out[...] = composite_paper_xor(out, self._xor_bg)
+        return out
+
+    def hold(self) -> np.ndarray:
+        """The still full image over the background (paper step 5)."""
+        return self.render(0.0)
+
+    def lead(self) -> np.ndarray:
+        """The background alone."""
+        if self._background is not None:
+            return self._background.copy()
+        return np.broadcast_to(
+            np.asarray(self.spec.background_color, dtype=np.uint8), self.shape
+        ).copy()
+
+
+def render_frame(
+    foreground: np.ndarray,
+    background: np.ndarray | None,
+    spec: OvertureSpec,
+    phi: float,
+    *,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """One frame at skew angle ``phi`` degrees (the browser preview's single frame)."""
+    return FrameRenderer(foreground, background, spec).render(phi, out=out)
+
+
+def iter_frames(
+    foreground: np.ndarray, background: np.ndarray | None, spec: OvertureSpec
+) -> Iterator[np.ndarray]:
+    """Yield the movie's ``frame_count(spec)`` frames in plan order (paper steps 4-6).
+
+    Each frame is a read-only C-contiguous (M, N, 3) uint8 array. Hold and lead repeats are
+    the same array object yielded again, never recomputed. Inputs are checked before the
+    first frame is asked for.
+    """
+    renderer = FrameRenderer(foreground, background, spec)
+    return _frames(renderer, spec)
+
+
+def _frames(renderer: FrameRenderer, spec: OvertureSpec) -> Iterator[np.ndarray]:
+    still: dict[str, np.ndarray] = {}
+    for step in frame_plan(spec):
+        if step.kind == "skew":
+            if step.angle == 0.0 and "hold" in still:
+                frame = still["hold"]
+            else:
+                frame = renderer.render(step.angle)
+                frame.flags.writeable = False
+                if step.angle == 0.0:
+                    still["hold"] = frame
+        else:
+            frame = still.get(step.kind)
+            if frame is None:
+                frame = renderer.hold() if step.kind == "hold" else renderer.lead()
+                frame.flags.writeable = False
+                still[step.kind] = frame
+        yield frame
