@@ -89,6 +89,9 @@ class JobRecord:
         return self.status in FINAL_STATUSES
 
 
+_GET_BY_ID = sa.select(jobs).where(jobs.c.id == sa.bindparam("job_id"))
+
+
 def _decode(row: sa.Row[Any]) -> JobRecord:
     data = dict(row._mapping)
     for name in ("spec", "inputs"):
@@ -116,7 +119,10 @@ def create_db_engine(url: str) -> Engine:
     """An SQLAlchemy engine tuned for the job table's short transactions."""
     if url.startswith("sqlite"):
         engine = sa.create_engine(
-            url, connect_args={"check_same_thread": False, "timeout": 30}, pool_pre_ping=True
+            # No pool_pre_ping: a SQLite file has no server to drop the connection, and the
+            # extra SELECT 1 on every checkout is a tenth of GET /v1/jobs/{id}'s cost.
+            url,
+            connect_args={"check_same_thread": False, "timeout": 30},
         )
 
         @sa.event.listens_for(engine, "connect")
@@ -204,8 +210,10 @@ class JobStore:
         return job, True
 
     def get(self, job_id: str) -> JobRecord | None:
+        # The statement is built once: GET /v1/jobs/{id} runs this on every request, and
+        # building the select each time costs more than executing it on SQLite.
         with self.engine.connect() as conn:
-            row = conn.execute(sa.select(jobs).where(jobs.c.id == job_id)).first()
+            row = conn.execute(_GET_BY_ID, {"job_id": job_id}).first()
         return _decode(row) if row is not None else None
 
     def get_by_idempotency_key(self, key: str) -> JobRecord | None:

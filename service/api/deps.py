@@ -50,12 +50,15 @@ QueueDep = Annotated[Queue, Depends(get_queue)]
 
 
 async def get_job(
-    store: StoreDep,
+    request: Request,
     job_id: Annotated[str, Path(description="The job's id (32 hex digits).")],
 ) -> JobRecord:
     """The job of the path, or a 404 problem (malformed ids too: they name no job)."""
     if not _JOB_ID.match(job_id):
         raise NotFound(f"no job {job_id!r}: a job id is 32 hexadecimal digits")
+    # The store straight from the app, not through StoreDep: one dependency less to solve on
+    # GET /v1/jobs/{id}, the hottest route.
+    store: JobStore = request.app.state.store
     record = await run_in_threadpool(store.get, job_id)
     if record is None:
         raise NotFound(f"no job {job_id!r}")

@@ -11,7 +11,7 @@ import time
 from typing import Annotated
 
 from fastapi import APIRouter, Header, Query, Request, Response
-from fastapi.responses import JSONResponse, StreamingResponse
+from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from service.api import submit
@@ -67,9 +67,15 @@ _CREATE_BODY = {
 
 def _job_response(
     record: JobRecord, status_code: int, headers: dict[str, str] | None = None
-) -> JSONResponse:
+) -> Response:
     job = job_from_record(record, time.time())
-    return JSONResponse(job.model_dump(mode="json"), status_code=status_code, headers=headers)
+    # pydantic-core writes the JSON itself, faster than model_dump() then json.dumps().
+    return Response(
+        job.model_dump_json(),
+        status_code=status_code,
+        headers=headers,
+        media_type="application/json",
+    )
 
 
 @router.post(
@@ -148,7 +154,7 @@ async def list_jobs(
         raise ValidationFailed(f"malformed cursor {cursor!r}", field="cursor") from None
     now = time.time()
     body = JobList(items=[job_from_record(r, now) for r in page], next_cursor=next_cursor)
-    return JSONResponse(body.model_dump(mode="json"))
+    return Response(body.model_dump_json(), media_type="application/json")
 
 
 @router.get(
