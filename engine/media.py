@@ -174,8 +174,8 @@ def _too_large(pixels: int, limit: int, size: Size | None = None) -> ImageTooLar
     )
 
 
-def _head(data: bytes) -> bytes:
-    return bytes(data[:16])
+def _head(data: bytes) -> str:
+    return repr(bytes(data[:16]))
 
 
 def _info(im: Image.Image) -> ImageInfo:

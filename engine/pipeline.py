@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from engine import media
-from engine.errors import RenderCanceled
+from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
 from engine.spec import OvertureSpec
 
@@ -41,6 +41,23 @@ class ThumbnailSpec:
     format: str = "jpeg"  # "jpeg" or "webp"
     sprite: bool = True
     sprite_columns: int = 10
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "folder", Path(self.folder))
+        for name in ("width", "sprite_columns"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise SpecError(
+                    f"thumbnail {name.replace('_', ' ')} must be a positive integer, got {value!r}",
+                    field=f"thumbnail_{name}",
+                    value=value,
+                )
+        if self.format not in media.THUMBNAIL_FORMATS:
+            raise SpecError(
+                f"thumbnail format must be jpeg or webp, got {self.format!r}",
+                field="thumbnail_format",
+                value=self.format,
+            )
 
 
 @dataclass(frozen=True)
@@ -136,9 +153,6 @@ def render_overture(
 
     output = Path(output)
     fmt = media.output_format(output)  # refuse an unknown suffix before decoding anything
-    if thumbnails is not None:
-        media.thumbnail_size((1, 1), thumbnails.width)  # validate before the work starts
-        media.encode_still(np.zeros((1, 1, 3), np.uint8), thumbnails.format)
     fg = media.load_image(foreground, max_image_pixels)
     bg = None if background is None else media.load_image(background, max_image_pixels)
     fg_size = (fg.shape[1], fg.shape[0])

@@ -139,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
         spec = OvertureSpec.from_mapping(fields)
         thumbnails = None
         if args.thumbnails is not None:
-            width = args.thumbnail_width or _thumbnail_default()
+            given_width = args.thumbnail_width
+            width = _thumbnail_default() if given_width is None else given_width
             thumbnails = ThumbnailSpec(folder=args.thumbnails, width=width)
         result = render(
             args.foreground,

@@ -1,0 +1,145 @@
+"""Benchmark: a whole ``overture render`` against ffmpeg alone encoding the same frames.
+
+Run: ``.venv/bin/python bench/render.py [--repeat 3] [--width 1920 --height 1080]``
+
+What is timed, in the same run, on the same machine:
+
+- ``overture``: the real command line as a subprocess (``python -m service.cli render
+  fg.png --frames 48 --hold 24 -o out.mp4``): Python start-up, imports, decoding the PNG,
+  rendering every frame and streaming it into ffmpeg, until the file is complete.
+- ``in-process``: :func:`engine.pipeline.render_overture` called in this process after a warm-up
+  (no start-up, no numba cache loading): the steady-state cost of rendering while encoding.
+- ``ffmpeg``: the baseline. The same frames are pre-rendered once to ``frames.raw``; then
+  ``ffmpeg -f rawvideo -pix_fmt rgb24 -s WxH -r 24 -i frames.raw <the same encoder arguments>``
+  (:func:`engine.media.ffmpeg_command`, so the settings are identical).
+
+For ``.mp4`` (libx264 veryfast) encoding dominates; for ``.avi`` (rawvideo bgr24) moving the
+bytes does. Target: overture at most 1.1x ffmpeg's time, since rendering overlaps encoding.
+
+Peak memory: the largest RSS of the render subprocess or its ffmpeg child (``os.wait4``), for
+24 and for 240 frames; target: within 10% of each other (memory does not grow with frames).
+Every file goes to a temporary folder that is removed at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from engine import media  # noqa: E402
+from engine.frames import iter_frames  # noqa: E402
+from engine.pipeline import render_overture  # noqa: E402
+from engine.spec import OvertureSpec  # noqa: E402
+
+
+def make_foreground(path: Path, width: int, height: int) -> None:
+    """A photo-like test card: smooth gradients plus noise, so x264 has real work to do."""
+    rows, cols = np.mgrid[0:height, 0:width].astype(np.float32)
+    rng = np.random.default_rng(1)
+    base = np.stack(
+        [
+            128 + 100 * np.sin(cols / 97.0),
+            128 + 100 * np.cos(rows / 61.0),
+            128 + 90 * np.sin((rows + cols) / 143.0),
+        ],
+        axis=2,
+    )
+    noise = rng.normal(0, 12, size=base.shape)
+    Image.fromarray(np.clip(base + noise, 0, 255).astype(np.uint8)).save(path)
+
+
+def run(command: list[str]) -> tuple[float, int]:
+    """Wall seconds and peak RSS in MiB (the process or any child it waited for)."""
+    started = time.perf_counter()
+    process = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(process.pid, 0)
+    elapsed = time.perf_counter() - started
+    process.returncode = os.waitstatus_to_exitcode(status)
+    stderr = process.stderr.read().decode() if process.stderr else ""
+    if process.returncode != 0:
+        raise SystemExit(f"{command[:4]}... failed ({process.returncode}): {stderr}")
+    return elapsed, usage.ru_maxrss // 1024
+
+
+def cli(foreground: Path, output: Path, frames: int, hold: int) -> list[str]:
+    return [sys.executable, "-m", "service.cli", "render", str(foreground), "--frames",
+            str(frames), "--hold", str(hold), "-o", str(output)]  # fmt: skip
+
+
+def prerender(foreground: Path, spec: OvertureSpec, raw: Path) -> None:
+    image = media.load_image(foreground)
+    with raw.open("wb") as out:
+        for frame in iter_frames(image, None, spec):
+            out.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
+
+
+def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat: int) -> None:
+    height, width = np.asarray(Image.open(foreground)).shape[:2]
+    fmt = media.output_format(f"x{suffix}")
+    raw = tmp / "frames.raw"
+    prerender(foreground, spec, raw)
+    baseline = media.ffmpeg_command(fmt, width, height, spec.fps, str(tmp / f"ff{suffix}"),
+                                    source=str(raw))  # fmt: skip
+    command = cli(foreground, tmp / f"cli{suffix}", spec.frames, spec.hold)
+    render_overture(foreground, tmp / f"warm{suffix}", spec)  # JIT and caches warm
+    times: dict[str, list[float]] = {"ffmpeg": [], "overture": [], "in-process": []}
+    for _ in range(repeat):  # interleaved, so drift on the shared machine hits all three
+        times["ffmpeg"].append(run(baseline)[0])
+        times["overture"].append(run(command)[0])
+        started = time.perf_counter()
+        render_overture(foreground, tmp / f"inproc{suffix}", spec)
+        times["in-process"].append(time.perf_counter() - started)
+    raw.unlink()
+    total = spec.total_frames
+    ff = statistics.median(times["ffmpeg"])
+    print(f"\n{suffix}  {width}x{height}, {spec.frames} skew + {spec.hold} hold = {total} frames, "
+          f"median of {repeat}")  # fmt: skip
+    print(f"  ffmpeg args: {' '.join(media.ffmpeg_output_args(fmt, width, height))}")
+    for name, values in times.items():
+        median = statistics.median(values)
+        print(f"  {name:<11} {median:6.3f} s  ({total / median:6.1f} fps, min {min(values):.3f} s)"
+              f"  ratio {median / ff:5.2f}x ffmpeg")  # fmt: skip
+
+
+def memory(tmp: Path, foreground: Path) -> None:
+    print("\npeak RSS (render process tree, .mp4, hold 0)")
+    peaks = {}
+    for frames in (24, 240):
+        _, peaks[frames] = run(cli(foreground, tmp / f"mem{frames}.mp4", frames, 0))
+        print(f"  {frames:>4} frames: {peaks[frames]:5d} MiB")
+    print(f"  ratio 240/24: {peaks[240] / peaks[24]:.3f} (target <= 1.10)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--width", type=int, default=1920)
+    parser.add_argument("--height", type=int, default=1080)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    os.chdir(ROOT)  # so that ``python -m service.cli`` finds the project
+    spec = OvertureSpec(frames=48, hold=24)
+    with tempfile.TemporaryDirectory(prefix="overture-bench-") as folder:
+        tmp = Path(folder)
+        foreground = tmp / "fg.png"
+        make_foreground(foreground, args.width, args.height)
+        print(f"overture render vs ffmpeg alone; {os.cpu_count()} cores; ffmpeg "
+              f"{media.ffmpeg_command('avi', 1, 1, 24, '-')[0]}")  # fmt: skip
+        for suffix in (".mp4", ".avi"):
+            compare(tmp, foreground, suffix, spec, args.repeat)
+        memory(tmp, foreground)
+
+
+if __name__ == "__main__":
+    main()
