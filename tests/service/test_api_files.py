@@ -1,0 +1,255 @@
+"""The outputs of a finished job as a browser or player fetches them: the video with its
+headers, byte ranges and revalidation; thumbnails, sprite sheet and the WebVTT track.
+
+The finished job is real: submitted through the API, then rendered by the real worker
+function (:class:`service.worker.JobRunner`) in this process.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import zipfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from email.utils import formatdate
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+from _api_fixtures import (  # noqa: F401  (the fixture client)
+    api_client,
+    assert_problem,
+    client_fixture,
+    image_bytes,
+    make_settings,
+    run_worker,
+    submit,
+)
+from fastapi.testclient import TestClient
+from PIL import Image
+
+from service.files import JobFiles
+
+SPEC = {"lead": 1, "frames": 5, "hold": 2, "fps": 10, "thumbnail_width": 24}  # 8 frames
+FG_SIZE = (48, 32)
+
+
+@dataclass
+class Finished:
+    client: TestClient
+    id: str
+    job: dict
+
+    @property
+    def base(self) -> str:
+        return f"/v1/jobs/{self.id}"
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Finished]:
+    settings = make_settings(tmp_path_factory.mktemp("files"))
+    with api_client(settings) as c:
+        job_id = submit(c, SPEC, foreground=image_bytes(*FG_SIZE)).json()["id"]
+        assert run_worker(c, job_id) == "succeeded"
+        yield Finished(c, job_id, c.get(f"/v1/jobs/{job_id}").json())
+
+
+# -- the video ------------------------------------------------------------------------------
+
+
+def test_finished_job_describes_its_output(finished: Finished) -> None:
+    job = finished.job
+    assert job["status"] == "succeeded"
+    assert job["progress"] == {"frames_done": 8, "frames_total": 8, "eta_seconds": None}
+    assert job["finished_at"] is not None and job["error"] is None
+    out = job["output"]
+    assert out["format"] == "mp4" and out["frames"] == 8 and out["fps"] == 10
+    assert out["filename"] == f"overture-{finished.id}.mp4"
+    assert out["duration"] == pytest.approx(0.8)
+
+
+def test_video_is_the_mp4_with_its_frames(finished: Finished) -> None:
+    response = finished.client.get(finished.base + "/video")
+    assert response.status_code == 200
+    assert response.headers["content-type"] == "video/mp4"
+    assert response.headers["content-disposition"] == (
+        f'attachment; filename="overture-{finished.id}.mp4"'
+    )
+    assert response.headers["accept-ranges"] == "bytes"
+    assert response.headers["etag"] and response.headers["last-modified"]
+    assert int(response.headers["content-length"]) == finished.job["output"]["bytes"]
+    frames = iio.imread(response.content, index=None, extension=".mp4")
+    out = finished.job["output"]
+    assert frames.shape[0] == 8
+    assert frames.shape[1:3] == (out["height"], out["width"])
+
+
+def test_video_inline(finished: Finished) -> None:
+    response = finished.client.get(finished.base + "/video?inline=1")
+    assert response.headers["content-disposition"].startswith("inline;")
+    assert f"overture-{finished.id}.mp4" in response.headers["content-disposition"]
+
+
+@pytest.mark.parametrize(
+    ("header", "start", "stop"),
+    [("bytes=0-99", 0, 100), ("bytes=100-", 100, None), ("bytes=-50", -50, None)],
+)
+def test_single_range_is_206_with_those_bytes(finished: Finished, header, start, stop) -> None:
+    full = finished.client.get(finished.base + "/video").content
+    response = finished.client.get(finished.base + "/video", headers={"Range": header})
+    assert response.status_code == 206
+    expected = full[start:stop]
+    assert response.content == expected
+    first = start if start >= 0 else len(full) + start
+    assert response.headers["content-range"] == (
+        f"bytes {first}-{first + len(expected) - 1}/{len(full)}"
+    )
+
+
+def test_range_past_the_end_is_416_problem(finished: Finished) -> None:
+    size = finished.job["output"]["bytes"]
+    response = finished.client.get(finished.base + "/video", headers={"Range": f"bytes={size}-"})
+    assert_problem(response, 416, "range-not-satisfiable")
+    assert response.headers["content-range"] == f"bytes */{size}"
+
+
+def test_malformed_range_is_400_problem(finished: Finished) -> None:
+    response = finished.client.get(finished.base + "/video", headers={"Range": "pages=1-2"})
+    assert_problem(response, 400, "bad-request")
+
+
+def test_if_none_match_gives_304(finished: Finished) -> None:
+    etag = finished.client.get(finished.base + "/video").headers["etag"]
+    response = finished.client.get(finished.base + "/video", headers={"If-None-Match": etag})
+    assert response.status_code == 304
+    assert response.content == b""
+    assert response.headers["etag"] == etag
+    weak = finished.client.get(finished.base + "/video", headers={"If-None-Match": f"W/{etag}"})
+    assert weak.status_code == 304
+    other = finished.client.get(finished.base + "/video", headers={"If-None-Match": '"other"'})
+    assert other.status_code == 200 and len(other.content) == finished.job["output"]["bytes"]
+
+
+def test_if_modified_since(finished: Finished) -> None:
+    last = finished.client.get(finished.base + "/video").headers["last-modified"]
+    same = finished.client.get(finished.base + "/video", headers={"If-Modified-Since": last})
+    assert same.status_code == 304
+    old = formatdate(0, usegmt=True)
+    assert (
+        finished.client.get(finished.base + "/video", headers={"If-Modified-Since": old})
+    ).status_code == 200
+
+
+def test_if_range_with_a_stale_etag_gives_the_whole_file(finished: Finished) -> None:
+    response = finished.client.get(
+        finished.base + "/video", headers={"Range": "bytes=0-9", "If-Range": '"stale"'}
+    )
+    assert response.status_code == 200
+    assert len(response.content) == finished.job["output"]["bytes"]
+
+
+# -- thumbnails, sprite, WebVTT --------------------------------------------------------------
+
+
+def _image(data: bytes) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(data)).convert("RGB"), dtype=np.int16)
+
+
+def test_thumbnails_list_every_frame_in_order(finished: Finished) -> None:
+    body = finished.client.get(finished.base + "/thumbnails").json()
+    assert body["count"] == 8
+    assert body["items"] == [f"{finished.base}/thumbnails/{k}" for k in range(8)]
+    for url in body["items"]:
+        response = finished.client.get(url)
+        assert response.status_code == 200 and response.headers["content-type"] == "image/jpeg"
+        assert _image(response.content).shape[1] == 24  # thumbnail_width
+
+
+def test_thumbnail_past_the_end_is_404(finished: Finished) -> None:
+    assert_problem(finished.client.get(finished.base + "/thumbnails/8"), 404, "not-found")
+    assert_problem(finished.client.get(finished.base + "/thumbnails/-1"), 404, "not-found")
+
+
+def test_first_thumbnail_is_the_lead_frame_and_last_the_full_image(finished: Finished) -> None:
+    # Direction "in": frame 0 is the background alone (black), the hold frames the image.
+    first = _image(finished.client.get(finished.base + "/thumbnails/0").content)
+    last = _image(finished.client.get(finished.base + "/thumbnails/7").content)
+    assert first.mean() < 8
+    assert last.mean() > 60
+
+
+def _cues(text: str) -> list[tuple[float, float, str]]:
+    def seconds(stamp: str) -> float:
+        h, m, s = stamp.split(":")
+        return int(h) * 3600 + int(m) * 60 + float(s)
+
+    cues = re.findall(r"(\d\d:\d\d:\d\d\.\d{3}) --> (\d\d:\d\d:\d\d\.\d{3})\n(\S+)", text)
+    return [(seconds(a), seconds(b), url) for a, b, url in cues]
+
+
+def test_vtt_maps_each_frame_time_to_its_sprite_tile(finished: Finished) -> None:
+    response = finished.client.get(finished.base + "/thumbnails.vtt")
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/vtt")
+    assert response.text.startswith("WEBVTT\n")
+    cues = _cues(response.text)
+    assert len(cues) == 8
+    sprite = _image(finished.client.get(finished.base + "/sprite.jpg").content)
+    for k, (start, end, url) in enumerate(cues):
+        assert start == pytest.approx(k / 10, abs=1e-3)
+        assert end == pytest.approx((k + 1) / 10, abs=1e-3)
+        path, _, fragment = url.partition("#xywh=")
+        assert path == finished.base + "/sprite.jpg"
+        x, y, w, h = (int(v) for v in fragment.split(","))
+        tile = sprite[y : y + h, x : x + w]
+        thumb = _image(finished.client.get(f"{finished.base}/thumbnails/{k}").content)
+        assert tile.shape == thumb.shape
+        # Both are JPEG copies of the same frame.
+        assert np.abs(tile - thumb).mean() < 12
+
+
+def test_sprite_revalidates_with_etag(finished: Finished) -> None:
+    etag = finished.client.get(finished.base + "/sprite.jpg").headers["etag"]
+    response = finished.client.get(finished.base + "/sprite.jpg", headers={"If-None-Match": etag})
+    assert response.status_code == 304
+
+
+# -- before success, and other formats -------------------------------------------------------
+
+OUTPUT_PATHS = ["/video", "/thumbnails", "/thumbnails/0", "/sprite.jpg", "/thumbnails.vtt"]
+
+
+@pytest.mark.parametrize("path", OUTPUT_PATHS)
+def test_outputs_of_a_queued_job_are_409(client, path: str) -> None:
+    job_id = submit(client).json()["id"]
+    body = assert_problem(client.get(f"/v1/jobs/{job_id}{path}"), 409, "job-not-done")
+    assert body["job_status"] == "queued"
+
+
+@pytest.mark.parametrize(
+    ("fmt", "media_type"),
+    [("gif", "image/gif"), ("webm", "video/webm"), ("zip", "application/zip")],
+)
+def test_other_formats_have_their_type_and_extension(client, fmt: str, media_type: str) -> None:
+    job_id = submit(client, {"frames": 3, "hold": 1, "format": fmt}).json()["id"]
+    assert run_worker(client, job_id) == "succeeded"
+    response = client.get(f"/v1/jobs/{job_id}/video")
+    assert response.status_code == 200
+    assert response.headers["content-type"] == media_type
+    assert f'filename="overture-{job_id}.{fmt}"' in response.headers["content-disposition"]
+    if fmt == "zip":
+        assert len(zipfile.ZipFile(io.BytesIO(response.content)).namelist()) == 4
+    else:
+        assert iio.imread(response.content, index=None, extension=f".{fmt}").shape[0] == 4
+
+
+def test_deleting_a_finished_job_removes_its_files(client) -> None:
+    job_id = submit(client, {"frames": 3, "hold": 0}).json()["id"]
+    assert run_worker(client, job_id) == "succeeded"
+    folder = JobFiles(client.settings.files_path, job_id).folder
+    assert (folder / "overture.mp4").is_file()
+    assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
+    assert not folder.exists()
+    assert_problem(client.get(f"/v1/jobs/{job_id}"), 404, "not-found")
+    assert_problem(client.get(f"/v1/jobs/{job_id}/video"), 404, "not-found")

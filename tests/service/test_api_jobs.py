@@ -1,0 +1,393 @@
+"""The job resource as a client sees it: submit, read, list, follow, cancel, delete; health
+and metrics. Jobs move through their states by the store's own worker-side calls (claim,
+heartbeat, succeed), or by the real worker function."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+from datetime import UTC, datetime
+from pathlib import Path
+
+import httpx
+import pytest
+import uvicorn
+from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
+    assert_problem,
+    client_fixture,
+    client_with_fixture,
+    image_bytes,
+    make_settings,
+    run_worker,
+    submit,
+)
+
+from engine.spec import OvertureSpec
+from service.api.app import create_app
+from service.files import JobFiles
+from service.store import JobStore
+
+JOB_KEYS = {
+    "id",
+    "status",
+    "spec",
+    "attempts",
+    "progress",
+    "error",
+    "created_at",
+    "started_at",
+    "finished_at",
+    "updated_at",
+    "output",
+    "links",
+}
+
+
+def worker_store(client) -> JobStore:
+    """A second connection to the app's job table, playing the worker's side."""
+    return JobStore.from_url(client.settings.resolved_database_url)
+
+
+def parse_time(text: str) -> datetime:
+    value = datetime.fromisoformat(text)
+    assert value.tzinfo is not None and value.utcoffset().total_seconds() == 0
+    return value
+
+
+# -- create and read ------------------------------------------------------------------------
+
+
+def test_create_answers_202_with_location_and_the_queued_job(client) -> None:
+    before = datetime.now(UTC)
+    response = submit(client, {"lead": 3, "frames": 7, "hold": 3})  # the paper's movie 2
+    assert response.status_code == 202
+    job = response.json()
+    assert set(job) == JOB_KEYS
+    assert response.headers["location"] == f"/v1/jobs/{job['id']}"
+    assert job["status"] == "queued" and job["attempts"] == 0
+    assert job["progress"] == {"frames_done": 0, "frames_total": 13, "eta_seconds": None}
+    assert job["error"] is None and job["output"] is None and job["started_at"] is None
+    created = parse_time(job["created_at"])
+    assert before.timestamp() - 1 <= created.timestamp() <= time.time() + 1
+    base = f"/v1/jobs/{job['id']}"
+    assert job["links"] == {
+        "self": base,
+        "events": f"{base}/events",
+        "video": f"{base}/video",
+        "thumbnails": f"{base}/thumbnails",
+        "sprite": f"{base}/sprite.jpg",
+        "vtt": f"{base}/thumbnails.vtt",
+    }
+    assert client.get(base).json() == job
+
+
+def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
+    job = submit(client, {"frames": 5, "background_color": "red"}).json()
+    defaults = OvertureSpec().to_mapping()
+    expected = {
+        **defaults,
+        "frames": 5,
+        "background_color": "#ff0000",
+        "format": "mp4",
+        "thumbnail_width": 160,
+    }
+    assert job["spec"] == expected
+
+
+def test_no_spec_means_every_default(client) -> None:
+    job = submit(client).json()
+    assert job["progress"]["frames_total"] == OvertureSpec().total_frames
+    assert job["spec"]["format"] == "mp4"
+
+
+def test_inputs_are_stored_with_the_decoded_format_not_the_client_name(client) -> None:
+    jpeg, webp = image_bytes(format="JPEG"), image_bytes(format="WEBP", seed=3)
+    job = submit(client, foreground=jpeg, background=webp, filename="../../evil.png").json()
+    files = JobFiles(client.settings.files_path, job["id"])
+    assert files.input_path("foreground", ".jpg").read_bytes() == jpeg
+    assert files.input_path("background", ".webp").read_bytes() == webp
+    assert sorted(p.name for p in (files.folder / "inputs").iterdir()) == [
+        "background.webp",
+        "foreground.jpg",
+    ]
+
+
+def test_created_job_is_on_the_queue(client) -> None:
+    depth = client.app.state.queue.depth()
+    submit(client)
+    assert client.app.state.queue.depth() == depth + 1
+
+
+# -- idempotency ----------------------------------------------------------------------------
+
+
+def test_same_idempotency_key_returns_the_first_job(client) -> None:
+    first = submit(client, {"frames": 4}, headers={"Idempotency-Key": "order-1"})
+    again = submit(client, {"frames": 4}, headers={"Idempotency-Key": "order-1"})
+    assert first.status_code == 202
+    assert again.status_code == 200
+    assert again.json()["id"] == first.json()["id"]
+    assert again.headers["location"] == first.headers["location"]
+    other = submit(client, {"frames": 4}, headers={"Idempotency-Key": "order-2"})
+    assert other.status_code == 202 and other.json()["id"] != first.json()["id"]
+    assert len(client.get("/v1/jobs").json()["items"]) == 2
+    assert client.app.state.queue.depth() == 2  # the retry enqueued nothing
+
+
+def test_retry_with_its_key_gets_the_job_even_when_the_queue_is_full(client_with) -> None:
+    c = client_with(max_queued_jobs=1)
+    first = submit(c, headers={"Idempotency-Key": "k"})
+    assert_problem(submit(c), 429, "queue-full")
+    again = submit(c, headers={"Idempotency-Key": "k"})
+    assert again.status_code == 200 and again.json()["id"] == first.json()["id"]
+
+
+def test_concurrent_posts_with_one_key_make_one_job(client) -> None:
+    responses = []
+
+    def post() -> None:
+        responses.append(submit(client, headers={"Idempotency-Key": "race"}))
+
+    threads = [threading.Thread(target=post) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert sorted(r.status_code for r in responses)[-1] in (200, 202)
+    assert len({r.json()["id"] for r in responses}) == 1
+    assert len(client.get("/v1/jobs").json()["items"]) == 1
+    # The losers' uploads were removed: only the winner has a folder.
+    root = client.settings.files_path
+    assert [p.name for p in root.glob("*/*")] == [responses[0].json()["id"]]
+
+
+# -- list -----------------------------------------------------------------------------------
+
+
+def test_list_pages_newest_first_with_a_cursor(client) -> None:
+    ids = [submit(client).json()["id"] for _ in range(5)]
+    seen, cursor, pages = [], None, 0
+    while True:
+        query = "limit=2" + (f"&cursor={cursor}" if cursor else "")
+        body = client.get(f"/v1/jobs?{query}").json()
+        pages += 1
+        assert len(body["items"]) <= 2
+        seen += [job["id"] for job in body["items"]]
+        cursor = body["next_cursor"]
+        if cursor is None:
+            break
+    assert pages == 3
+    assert seen == ids[::-1]
+
+
+def test_list_filters_by_status(client) -> None:
+    ids = [submit(client).json()["id"] for _ in range(3)]
+    assert client.delete(f"/v1/jobs/{ids[1]}").status_code == 202
+    canceled = client.get("/v1/jobs?status=canceled").json()["items"]
+    queued = client.get("/v1/jobs?status=queued").json()["items"]
+    assert [j["id"] for j in canceled] == [ids[1]]
+    assert [j["id"] for j in queued] == [ids[2], ids[0]]
+
+
+# -- progress and ETA -----------------------------------------------------------------------
+
+
+def test_running_job_shows_progress_and_an_eta_from_the_rate(client) -> None:
+    job_id = submit(client, {"frames": 8, "hold": 2}).json()["id"]  # 10 frames
+    now = time.time()
+    # The worker started 10 s ago and has done 5 of 10 frames: 10 s more at that rate.
+    store = JobStore(worker_store(client).engine, clock=lambda: now - 10)
+    assert store.claim(job_id, "w1", 60) is not None
+    store = JobStore(store.engine, clock=lambda: now)
+    assert store.heartbeat(job_id, "w1", 60, frames_done=5, frames_total=10)
+    job = client.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "running" and job["attempts"] == 1
+    assert job["progress"]["frames_done"] == 5 and job["progress"]["frames_total"] == 10
+    eta = job["progress"]["eta_seconds"]
+    assert 9.0 <= eta <= 10.0
+    assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 10, abs=1e-3)
+    store.close()
+
+
+def test_failed_job_carries_its_error(client) -> None:
+    job_id = submit(client).json()["id"]
+    store = worker_store(client)
+    store.claim(job_id, "w1", 60)
+    store.fail(job_id, "w1", {"type": "invalid-image", "detail": "cannot decode"})
+    job = client.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "failed"
+    assert job["error"] == {"type": "invalid-image", "detail": "cannot decode"}
+    assert job["finished_at"] is not None and job["progress"]["eta_seconds"] is None
+    store.close()
+
+
+# -- cancel and delete ----------------------------------------------------------------------
+
+
+def test_delete_cancels_a_queued_job_then_deletes_it(client) -> None:
+    job_id = submit(client).json()["id"]
+    folder = JobFiles(client.settings.files_path, job_id).folder
+    response = client.delete(f"/v1/jobs/{job_id}")
+    assert response.status_code == 202
+    assert response.json()["status"] == "canceled"
+    assert client.get(f"/v1/jobs/{job_id}").json()["status"] == "canceled"
+    assert folder.exists()
+    assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
+    assert not folder.exists()
+    assert_problem(client.get(f"/v1/jobs/{job_id}"), 404, "not-found")
+
+
+def test_delete_cancels_a_running_job_and_the_worker_loses_it(client) -> None:
+    job_id = submit(client).json()["id"]
+    store = worker_store(client)
+    store.claim(job_id, "w1", 60)
+    assert client.delete(f"/v1/jobs/{job_id}").json()["status"] == "canceled"
+    assert not store.heartbeat(job_id, "w1", 60, frames_done=1)
+    store.close()
+
+
+def test_a_canceled_job_is_not_rendered(client) -> None:
+    job_id = submit(client).json()["id"]
+    client.delete(f"/v1/jobs/{job_id}")
+    assert run_worker(client, job_id) == "skipped"
+    assert client.get(f"/v1/jobs/{job_id}").json()["status"] == "canceled"
+
+
+# -- events ---------------------------------------------------------------------------------
+
+
+def test_events_of_a_finished_job_are_one_final_status(client) -> None:
+    job_id = submit(client, {"frames": 3, "hold": 0}).json()["id"]
+    assert run_worker(client, job_id) == "succeeded"
+    response = client.get(f"/v1/jobs/{job_id}/events")
+    assert response.headers["content-type"].startswith("text/event-stream")
+    events = [e for e in response.text.split("\n\n") if e.startswith("event:")]
+    assert len(events) == 1
+    assert events[0].startswith("event: status\n")
+    data = json.loads(events[0].split("data: ", 1)[1])
+    assert data["status"] == "succeeded" and data["output"]["frames"] == 3
+
+
+@pytest.fixture
+def live(tmp_path: Path) -> Iterator[tuple[str, JobStore]]:
+    """The app under a real uvicorn (SSE needs a real stream), and a worker-side store."""
+    settings = make_settings(tmp_path)
+    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        assert time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.01)
+    port = server.servers[0].sockets[0].getsockname()[1]
+    store = JobStore.from_url(settings.resolved_database_url)
+    yield f"http://127.0.0.1:{port}", store
+    store.close()
+    server.should_exit = True
+    thread.join(timeout=10)
+
+
+def _read_events(lines: Iterator[str]) -> Iterator[tuple[str, dict]]:
+    name = None
+    for line in lines:
+        if line.startswith("event: "):
+            name = line[len("event: ") :]
+        elif line.startswith("data: ") and name is not None:
+            yield name, json.loads(line[len("data: ") :])
+            name = None
+
+
+def test_events_stream_every_change_until_the_final_status(live) -> None:
+    base, store = live
+    with httpx.Client(base_url=base, timeout=20) as http:
+        files = {"foreground": ("a.png", image_bytes(), "image/png")}
+        job_id = http.post("/v1/jobs", files=files, data={"spec": '{"frames": 3}'}).json()["id"]
+        steps = [
+            lambda: store.claim(job_id, "w1", 60),
+            lambda: store.heartbeat(job_id, "w1", 60, frames_done=1, frames_total=15),
+            lambda: store.heartbeat(job_id, "w1", 60, frames_done=2, frames_total=15),
+            lambda: store.succeed(job_id, "w1", _fake_output(), render_seconds=1.0),
+        ]
+        seen = []
+        with http.stream("GET", f"/v1/jobs/{job_id}/events") as response:
+            assert response.headers["content-type"].startswith("text/event-stream")
+            for name, job in _read_events(response.iter_lines()):
+                seen.append((name, job["status"], job["progress"]["frames_done"]))
+                if steps:
+                    # The next change happens only after this one was seen: none can be missed.
+                    assert steps.pop(0)()
+        # The stream ended by itself after the final status.
+    assert seen == [
+        ("status", "queued", 0),
+        ("status", "running", 0),
+        ("progress", "running", 1),
+        ("progress", "running", 2),
+        ("status", "succeeded", 15),
+    ]
+
+
+def _fake_output() -> dict:
+    return {
+        "format": "mp4",
+        "width": 32,
+        "height": 24,
+        "frames": 15,
+        "fps": 24.0,
+        "duration": 0.625,
+        "bytes": 1,
+        "video": "overture.mp4",
+        "thumbnails": {"count": 15, "width": 32, "height": 24, "format": "jpeg"},
+        "sprite": None,
+    }
+
+
+def test_events_stream_ends_when_the_job_is_canceled(live) -> None:
+    base, store = live
+    with httpx.Client(base_url=base, timeout=20) as http:
+        files = {"foreground": ("a.png", image_bytes(), "image/png")}
+        job_id = http.post("/v1/jobs", files=files).json()["id"]
+        statuses = []
+        with http.stream("GET", f"/v1/jobs/{job_id}/events") as response:
+            for _, job in _read_events(response.iter_lines()):
+                statuses.append(job["status"])
+                if job["status"] == "queued":
+                    assert http.delete(f"/v1/jobs/{job_id}").status_code == 202
+    assert statuses == ["queued", "canceled"]
+
+
+# -- health ---------------------------------------------------------------------------------
+
+
+def test_healthz_and_readyz(client) -> None:
+    assert client.get("/healthz").json() == {"status": "ok"}
+    assert client.get("/readyz").json() == {"status": "ready"}
+
+
+def _metrics(client) -> dict[str, float]:
+    response = client.get("/metrics")
+    assert response.headers["content-type"].startswith("text/plain; version=0.0.4")
+    samples = {}
+    for line in response.text.splitlines():
+        if line and not line.startswith("#"):
+            name, value = line.rsplit(" ", 1)
+            samples[name] = float(value)
+    return samples
+
+
+def test_metrics_count_jobs_render_time_and_queue_depth(client) -> None:
+    ids = [submit(client, {"frames": 3, "hold": 0}).json()["id"] for _ in range(3)]
+    client.delete(f"/v1/jobs/{ids[2]}")
+    assert run_worker(client, ids[0]) == "succeeded"
+    samples = _metrics(client)
+    assert samples['overture_jobs{status="queued"}'] == 1
+    assert samples['overture_jobs{status="succeeded"}'] == 1
+    assert samples['overture_jobs{status="canceled"}'] == 1
+    assert samples['overture_jobs{status="running"}'] == 0
+    assert samples["overture_render_seconds_count"] == 1
+    assert samples["overture_render_seconds_sum"] > 0
+    assert samples["overture_queue_up"] == 1
+    # All three were enqueued; the in-process worker ran one directly, not from the queue.
+    assert samples["overture_queue_depth"] == 3
