@@ -12,7 +12,6 @@ from __future__ import annotations
 
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from importlib import metadata
 
 from fastapi import FastAPI
 from starlette.concurrency import run_in_threadpool
@@ -32,11 +31,9 @@ video, its thumbnails, sprite sheet and WebVTT track. Every error is
 `application/problem+json` with a stable `type`."""
 
 
-def _version() -> str:
-    try:
-        return metadata.version("overture")
-    except metadata.PackageNotFoundError:
-        return "0.0.0"
+# The version of the HTTP contract (the /v1 of the paths), not of the package: the committed
+# OpenAPI document must not change with how, or whether, the package was installed.
+API_VERSION = "1.0.0"
 
 
 def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
@@ -64,7 +61,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app = FastAPI(
         title="Overture",
-        version=_version(),
+        version=API_VERSION,
         description=DESCRIPTION,
         lifespan=lifespan,
     )

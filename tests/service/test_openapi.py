@@ -1,0 +1,86 @@
+"""The committed OpenAPI document is what the application serves, with stable operation ids,
+and every error answer in it is a Problem."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+from _api_fixtures import make_settings
+from fastapi.testclient import TestClient
+
+from engine.spec import OvertureSpec
+from service.api.app import create_app
+from service.api.openapi import DEFAULT_PATH, render
+from service.schemas import JobSpec
+
+OPERATIONS = {
+    ("post", "/v1/jobs"): "create_job",
+    ("get", "/v1/jobs"): "list_jobs",
+    ("get", "/v1/jobs/{job_id}"): "get_job",
+    ("delete", "/v1/jobs/{job_id}"): "delete_job",
+    ("get", "/v1/jobs/{job_id}/events"): "job_events",
+    ("get", "/v1/jobs/{job_id}/video"): "get_video",
+    ("get", "/v1/jobs/{job_id}/thumbnails"): "list_thumbnails",
+    ("get", "/v1/jobs/{job_id}/thumbnails/{k}"): "get_thumbnail",
+    ("get", "/v1/jobs/{job_id}/sprite.jpg"): "get_sprite",
+    ("get", "/v1/jobs/{job_id}/thumbnails.vtt"): "get_thumbnails_vtt",
+    ("get", "/healthz"): "healthz",
+    ("get", "/readyz"): "readyz",
+    ("get", "/metrics"): "metrics",
+}
+
+
+def test_committed_openapi_is_what_the_app_serves(tmp_path: Path) -> None:
+    committed = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    with TestClient(create_app(make_settings(tmp_path))) as client:
+        served = client.get("/openapi.json").json()
+    assert served == committed, "openapi/openapi.json is stale: run `python -m service.api.openapi`"
+
+
+def test_rendering_is_deterministic(tmp_path: Path) -> None:
+    app_a, app_b = create_app(make_settings(tmp_path)), create_app(make_settings(tmp_path))
+    assert render(app_a) == render(app_b)
+
+
+def test_operation_ids_are_stable() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    found = {
+        (method, path): op["operationId"]
+        for path, ops in schema["paths"].items()
+        for method, op in ops.items()
+    }
+    assert found == OPERATIONS
+
+
+def test_every_error_response_is_a_problem() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    for path, ops in schema["paths"].items():
+        for method, op in ops.items():
+            for code, response in op["responses"].items():
+                if int(code) >= 400:
+                    assert response["content"] == {
+                        "application/problem+json": {
+                            "schema": {"$ref": "#/components/schemas/Problem"}
+                        }
+                    }, (method, path, code)
+    assert "HTTPValidationError" not in schema["components"]["schemas"]
+
+
+def test_job_spec_schema_mirrors_the_engine_spec() -> None:
+    engine_fields = {f.name for f in dataclasses.fields(OvertureSpec)}
+    assert set(JobSpec.model_fields) == engine_fields | {"format", "thumbnail_width"}
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    job_spec = schema["components"]["schemas"]["JobSpec"]
+    assert job_spec["additionalProperties"] is False
+    assert set(job_spec["properties"]) == set(JobSpec.model_fields)
+
+
+def test_create_job_documents_the_multipart_body() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    body = schema["paths"]["/v1/jobs"]["post"]["requestBody"]["content"]["multipart/form-data"]
+    assert body["schema"]["required"] == ["foreground"]
+    assert set(body["schema"]["properties"]) == {"foreground", "background", "spec"}
+    spec = body["schema"]["properties"]["spec"]
+    assert spec["contentSchema"] == {"$ref": "#/components/schemas/JobSpec"}
