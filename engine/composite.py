@@ -65,6 +65,11 @@ def composite_mask(pixels: np.ndarray, coverage: np.ndarray, background: np.ndar
     coverage : (M, N) bool or float
         From :func:`engine.skew.skew_frame`; ignored for RGBA (the alpha carries it).
     background : (M, N, 3) uint8
+
+    Notes
+    -----
+    ``pixels`` are rounded and clipped, so for bicubic the negative lobe at the sheared edge
+    is lost here; :class:`engine.frames.FrameRenderer` blends the unclipped sum instead.
     """
     keep = 255 - _opacity255(pixels, coverage)
     out = pixels[..., :3].astype(np.uint32) + _div255(
