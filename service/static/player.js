@@ -58,6 +58,8 @@ export class Player {
     this.tip = $('scrub-tip');
     this.tile = $('scrub-tile');
     this.tipTime = $('scrub-time');
+    this.playToggle = $('play-toggle');
+    this.clock = $('scrub-clock');
     this.meta = $('result-meta');
     this.download = $('download-link');
     this.strip = $('thumb-strip');
@@ -154,19 +156,26 @@ export class Player {
     }
   }
 
-  /** Show frame k large, and put the video on it. */
+  /** Show frame k large: in the player (full size) when the video plays here, else its
+   *  thumbnail enlarged. */
   showFrame(k, url, count) {
     for (const [i, b] of [...this.strip.querySelectorAll('.strip-frame')].entries()) {
       b.setAttribute('aria-pressed', String(i === k));
     }
-    this.largeImg.src = url;
-    this.largeImg.alt = `Frame ${k + 1} of ${count}`;
-    this.largeCaption.textContent = `Frame ${k + 1} of ${count} (t = ${(k / this.fps).toFixed(3)} s)`;
-    this.large.hidden = false;
-    if (!this.video.hidden) {
+    const inPlayer = !this.video.hidden;
+    const when = `Frame ${k + 1} of ${count} (t = ${(k / this.fps).toFixed(3)} s)`;
+    this.largeImg.hidden = inPlayer;
+    if (inPlayer) {
       this.video.pause();
       this.video.currentTime = (k + 0.5) / this.fps; // the middle of frame k, not its edge
+      this.largeCaption.textContent = `${when}, shown in the player above.`;
+      this.video.scrollIntoView({ block: 'nearest' });
+    } else {
+      this.largeImg.src = url;
+      this.largeImg.alt = `Frame ${k + 1} of ${count}`;
+      this.largeCaption.textContent = when;
     }
+    this.large.hidden = false;
   }
 
   duration() {
@@ -227,6 +236,20 @@ export class Player {
     for (const name of ['timeupdate', 'seeked', 'loadedmetadata', 'durationchange']) {
       this.video.addEventListener(name, () => this.sync());
     }
+    // Own controls instead of the native ones, whose timeline has no hover preview.
+    const toggle = () => {
+      if (this.video.paused) this.video.play().catch(() => {});
+      else this.video.pause();
+    };
+    this.playToggle.addEventListener('click', toggle);
+    this.video.addEventListener('click', toggle);
+    for (const name of ['play', 'pause', 'ended', 'emptied']) {
+      this.video.addEventListener(name, () => {
+        const paused = this.video.paused;
+        this.playToggle.textContent = paused ? '▶' : '❚❚';
+        this.playToggle.setAttribute('aria-label', paused ? 'Play' : 'Pause');
+      });
+    }
   }
 
   /** The floating box over the scrub bar: the sprite tile of time t. */
@@ -243,10 +266,10 @@ export class Player {
       this.tile.hidden = true;
     }
     this.tip.hidden = false;
-    const trackWidth = this.track.clientWidth;
-    const tipWidth = this.tip.offsetWidth;
-    const left = Math.min(Math.max(0, fraction * trackWidth - tipWidth / 2), Math.max(0, trackWidth - tipWidth));
-    this.tip.style.left = `${left}px`;
+    // Centred over the hovered point of the track, kept inside the scrub row.
+    const centre = this.track.offsetLeft + fraction * this.track.clientWidth;
+    const room = Math.max(0, this.scrub.clientWidth - this.tip.offsetWidth);
+    this.tip.style.left = `${Math.min(Math.max(0, centre - this.tip.offsetWidth / 2), room)}px`;
   }
 
   sync() {
@@ -259,6 +282,7 @@ export class Player {
     this.track.setAttribute('aria-valuenow', t.toFixed(2));
     const frame = Math.min(this.frames, Math.floor(t * this.fps) + 1);
     this.track.setAttribute('aria-valuetext', `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`);
+    this.clock.textContent = `${t.toFixed(2)} / ${duration.toFixed(2)} s`;
   }
 }
 

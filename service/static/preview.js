@@ -15,6 +15,18 @@ export function roundHalfAway(x) {
 }
 
 /**
+ * The nearest source index of output position p on a line shifted by D: roundHalfAway(p - D)
+ * computed exactly, as the engine does. D = K + F with K = floor(D) and F = D - K (both exact),
+ * so p - D = (p - K) - F needs no rounding of its own.
+ */
+export function nearestSource(p, K, F) {
+  const j = p - K;
+  if (F < 0.5) return j;
+  if (F > 0.5) return j - 1;
+  return j >= 1 ? j : j - 1; // x = j - 0.5 exactly: away from zero
+}
+
+/**
  * Skew an RGBA image by `phi` degrees with nearest neighbour.
  *
  * @param {{width: number, height: number, data: Uint8ClampedArray}} src  RGBA pixels
@@ -29,25 +41,20 @@ export function skewNearest(src, phi, { axis = 'vertical', edge = null, sign = 1
   // phi * (pi / 180) and not (phi * pi) / 180: the same rounding as NumPy's deg2rad.
   const t = Math.tan(phi * (Math.PI / 180));
   const s = sign < 0 ? -1 : 1;
-  if (axis === 'horizontal') {
-    const m0 = edge === 'bottom' ? M - 1 : 0;
-    for (let mp = 0; mp < M; mp++) {
-      const shift = s * (mp - m0) * t;
-      for (let np = 0; np < N; np++) {
-        const n = roundHalfAway(np - shift);
-        if (n < 0 || n >= N) continue;
-        copyPixel(data, (mp * N + n) * 4, out, mp * N + np, coverage);
-      }
-    }
-  } else {
-    const n0 = edge === 'right' ? N - 1 : 0;
-    for (let np = 0; np < N; np++) {
-      const shift = s * (np - n0) * t;
-      for (let mp = 0; mp < M; mp++) {
-        const m = roundHalfAway(mp - shift);
-        if (m < 0 || m >= M) continue;
-        copyPixel(data, (m * N + np) * 4, out, mp * N + np, coverage);
-      }
+  const horizontal = axis === 'horizontal';
+  const lines = horizontal ? M : N; // rows shift along n, or columns along m
+  const extent = horizontal ? N : M;
+  const fixed = horizontal ? (edge === 'bottom' ? M - 1 : 0) : (edge === 'right' ? N - 1 : 0);
+  for (let k = 0; k < lines; k++) {
+    // Past the image by more than its length every sample is outside; clamping keeps K exact.
+    const D = Math.min(Math.max(s * (k - fixed) * t, -(extent + 8)), extent + 8);
+    const K = Math.floor(D);
+    const F = D - K;
+    for (let p = 0; p < extent; p++) {
+      const q = nearestSource(p, K, F);
+      if (q < 0 || q >= extent) continue;
+      if (horizontal) copyPixel(data, (k * N + q) * 4, out, k * N + p, coverage);
+      else copyPixel(data, (q * N + k) * 4, out, p * N + k, coverage);
     }
   }
   return { data: out, coverage };

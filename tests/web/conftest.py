@@ -168,7 +168,7 @@ def _pattern(width: int, height: int, seed: int, floor: int = 0) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Small input files: two 96x64 RGB PNGs and an HTML page named bad.png."""
+    """Small input files: two 96x64 RGB PNGs, a 192x128 picture, an HTML page named bad.png."""
     folder = tmp_path_factory.mktemp("web-images")
     paths = {
         "foreground": folder / "foreground.png",
@@ -180,7 +180,20 @@ def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     # the background has none.
     Image.fromarray(_pattern(96, 64, seed=2, floor=1)[::-1, ::-1].copy()).save(paths["background"])
     paths["bad"].write_text("<!doctype html><html><body>not an image</body></html>\n")
+    paths["picture"] = folder / "picture.png"
+    _picture(192, 128).save(paths["picture"])
     return paths
+
+
+def _picture(width: int, height: int) -> Image.Image:
+    """A small landscape (sky, sun, hills), kinder to the README's screenshot than noise."""
+    m, n = np.mgrid[0:height, 0:width]
+    sky = np.stack([70 + 120 * m / height, 140 + 90 * m / height, 235 + 0 * m], axis=-1)
+    hills = m > height * (0.62 + 0.12 * np.sin(n / width * 2 * np.pi * 1.3))
+    image = np.where(hills[..., None], np.array([60, 140, 70]), sky)
+    sun = (m - height * 0.3) ** 2 + (n - width * 0.75) ** 2 < (height * 0.14) ** 2
+    image = np.where(sun[..., None], np.array([250, 200, 60]), image)
+    return Image.fromarray(image.astype(np.uint8))
 
 
 @pytest.fixture

@@ -24,11 +24,13 @@ FINAL = {"succeeded", "failed", "canceled"}
 # An independent reference of the preview, from the paper's equations (docs/design.md).
 
 
-def round_half_away(x: np.ndarray) -> np.ndarray:
-    """Round half away from zero, exactly (x - floor(x) is exact for these magnitudes)."""
-    a = np.abs(x)
-    up = np.floor(a) + (a - np.floor(a) >= 0.5)
-    return np.sign(x) * up
+def source_index(p: np.ndarray, shift: np.ndarray) -> np.ndarray:
+    """round_half_away_from_zero(p - shift), the real number, not its float64 rounding:
+    shift = K + F with K = floor(shift) and F = shift - K exact, so p - shift = (p - K) - F."""
+    k = np.floor(shift)
+    f = shift - k
+    j = p - k
+    return np.where(f < 0.5, j, np.where(f > 0.5, j - 1, np.where(j >= 1, j, j - 1)))
 
 
 def reference_skew(image: np.ndarray, phi: float, axis: str, edge: str, sign: int):
@@ -39,12 +41,12 @@ def reference_skew(image: np.ndarray, phi: float, axis: str, edge: str, sign: in
     mp, npr = np.mgrid[0:rows, 0:cols]
     if axis == "vertical":
         n0 = 0 if edge == "left" else cols - 1
-        m = round_half_away(mp - sign * (npr - n0) * t)
+        m = source_index(mp, (sign * (npr - n0)).astype(np.float64) * t)
         inside = (m >= 0) & (m < rows)
         src_m, src_n = np.where(inside, m, 0).astype(int), npr
     else:
         m0 = 0 if edge == "top" else rows - 1
-        n = round_half_away(npr - sign * (mp - m0) * t)
+        n = source_index(npr, (sign * (mp - m0)).astype(np.float64) * t)
         inside = (n >= 0) & (n < cols)
         src_m, src_n = mp, np.where(inside, n, 0).astype(int)
     pixels = np.where(inside[..., None], image[src_m, src_n], 0).astype(np.uint8)
@@ -372,13 +374,13 @@ def test_render_progress_player_frames_sprite_hover_and_download(
 ):
     requests = []
     page.on("request", lambda request: requests.append(request.url))
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    page.get_by_label("Background colour").fill("#1f5fbf")
+    page.get_by_label("Foreground image").set_input_files(images["picture"])
+    page.get_by_label("Background colour").fill("#202830")
     form = page.locator("#job-form")
     form.get_by_label("Skew frames (N1)").fill("4")
     form.get_by_label("Hold frames (N2)").fill("2")
     form.get_by_label("Frames per second").fill("12")
-    form.get_by_label("Thumbnail width").fill("48")
+    form.get_by_label("Thumbnail width").fill("80")
     set_angle(page, 40)
     page.get_by_role("button", name="Render overture").click()
 
@@ -392,7 +394,7 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
     meta = video.evaluate("(v) => ({d: v.duration, w: v.videoWidth, h: v.videoHeight})")
     assert abs(meta["d"] - 6 / 12) <= 1 / 12 + 1e-3, meta
-    assert (meta["w"], meta["h"]) == (96, 64)
+    assert (meta["w"], meta["h"]) == (192, 128)
 
     strip = page.locator("#thumb-strip .strip-frame img")
     page.wait_for_function(
@@ -426,6 +428,10 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     assert tile["pos"] == f"{-x}px {-y}px"
     assert (tile["w"], tile["h"]) == (f"{w}px", f"{h}px")
     screenshot(page, "finished.png", readme=True)
+
+    page.get_by_role("button", name="Play", exact=True).click()
+    page.wait_for_function("() => document.getElementById('result-video').ended")
+    assert page.get_by_role("button", name="Play", exact=True).is_visible()
 
     with page.expect_download() as download:
         page.get_by_role("link", name="Download").click()
