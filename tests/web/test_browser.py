@@ -8,8 +8,10 @@ timeline, browse the frames, download, reopen and delete jobs; with the keyboard
 from __future__ import annotations
 
 import base64
+import io
 import json
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -442,6 +444,39 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     item = page.locator(f"#job-list [data-job-id='{job_id}']")
     item.wait_for()
     assert item.get_attribute("data-status") == "succeeded"
+
+
+@pytest.mark.parametrize(
+    ("preset", "background", "total", "index"),
+    [("Paper movie 1", False, 10, 2), ("Paper movie 2", True, 13, 5)],
+)
+def test_paper_movie_renders_the_frame_the_preview_showed(
+    page, images, server_url, preset, background, total, index
+):
+    """The presets end to end, and the preview's shear and composite equal to the engine's,
+    pixel for pixel: the paper's figures 6 and 8 are the 60 degree frames, the 3rd of movie 1
+    (over red) and the 6th of movie 2 (paper-xor over an image)."""
+    page.get_by_label("Foreground image").set_input_files(images["foreground"])
+    if background:
+        page.get_by_label("Background image").set_input_files(images["background"])
+        page.locator("#background-preview").wait_for()
+    page.get_by_role("button", name=preset).click()
+    page.get_by_label("Format").select_option("zip")  # PNG frames: lossless, comparable
+    set_angle(page, 60)
+    shown = canvas_pixels(page)[..., :3]
+    page.get_by_role("button", name="Render overture").click()
+    wait_until_rendered(page)
+    assert f"{total} of {total} frames" in page.locator("#progress-text").text_content()
+    page.locator("#thumb-strip .strip-frame").nth(total - 1).wait_for()
+    assert page.locator("#thumb-strip .strip-frame").count() == total
+    assert "zip" in page.locator("#player-note").text_content()
+
+    href = page.get_by_role("link", name="Download").get_attribute("href")
+    archive = zipfile.ZipFile(io.BytesIO(page.request.get(f"{server_url}{href}").body()))
+    names = sorted(archive.namelist())
+    assert len(names) == total
+    frame = np.asarray(Image.open(io.BytesIO(archive.read(names[index]))).convert("RGB"))
+    np.testing.assert_array_equal(frame, shown)
 
 
 def test_progress_falls_back_to_polling_when_the_event_stream_fails(page, images):
