@@ -14,6 +14,7 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 
 from service.api import health, jobs, outputs, web
@@ -41,7 +42,12 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     settings.ensure_dirs()
     store = JobStore.from_url(settings.resolved_database_url)
     if store.engine.dialect.name == "sqlite":
-        upgrade(store.engine)
+        try:
+            upgrade(store.engine)
+        except OperationalError:
+            # Another process created the table at the same moment ("already exists", or a
+            # busy snapshot); the second run finds the schema at head and does nothing.
+            upgrade(store.engine)
     return store, JobQueue(settings)
 
 
