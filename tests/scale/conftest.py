@@ -245,13 +245,39 @@ class Cluster:
     env: dict[str, str]
     logs: Path
     procs: list[Proc] = field(default_factory=list)
+    _gate_read: int = -1
+    _gate_write: int = -1
 
-    def _start(self, name: str, args: list[str], **popen: Any) -> Proc:
+    def gate(self) -> int:
+        """A starting gate: processes started with ``gate=`` wait (in a shell, before the
+        interpreter starts) until :meth:`open_gate`, so that they really start together."""
+        read, self._gate_write = os.pipe()
+        self._gate_read = read
+        return read
+
+    def open_gate(self) -> None:
+        os.close(self._gate_write)
+        os.close(self._gate_read)
+
+    def start(
+        self,
+        name: str,
+        args: list[str],
+        *,
+        env: dict[str, str] | None = None,
+        gate: int | None = None,
+        **popen: Any,
+    ) -> Proc:
+        """Start ``overture <args>`` in a process group of its own, output to a log file."""
         log = self.logs / f"{name}.log"
         handle = log.open("ab")
+        argv = OVERTURE + args
+        if gate is not None:
+            argv = ["sh", "-c", f'read _ < /dev/fd/{gate}; exec "$0" "$@"', *argv]
+            popen["pass_fds"] = (gate,)
         popen_proc = subprocess.Popen(
-            OVERTURE + args,
-            env=self.env,
+            argv,
+            env={**self.env, **(env or {})},
             cwd=REPO,
             stdin=subprocess.DEVNULL,
             stdout=handle,
@@ -270,16 +296,37 @@ class Cluster:
         )
         assert result.returncode == 0, result.stderr.decode(errors="replace")
 
-    def api(self, name: str = "api", port: int | None = None, *, wait: bool = True) -> Proc:
+    def api(
+        self,
+        name: str = "api",
+        port: int | None = None,
+        *,
+        wait: bool = True,
+        migrate: bool = True,
+        env: dict[str, str] | None = None,
+        **popen: Any,
+    ) -> Proc:
+        """``overture api --port P``; ``env`` overrides this process's variables only."""
         port = port or free_port()
-        proc = self._start(name, ["api", "--host", "127.0.0.1", "--port", str(port)])
+        args = ["api", "--host", "127.0.0.1", "--port", str(port)]
+        proc = self.start(name, args + ([] if migrate else ["--no-migrate"]), env=env, **popen)
         proc.port = port
         if wait:
             self.wait_ready(proc)
         return proc
 
-    def worker(self, name: str = "worker", workers: int = 1, **popen: Any) -> Proc:
-        return self._start(name, ["worker", "--workers", str(workers)], **popen)
+    def worker(
+        self,
+        name: str = "worker",
+        workers: int = 1,
+        *,
+        migrate: bool = True,
+        env: dict[str, str] | None = None,
+        **popen: Any,
+    ) -> Proc:
+        """``overture worker --workers N``, a host of its own (its own process group)."""
+        args = ["worker", "--workers", str(workers)] + ([] if migrate else ["--no-migrate"])
+        return self.start(name, args, env=env, **popen)
 
     def wait_ready(self, proc: Proc, timeout: float = 60) -> None:
         def ready() -> bool:
