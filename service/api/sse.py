@@ -39,10 +39,13 @@ async def job_events(
     store: JobStore,
     first: JobRecord,
     *,
-    poll_seconds: float = POLL_SECONDS,
-    keepalive_seconds: float = KEEPALIVE_SECONDS,
+    poll_seconds: float | None = None,
+    keepalive_seconds: float | None = None,
 ) -> AsyncIterator[str]:
-    """The event stream of a job, starting with ``first`` (already loaded by the route)."""
+    """The event stream of a job, starting with ``first`` (already loaded by the route);
+    the intervals default to the module's :data:`POLL_SECONDS` and :data:`KEEPALIVE_SECONDS`."""
+    poll_seconds = POLL_SECONDS if poll_seconds is None else poll_seconds
+    keepalive_seconds = KEEPALIVE_SECONDS if keepalive_seconds is None else keepalive_seconds
     record: JobRecord | None = first
     yield f"retry: {RETRY_MILLISECONDS}\n\n"
     last: tuple[object, ...] | None = None

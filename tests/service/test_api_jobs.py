@@ -25,6 +25,7 @@ from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
 )
 
 from engine.spec import OvertureSpec
+from service.api import sse
 from service.api.app import create_app
 from service.files import JobFiles
 from service.store import JobStore
@@ -327,6 +328,24 @@ def test_events_stream_every_change_until_the_final_status(live) -> None:
         ("progress", "running", 2),
         ("status", "succeeded", 15),
     ]
+
+
+def test_idle_event_stream_sends_keep_alive_comments(live, monkeypatch) -> None:
+    monkeypatch.setattr(sse, "KEEPALIVE_SECONDS", 0.3)
+    base, store = live
+    with httpx.Client(base_url=base, timeout=20) as http:
+        files = {"foreground": ("a.png", image_bytes(), "image/png")}
+        job_id = http.post("/v1/jobs", files=files).json()["id"]
+        lines = []
+        with http.stream("GET", f"/v1/jobs/{job_id}/events") as response:
+            for line in response.iter_lines():
+                lines.append(line)
+                if line == ": keep-alive" and lines.count(line) == 2:
+                    assert http.delete(f"/v1/jobs/{job_id}").status_code == 202
+    assert lines[0] == "retry: 1000"
+    assert lines.count(": keep-alive") == 2
+    events = [line for line in lines if line.startswith("event: ")]
+    assert events == ["event: status", "event: status"]  # queued, then canceled
 
 
 def _fake_output() -> dict:
