@@ -25,45 +25,12 @@ HALF = ONE >> 1
 _JIT = {"cache": True, "nogil": True, "boundscheck": False}
 
 
-def line_ranges(
-    lo: np.ndarray, hi: np.ndarray, extent: int, increasing: bool
-) -> tuple[np.ndarray, np.ndarray]:
-    """For each position ``p < extent``, the lines ``[start, end)`` with ``lo <= p < hi``.
-
-    ``lo`` and ``hi`` are monotone in the same direction (``increasing`` or not), so the lines
-    valid at one position are one interval.
-    """
-    p = np.arange(extent, dtype=np.int64)
-    count = lo.shape[0]
-    if increasing:
-        end = np.searchsorted(lo, p, side="right")
-        start = np.searchsorted(hi, p, side="right")
-    else:
-        start = count - np.searchsorted(lo[::-1], p, side="right")
-        end = count - np.searchsorted(hi[::-1], p, side="right")
-    return start.astype(np.int64), np.maximum(end, start).astype(np.int64)
-
-
-LONG_RUN = 16  # mean run length (pixels) from which whole-run copies beat pixel moves
-
-
-def _runs(c: np.ndarray) -> tuple[np.ndarray, bool]:
-    """``ends[k]``: the first line after ``k`` with another offset; and whether runs are long."""
-    count = c.shape[0]
-    bounds = np.append(np.flatnonzero(np.diff(c)) + 1, count)
-    ends = bounds[np.searchsorted(bounds, np.arange(count), side="right")].astype(np.int64)
-    return ends, bounds.shape[0] * LONG_RUN <= count
-
-
-def _increasing(c: np.ndarray) -> bool:
-    return bool(c[-1] >= c[0])
-
-
 # ---------------------------------------------------------------------------------- nearest
 # Arrays are flat; indices are cast to uint64 because numba's wraparound check on signed
 # indices keeps LLVM from vectorising the copy loops (10x slower).
 
 U = np.uint64
+LONG_RUN = 16  # mean run length (pixels) from which whole-run copies beat pixel moves
 
 
 @nb.njit(**_JIT)
@@ -199,53 +166,6 @@ def _horizontal_nearest_alpha(src, bg, bg_stride, out, rows, c, lo, hi):
         _copy(out, o, bg, bo, a * 3)
         _blend(out, o + a * 3, src, p * swidth + (a - c[p]) * 4, bg, bo + a * 3, b - a)
         _copy(out, o + b * 3, bg, bo + b * 3, width - b * 3)
-
-
-def nearest(
-    src: np.ndarray,
-    bg: np.ndarray,
-    bg_step: int,
-    out: np.ndarray,
-    channels: int,
-    vertical: bool,
-    c: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    alpha: bool = False,
-) -> None:
-    """Nearest-neighbour skew of ``src`` over ``bg`` into ``out`` (2-D byte views).
-
-    ``c, lo, hi`` is :class:`engine.skew.NearestLines`. With ``alpha`` the source is
-    premultiplied RGBA (``channels`` = 4) and ``out`` / ``bg`` are RGB; otherwise ``out``
-    and ``bg`` have the source's ``channels``.
-    """
-    rows = out.shape[0]
-    flat_src, flat_bg, flat_out = src.reshape(-1), bg.reshape(-1), out.reshape(-1)
-    stride = bg_step * bg.shape[1]
-    if vertical:
-        start, end = line_ranges(lo, hi, rows, _increasing(c))
-        if alpha:
-            _vertical_nearest_alpha(flat_src, flat_bg, stride, flat_out, rows, c, start, end)
-        else:
-            delta = -c * src.shape[1]
-            ends, long_runs = _runs(c)
-            _vertical_nearest(
-                flat_src,
-                flat_bg,
-                stride,
-                flat_out,
-                rows,
-                channels,
-                delta,
-                start,
-                end,
-                ends,
-                long_runs,
-            )
-    elif alpha:
-        _horizontal_nearest_alpha(flat_src, flat_bg, stride, flat_out, rows, c, lo, hi)
-    else:
-        _horizontal_nearest(flat_src, flat_bg, stride, flat_out, rows, channels, c, lo, hi)
 
 
 # ----------------------------------------------------------------------------- interpolated
@@ -494,44 +414,162 @@ def _horizontal_resample(
         _copy(out, o + vb * outc, bg, bo + vb * outc, width - vb * outc)
 
 
-def resample(
-    src: np.ndarray,
-    channels: int,
-    alpha: bool,
-    bg: np.ndarray,
-    bg_step: int,
-    out: np.ndarray,
-    vertical: bool,
-    base: np.ndarray,
-    w: np.ndarray,
-    first: np.ndarray,
-) -> None:
-    """Bilinear / bicubic skew of ``src`` over ``bg`` into ``out`` (2-D byte views).
+# ---------------------------------------------------------------------------------- tables
+# The per-line tables of engine.skew (line_shifts, nearest_lines, tap_lines), rebuilt here so
+# that a frame costs one call: in NumPy they took a few hundred microseconds per frame.
 
-    ``base`` and ``w`` (int32, units of ``ONE``) are :class:`engine.skew.TapLines`;
-    ``first`` is each line's lowest valid source index (0). ``alpha`` as in :func:`nearest`.
+
+@nb.njit(**_JIT)
+def _shifts(count, extent, tan, fixed, sign):
+    k = np.empty(count, dtype=np.int64)
+    f = np.empty(count, dtype=np.float64)
+    limit = float(extent + 8)
+    for i in range(count):
+        d = float(sign * (i - fixed)) * tan
+        d = min(max(d, -limit), limit)
+        fl = np.floor(d)
+        k[i] = np.int64(fl)
+        f[i] = d - fl
+    return k, f
+
+
+@nb.njit(**_JIT)
+def _ranges(lo, hi, extent, increasing):
+    # positions p: lines valid where lo <= p < hi; lo, hi monotone alike -> one interval
+    count = lo.shape[0]
+    n_lo = np.zeros(extent + 1, dtype=np.int64)
+    n_hi = np.zeros(extent + 1, dtype=np.int64)
+    for i in range(count):
+        n_lo[min(max(lo[i], 0), extent)] += 1
+        n_hi[min(max(hi[i], 0), extent)] += 1
+    start = np.empty(extent, dtype=np.int64)
+    end = np.empty(extent, dtype=np.int64)
+    below_lo = 0
+    below_hi = 0
+    for p in range(extent):
+        below_lo += n_lo[p]  # lines with lo <= p
+        below_hi += n_hi[p]  # lines with hi <= p
+        if increasing:
+            a, b = below_hi, below_lo
+        else:
+            a, b = count - below_lo, count - below_hi
+        start[p] = a
+        end[p] = max(a, b)
+    return start, end
+
+
+@nb.njit(**_JIT)
+def _run_ends(c):
+    count = c.shape[0]
+    ends = np.empty(count, dtype=np.int64)
+    runs = 0
+    e = count
+    for i in range(count - 1, -1, -1):
+        if i + 1 < count and c[i] != c[i + 1]:
+            e = i + 1
+            runs += 1
+        ends[i] = e
+    return ends, (runs + 1) * LONG_RUN <= count
+
+
+@nb.njit(**_JIT)
+def _keys(x):
+    a = -0.5
+    x = abs(x)
+    if x <= 1.0:
+        return (a + 2) * x * x * x - (a + 3) * x * x + 1
+    if x < 2.0:
+        return a * x * x * x - 5 * a * x * x + 8 * a * x - 4 * a
+    return 0.0
+
+
+@nb.njit(**_JIT)
+def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign, taps):
+    """Skew ``src`` over ``bg`` into ``out`` (flat byte arrays), building the tables.
+
+    ``taps``: 1 nearest, 2 bilinear, 4 bicubic. ``alpha``: ``src`` is premultiplied RGBA
+    and ``out`` / ``bg`` are RGB; otherwise all have ``ch`` channels. ``bg`` row ``p`` starts
+    at ``p * bg_stride`` (0 repeats one row). ``tan`` is ``np.tan(np.deg2rad(phi))``.
     """
-    rows = out.shape[0]
-    taps = w.shape[1]
-    extent = rows if vertical else out.shape[1] // (3 if alpha else channels)
-    any_lo, any_hi = first - base - (taps - 1), extent - base
-    all_lo, all_hi = first - base, extent - base - taps + 1
-    flat_src, flat_bg, flat_out = src.reshape(-1), bg.reshape(-1), out.reshape(-1)
-    stride = bg_step * bg.shape[1]
+    outc = 3 if alpha else ch
+    cols = out.shape[0] // rows // outc
+    count, extent = (cols, rows) if vertical else (rows, cols)
+    k, f = _shifts(count, extent, tan, fixed, sign)
+    integral = True
+    for i in range(count):
+        if f[i] != 0.0:
+            integral = False
+    increasing = sign > 0  # D = s (k - k0) tan grows with k iff s > 0
+    if taps == 1 or integral:
+        # integral shifts put all weight on one tap: every interpolation is this exact copy
+        c = np.empty(count, dtype=np.int64)
+        lo = np.empty(count, dtype=np.int64)
+        hi = np.empty(count, dtype=np.int64)
+        for i in range(count):
+            c[i] = k[i] + (1 if f[i] > 0.5 else 0)
+            first = 1 if f[i] == 0.5 else 0  # x = -0.5 rounds away from zero, to -1
+            lo[i] = min(max(c[i] + first, 0), extent)
+            hi[i] = max(min(max(c[i] + extent, 0), extent), lo[i])
+        if vertical:
+            start, end = _ranges(lo, hi, extent, increasing)
+            if alpha:
+                _vertical_nearest_alpha(src, bg, bg_stride, out, rows, c, start, end)
+            else:
+                ends, long_runs = _run_ends(c)
+                delta = -c * (cols * ch)
+                _vertical_nearest(
+                    src, bg, bg_stride, out, rows, ch, delta, start, end, ends, long_runs
+                )
+        elif alpha:
+            _horizontal_nearest_alpha(src, bg, bg_stride, out, rows, c, lo, hi)
+        else:
+            _horizontal_nearest(src, bg, bg_stride, out, rows, ch, c, lo, hi)
+        return
+    base = np.empty(count, dtype=np.int64)
+    w = np.empty((count, taps), dtype=np.int32)
+    wf = np.empty(taps, dtype=np.float64)
+    for i in range(count):
+        if taps == 2:
+            base[i] = -k[i] - 1
+            wf[0] = f[i]
+            wf[1] = 1.0 - f[i]
+        else:
+            u = 1.0 - f[i]
+            base[i] = -k[i] - 2
+            wf[0] = _keys(1.0 + u)
+            wf[1] = _keys(u)
+            wf[2] = _keys(1.0 - u)
+            wf[3] = _keys(2.0 - u)
+        total = 0
+        heavy = 0
+        for j in range(taps):
+            w[i, j] = np.int32(np.rint(wf[j] * ONE))
+            total += w[i, j]
+            if w[i, j] > w[i, heavy]:
+                heavy = j
+        w[i, heavy] += ONE - total  # a full pixel stays exactly 1
+    first = np.zeros(count, dtype=np.int64)
+    any_lo = first - base - (taps - 1)
+    any_hi = extent - base
+    all_lo = first - base
+    all_hi = extent - base - taps + 1
     if vertical:
-        increasing = bool(base[-1] <= base[0])
-        vstart, vend = line_ranges(any_lo, any_hi, extent, increasing)
-        istart, iend = line_ranges(all_lo, all_hi, extent, increasing)
-        ends, long_runs = _runs(base)
-        w0b = np.repeat(w[:, 0], channels)
-        w1b = np.repeat(w[:, 1], channels)
+        vstart, vend = _ranges(any_lo, any_hi, extent, increasing)
+        istart, iend = _ranges(all_lo, all_hi, extent, increasing)
+        ends, long_runs = _run_ends(base)
+        w0b = np.empty(count * ch, dtype=np.int32)
+        w1b = np.empty(count * ch, dtype=np.int32)
+        for i in range(count):
+            for q in range(ch):
+                w0b[i * ch + q] = w[i, 0]
+                w1b[i * ch + q] = w[i, 1]
         _vertical_resample(
-            flat_src,
-            channels,
+            src,
+            ch,
             alpha,
-            flat_bg,
-            stride,
-            flat_out,
+            bg,
+            bg_stride,
+            out,
             rows,
             base,
             w,
@@ -547,15 +585,50 @@ def resample(
         )
     else:
         _horizontal_resample(
-            flat_src,
-            channels,
+            src,
+            ch,
             alpha,
-            flat_bg,
-            stride,
-            flat_out,
+            bg,
+            bg_stride,
+            out,
             rows,
             base,
             w,
             first,
-            *(np.clip(x, 0, extent) for x in (any_lo, any_hi, all_lo, all_hi)),
+            np.clip(any_lo, 0, extent),
+            np.clip(any_hi, 0, extent),
+            np.clip(all_lo, 0, extent),
+            np.clip(all_hi, 0, extent),
         )
+
+
+def skew_into(
+    src: np.ndarray,
+    bg: np.ndarray,
+    bg_step: int,
+    out: np.ndarray,
+    *,
+    alpha: bool,
+    vertical: bool,
+    phi: float,
+    fixed: int,
+    sign: int,
+    taps: int,
+) -> None:
+    """Python entry: ``src`` (M, N, C), ``bg`` rows (R, N * C_out), ``out`` (M, N, C_out),
+    all C-contiguous uint8; see :func:`render`."""
+    tan = float(np.tan(np.deg2rad(np.float64(phi))))
+    render(
+        src.reshape(-1),
+        src.shape[2],
+        alpha,
+        bg.reshape(-1),
+        bg_step * bg.shape[1],
+        out.reshape(-1),
+        out.shape[0],
+        vertical,
+        tan,
+        fixed,
+        sign,
+        taps,
+    )

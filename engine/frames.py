@@ -28,12 +28,7 @@ from engine import _kernels
 from engine.composite import composite_paper_xor, premultiply
 from engine.errors import EngineError, ImageError
 from engine.plan import frame_count, frame_plan
-from engine.skew import (
-    EDGES_BY_AXIS,
-    line_shifts,
-    nearest_lines,
-    tap_lines,
-)
+from engine.skew import EDGES_BY_AXIS, TAPS
 from engine.spec import OvertureSpec
 
 __all__ = ["FrameRenderer", "frame_count", "iter_frames", "render_frame"]
@@ -123,42 +118,18 @@ class FrameRenderer:
             raise EngineError(
                 f"out must be a C-contiguous {self.shape} uint8 array", field="out", value=out.shape
             )
-        channels = self._src.shape[2]
-        src2 = self._src.reshape(rows, cols * channels)
-        out2 = out.reshape(rows, cols * 3)
-        spec = self.spec
-        count, extent = (cols, rows) if self._vertical else (rows, cols)
-        shifts = line_shifts(count, extent, phi, fixed=self._fixed, sign=spec.sign)
-        # With integral shifts every interpolation reduces to the nearest copy (all weight on
-        # one tap), so take the exact, faster path.
-        if spec.interpolation == "nearest" or not shifts.f.any():
-            table = nearest_lines(shifts)
-            _kernels.nearest(
-                src2,
-                self._bg_rows,
-                self._bg_step,
-                out2,
-                channels,
-                self._vertical,
-                table.c,
-                table.lo,
-                table.hi,
-                alpha=self._alpha,
-            )
-        else:
-            taps = tap_lines(shifts, spec.interpolation)
-            _kernels.resample(
-                src2,
-                channels,
-                self._alpha,
-                self._bg_rows,
-                self._bg_step,
-                out2,
-                self._vertical,
-                taps.base,
-                taps.fixed_point(),
-                np.zeros_like(taps.base),
-            )
+        _kernels.skew_into(
+            self._src,
+            self._bg_rows,
+            self._bg_step,
+            out,
+            alpha=self._alpha,
+            vertical=self._vertical,
+            phi=phi,
+            fixed=self._fixed,
+            sign=self.spec.sign,
+            taps=TAPS[self.spec.interpolation],
+        )
         if self._xor:
             out[...] = composite_paper_xor(out, self._xor_bg)
         return out

@@ -288,34 +288,30 @@ def skew_frame(
     from engine import _kernels
 
     edge = _check(image, phi, axis, edge, sign, interpolation)
-    shifts = _geometry(image, phi, axis, edge, sign)
     src = np.ascontiguousarray(image)
     rows, cols, channels = src.shape
+    vertical = axis == "vertical"
+    extent_axis = cols if vertical else rows
+    fixed = 0 if edge == EDGES_BY_AXIS[axis][0] else extent_axis - 1
     out = np.empty_like(src)
     zero = np.zeros((1, cols * channels), dtype=np.uint8)
-    src2 = src.reshape(rows, cols * channels)
-    out2 = out.reshape(rows, cols * channels)
+    _kernels.skew_into(
+        src,
+        zero,
+        0,
+        out,
+        alpha=False,
+        vertical=vertical,
+        phi=phi,
+        fixed=fixed,
+        sign=sign,
+        taps=TAPS[interpolation],
+    )
+    shifts = _geometry(image, phi, axis, edge, sign)
     if interpolation == "nearest":
-        table = nearest_lines(shifts)
-        _kernels.nearest(
-            src2, zero, 0, out2, channels, axis == "vertical", table.c, table.lo, table.hi
-        )
-        coverage = _nearest_coverage(table, axis, rows, cols)
+        coverage = _nearest_coverage(nearest_lines(shifts), axis, rows, cols)
     else:
-        taps = tap_lines(shifts, interpolation)
-        _kernels.resample(
-            src2,
-            channels,
-            False,
-            zero,
-            0,
-            out2,
-            axis == "vertical",
-            taps.base,
-            taps.fixed_point(),
-            np.zeros_like(taps.base),
-        )
-        coverage = _tap_coverage(taps, axis, rows, cols)
+        coverage = _tap_coverage(tap_lines(shifts, interpolation), axis, rows, cols)
     return out, coverage
 
 

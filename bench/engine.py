@@ -1,0 +1,164 @@
+"""Frames per second of the skew kernels against OpenCV, Pillow and a plain memory copy.
+
+Run: ``/work/main/.venv/bin/python bench/engine.py [--quick]``.
+
+Every figure is measured in the same run, single-threaded (``cv2.setNumThreads(1)``), on a
+1920x1080 RGB frame rendered into a preallocated buffer: ours (``FrameRenderer.render``) over a
+colour and over an image; ``cv2.warpAffine`` with the same inverse shear matrix and
+interpolation, constant border; Pillow's ``Image.transform(AFFINE)`` with the same inverse
+matrix; and ``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
+schedule (0..90). Each cell is the best of several interleaved repeats (the machine is shared,
+so the best is the least disturbed); ``mean`` is the mean of the per-angle fps and
+``sched`` the schedule's rate (frames / total time of one frame per angle).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from engine.frames import FrameRenderer  # noqa: E402
+from engine.spec import OvertureSpec  # noqa: E402
+
+COLOR = (200, 30, 40)
+
+
+def photo_like(rows: int, cols: int, seed: int) -> np.ndarray:
+    """Smooth gradients plus noise: compresses and caches like a photograph, not a constant."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:rows, 0:cols].astype(np.float32)
+    base = np.stack([x / cols, y / rows, (x + y) / (rows + cols)], axis=2) * 200
+    noise = rng.normal(0, 12, (rows, cols, 3))
+    return np.clip(base + noise, 0, 255).astype(np.uint8)
+
+
+def best_fps(fns: dict[str, Callable[[], object]], repeats: int, inner: int) -> dict[str, float]:
+    """Best-of-``repeats`` frames per second of each function, repeats interleaved."""
+    for fn in fns.values():
+        fn()  # warm-up: numba compile / cache load, first-touch of buffers
+    best = dict.fromkeys(fns, float("inf"))
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            start = time.perf_counter()
+            for _ in range(inner):
+                fn()
+            best[name] = min(best[name], (time.perf_counter() - start) / inner)
+    return {name: 1.0 / seconds for name, seconds in best.items()}
+
+
+def shear_matrices(axis: str, phi: float) -> tuple[np.ndarray, tuple[float, ...]]:
+    """Inverse maps (output -> source) for OpenCV (2x3, x = column) and Pillow (a..f)."""
+    t = float(np.tan(np.deg2rad(phi)))
+    if axis == "vertical":  # m = m' - n tan: y_src = y - t x
+        return np.array([[1.0, 0.0, 0.0], [-t, 1.0, 0.0]]), (1.0, 0.0, 0.0, -t, 1.0, 0.0)
+    return np.array([[1.0, -t, 0.0], [0.0, 1.0, 0.0]]), (1.0, -t, 0.0, 0.0, 1.0, 0.0)
+
+
+def contenders(on_colour, on_image, fg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag):
+    """The four renderers of one (axis, interpolation, angle) cell."""
+    import cv2
+    from PIL import Image
+
+    rows, cols = fg.shape[:2]
+    matrix, affine = shear_matrices(axis, phi)
+    return {
+        "ours/colour": lambda: on_colour.render(phi, out=out),
+        "ours/image": lambda: on_image.render(phi, out=out),
+        "opencv": lambda: cv2.warpAffine(
+            fg,
+            matrix,
+            (cols, rows),
+            dst=dst,
+            flags=cv_flag | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=COLOR,
+        ),
+        "pillow": lambda: fg_pil.transform(
+            (cols, rows), Image.Transform.AFFINE, affine, resample=pil_flag, fillcolor=COLOR
+        ),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer angles and repeats")
+    parser.add_argument("--width", type=int, default=1920)
+    parser.add_argument("--height", type=int, default=1080)
+    args = parser.parse_args()
+
+    import cv2
+    from PIL import Image
+
+    cv2.setNumThreads(1)
+    rows, cols = args.height, args.width
+    angles = [0, 30, 60, 90] if args.quick else [0, 15, 30, 45, 60, 75, 90]
+    repeats, inner = (3, 3) if args.quick else (7, 4)
+    fg, bg = photo_like(rows, cols, 1), photo_like(rows, cols, 2)[:, ::-1].copy()
+    out = np.empty_like(fg)
+    dst = np.empty_like(fg)
+    fg_pil = Image.fromarray(fg)
+
+    floor = best_fps({"copy": lambda: np.copyto(out, fg)}, repeats, inner * 2)["copy"]
+    print(
+        f"{cols}x{rows} RGB, single thread; np.copyto of one frame: {floor:7.0f} fps "
+        f"(memory floor)\n"
+    )
+    methods = ("ours/colour", "ours/image", "opencv", "pillow")
+    header = (
+        f"{'axis':<10} {'interp':<8} {'method':<12}"
+        + "".join(f"{a:>7}" for a in angles)
+        + f"{'mean':>8}{'sched':>8}{'x cv2':>7}{'xcv2 s':>7}"
+    )
+    print(header)
+    print("-" * len(header))
+    summary = []
+    for axis in ("vertical", "horizontal"):
+        for interpolation in ("nearest", "bilinear"):
+            spec = OvertureSpec(axis=axis, interpolation=interpolation, background_color=COLOR)
+            on_colour = FrameRenderer(fg, None, spec)
+            on_image = FrameRenderer(fg, bg, spec)
+            cv_flag = cv2.INTER_NEAREST if interpolation == "nearest" else cv2.INTER_LINEAR
+            pil_flag = (
+                Image.Resampling.NEAREST
+                if interpolation == "nearest"
+                else Image.Resampling.BILINEAR
+            )
+            table = {m: [] for m in methods}
+            for phi in angles:
+                fps = best_fps(
+                    contenders(
+                        on_colour, on_image, fg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag
+                    ),
+                    repeats,
+                    inner,
+                )
+                for m in methods:
+                    table[m].append(fps[m])
+            cv_mean = float(np.mean(table["opencv"]))
+            cv_sched = len(angles) / float(np.sum(1.0 / np.array(table["opencv"])))
+            for m in methods:
+                values = np.array(table[m])
+                mean = float(values.mean())
+                sched = len(angles) / float(np.sum(1.0 / values))
+                print(
+                    f"{axis:<10} {interpolation:<8} {m:<12}"
+                    + "".join(f"{v:7.0f}" for v in values)
+                    + f"{mean:8.0f}{sched:8.0f}{mean / cv_mean:7.2f}{sched / cv_sched:7.2f}"
+                )
+                if m.startswith("ours"):
+                    summary.append((axis, interpolation, m, mean / cv_mean, sched / cv_sched))
+            print()
+    print(f"ratios to OpenCV (mean of per-angle fps / schedule rate); memory floor {floor:.0f} fps")
+    for axis, interpolation, m, ratio, sched in summary:
+        print(f"  {axis:<10} {interpolation:<8} {m:<12} {ratio:5.2f}x  {sched:5.2f}x")
+
+
+if __name__ == "__main__":
+    main()
