@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fastapi import APIRouter, HTTPException
-from fastapi.responses import FileResponse
+from fastapi import APIRouter, HTTPException, Request
+from fastapi.responses import FileResponse, Response
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
@@ -36,29 +36,38 @@ _CSP = (
 router = APIRouter(include_in_schema=False)
 
 
-def _static_response(path: Path) -> FileResponse:
+def _static_response(request: Request, path: Path) -> Response:
     # no-cache still lets the browser reuse a file, after an ETag check, so a new release of the
     # page is never mixed with cached modules of the old one.
-    return FileResponse(
+    response = FileResponse(
         path,
         media_type=_MEDIA_TYPES.get(path.suffix, "application/octet-stream"),
         headers={"Cache-Control": "no-cache", "X-Content-Type-Options": "nosniff"},
+        stat_result=path.stat(),
     )
+    etag = response.headers["etag"]
+    wanted = {
+        tag.strip().removeprefix("W/")
+        for tag in request.headers.get("if-none-match", "").split(",")
+    }
+    if etag in wanted or "*" in wanted:
+        return Response(status_code=304, headers={"ETag": etag, "Cache-Control": "no-cache"})
+    return response
 
 
 @router.api_route("/", methods=["GET", "HEAD"])
-def index() -> FileResponse:
+def index(request: Request) -> Response:
     """The single page of the front end."""
-    response = _static_response(STATIC_DIR / "index.html")
+    response = _static_response(request, STATIC_DIR / "index.html")
     response.headers["Content-Security-Policy"] = _CSP
     return response
 
 
 @router.api_route("/static/{path:path}", methods=["GET", "HEAD"])
-def static_file(path: str) -> FileResponse:
+def static_file(request: Request, path: str) -> Response:
     """A file of the front end; 404 for anything outside ``service/static/``."""
     candidate = (STATIC_DIR / path).resolve()
     if not candidate.is_relative_to(STATIC_DIR) or not candidate.is_file():
         # The application's one error handler turns this into problem+json.
         raise HTTPException(status_code=404, detail=f"no static file {path!r}")
-    return _static_response(candidate)
+    return _static_response(request, candidate)
