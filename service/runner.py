@@ -4,7 +4,8 @@ Process model of ``overture serve``::
 
     overture serve                 supervisor: migrates, then starts and watches two children
     ├── overture api               uvicorn with service.api.app:create_app(settings)
-    └── overture worker            huey's consumer (sweeper thread, startup re-enqueue)
+    └── overture worker            huey's consumer (sweeps in its main loop; re-enqueues
+        │                          the table's queued jobs when it starts)
         ├── huey Scheduler         (forked by huey; unused schedules, cheap)
         └── overture-worker x N    huey process workers running service.worker.JobRunner
 
@@ -34,8 +35,16 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
+
+from huey.consumer import Consumer
 
 from service.settings import Settings
+
+if TYPE_CHECKING:
+    from huey import Huey
+
+    from service.sweeper import Sweeper
 
 logger = logging.getLogger("overture.runner")
 
@@ -59,6 +68,8 @@ def configure_logging(level: int = logging.INFO) -> None:
         format="%(asctime)s %(process)d %(name)s %(levelname)s %(message)s",
         stream=sys.stderr,
     )
+    # Alembic announces each of its plugins at INFO on every start.
+    logging.getLogger("alembic").setLevel(logging.WARNING)
 
 
 # -- Linux process helpers -------------------------------------------------------------------
@@ -146,13 +157,27 @@ def _worker_started() -> None:
     set_process_name(WORKER_PROCESS_NAME)
 
 
+class _SweepingConsumer(Consumer):
+    """huey's consumer, ticking the sweeper from its main loop (see :class:`Sweeper` for why
+    not from a thread of its own)."""
+
+    def __init__(self, huey: Huey, *, sweeper: Sweeper, **options: object) -> None:
+        super().__init__(huey, **options)
+        self.sweeper = sweeper
+
+    def loop(self, health_check_ts: float | None = None) -> float | None:
+        self.sweeper.tick()
+        return super().loop(health_check_ts)
+
+
 def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool = True) -> int:
     """Run huey's consumer with process workers until SIGTERM (jobs released at once) or
     SIGINT (huey's graceful stop: running jobs finish first; a second SIGINT interrupts).
 
-    Before consuming, every queued job of the table is enqueued again, and a sweeper thread
-    recovers lost and stale jobs every ``settings.sweep_seconds``.
+    Before consuming, every queued job of the table is enqueued again; the consumer's main
+    loop sweeps lost and stale jobs every ``settings.sweep_seconds``.
     """
+    from huey.constants import WORKER_PROCESS
     from huey.signals import SIGNAL_INTERRUPTED
 
     from service.queue import JobQueue
@@ -170,9 +195,13 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
 
     sweeper = Sweeper(settings)
     requeue_queued(sweeper.store, sweeper.queue)
-    consumer = queue.huey.create_consumer(
+    # What huey.create_consumer(workers=count, worker_type="process", ...) builds, plus
+    # the sweeper tick.
+    consumer = _SweepingConsumer(
+        queue.huey,
+        sweeper=sweeper,
         workers=count,
-        worker_type="process",
+        worker_type=WORKER_PROCESS,
         periodic=False,
         initial_delay=0.05,
         backoff=1.15,
@@ -181,12 +210,11 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
         health_check_interval=1,
     )
     os.register_at_fork(after_in_child=_forked_by_huey)
-    sweeper.start()
     logger.info("consumer %d: %d process worker(s) on %s", os.getpid(), count, _queue_kind(queue))
     try:
         consumer.run()
     finally:
-        sweeper.stop()
+        sweeper.close()
     return 0
 
 

@@ -17,7 +17,8 @@ sweeps at once harmless, and an extra task only costs a failed claim.
 from __future__ import annotations
 
 import logging
-import threading
+import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from service.queue import JobQueue
@@ -58,11 +59,13 @@ def requeue_queued(store: JobStore, queue: JobQueue) -> int:
     return len(ids)
 
 
-class Sweeper(threading.Thread):
-    """Runs :func:`sweep_once` now and every ``settings.sweep_seconds`` until stopped.
+class Sweeper:
+    """Runs :func:`sweep_once` when :meth:`tick` is called and ``settings.sweep_seconds``
+    have passed since the last sweep (the first tick sweeps at once).
 
-    It builds its own store and queue connections: it runs beside huey's consumer, which
-    forks workers, and they must not share a connection (or a lock) with this thread.
+    huey's consumer ticks it from its main loop, the thread that also forks the workers:
+    a sweep on another thread could hold one of SQLite's process-wide mutexes at the moment
+    of a fork, and the forked worker would wait on it forever.
     """
 
     def __init__(
@@ -71,24 +74,27 @@ class Sweeper(threading.Thread):
         *,
         store: JobStore | None = None,
         queue: JobQueue | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        super().__init__(name="overture-sweeper", daemon=True)
         self.settings = settings
         self.store = store or JobStore.from_url(settings.resolved_database_url)
         self.queue = queue or JobQueue(settings)
-        self._stopped = threading.Event()
+        self._clock = clock
+        self._due = clock()
 
-    def run(self) -> None:
-        while True:
-            try:
-                sweep_once(self.store, self.queue, self.settings)
-            except Exception:
-                # The database or the queue is away for a moment: try again next round.
-                logger.exception("sweep failed")
-            if self._stopped.wait(self.settings.sweep_seconds):
-                return
+    def tick(self) -> SweepResult | None:
+        """Sweep if it is time; returns the result, or None when not due (or it failed)."""
+        now = self._clock()
+        if now < self._due:
+            return None
+        self._due = now + self.settings.sweep_seconds
+        try:
+            return sweep_once(self.store, self.queue, self.settings)
+        except Exception:
+            # The database or the queue is away for a moment: try again next round.
+            logger.exception("sweep failed")
+            return None
 
-    def stop(self, timeout: float | None = 10) -> None:
-        self._stopped.set()
-        if self.is_alive():
-            self.join(timeout)
+    def close(self) -> None:
+        self.queue.close()
+        self.store.close()

@@ -223,6 +223,15 @@ class ServiceProcess:
     def descendants(self) -> list[int]:
         return descendants_of(self.pid)
 
+    def snapshot(self) -> list[tuple[int, int | None]]:
+        """``(pid, start time)`` of the supervisor and every process under it."""
+        return [(pid, start_time(pid)) for pid in [self.pid, *self.descendants()]]
+
+    @staticmethod
+    def alive(snapshot: list[tuple[int, int | None]]) -> list[int]:
+        """The processes of a :meth:`snapshot` still running (zombies and reused pids not)."""
+        return [pid for pid, started in snapshot if is_running(pid, started)]
+
     def worker_pids(self) -> list[int]:
         """huey's job-running worker processes (named ``overture-worker``)."""
         from service.runner import WORKER_PROCESS_NAME

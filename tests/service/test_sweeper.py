@@ -134,7 +134,7 @@ def test_requeue_queued_enqueues_every_queued_job_of_the_table(
     assert _queued_ids(job_queue) == queued
 
 
-def test_sweeper_thread_recovers_a_lost_job_on_its_own(
+def test_sweeper_ticks_sweep_at_once_then_every_sweep_seconds(
     store: JobStore,
     job_queue: JobQueue,
     settings: Settings,
@@ -143,12 +143,14 @@ def test_sweeper_thread_recovers_a_lost_job_on_its_own(
     wait_for: Any,
 ) -> None:
     job = make_job(make_image("fg.png", 32, 24), {"frames": 2, "hold": 0})
-    sweeper = Sweeper(settings.model_copy(update={"sweep_seconds": 0.1}))
-    sweeper.start()
+    sweeper = Sweeper(settings.model_copy(update={"sweep_seconds": 0.3}))
     try:
+        assert sweeper.tick() is not None  # the first tick sweeps
+        assert sweeper.tick() is None  # not due yet
         _expire(store, job.id, "dead:1:a", wait_for)
-        wait_for(lambda: store.get(job.id).status == "queued", timeout=10, what="the sweep")
+        result = wait_for(sweeper.tick, timeout=10, what="the next sweep")
     finally:
-        sweeper.stop()
-    assert not sweeper.is_alive()
-    assert job.id in _queued_ids(job_queue)
+        sweeper.close()
+    assert result.requeued == [job.id]
+    assert store.get(job.id).status == "queued"
+    assert _queued_ids(job_queue) == [job.id]
