@@ -36,12 +36,7 @@ from sqlalchemy.exc import OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from engine.errors import (
-    EngineError,
-    ImageDecodeError,
-    ImageTooLargeError,
-    SpecError,
-)
+from engine.errors import EngineError, ImageDecodeError, ImageTooLargeError
 
 log = logging.getLogger(__name__)
 
@@ -230,7 +225,7 @@ def as_service_error(exc: BaseException, request: Request | None = None) -> Serv
         )
     if isinstance(exc, ImageDecodeError):
         return InvalidImage(exc.message, field=exc.field or "foreground")
-    if isinstance(exc, SpecError | EngineError):
+    if isinstance(exc, EngineError):  # SpecError and the rest: bad input, named by field
         return ValidationFailed(exc.message, field=exc.field)
     if isinstance(exc, RequestValidationError):
         errors = [_validation_item(e) for e in exc.errors()]

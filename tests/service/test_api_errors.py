@@ -362,3 +362,14 @@ def test_database_unreachable_is_503_with_retry_after(tmp_path: Path) -> None:
         ready = assert_problem(c.get("/readyz"), 503, "service-unavailable")
         assert "database" in ready["checks"]
         assert c.get("/healthz").status_code == 200
+
+
+def test_unexpected_error_is_a_500_problem_that_hides_the_internals(client) -> None:
+    # A worker that recorded an output without its fields: the API cannot describe the job.
+    job_id = submit(client).json()["id"]
+    store = JobStore.from_url(client.settings.resolved_database_url)
+    store.claim(job_id, "w1", 60)
+    assert store.succeed(job_id, "w1", {"broken": True}, render_seconds=1.0)
+    store.close()
+    body = assert_problem(client.get(f"/v1/jobs/{job_id}"), 500, "internal-error")
+    assert "KeyError" not in body["detail"] and "format" not in body["detail"]
