@@ -178,6 +178,11 @@ export class Player {
     this.large.hidden = false;
   }
 
+  /** The index of the frame showing at time t (from 0). */
+  frameAt(t) {
+    return Math.min(Math.max(0, this.frames - 1), Math.floor(t * this.fps + 1e-6));
+  }
+
   duration() {
     const d = this.video.duration;
     return Number.isFinite(d) && d > 0 ? d : (this.job?.output?.duration ?? this.frames / this.fps);
@@ -212,17 +217,20 @@ export class Player {
     this.track.addEventListener('pointerup', release);
     this.track.addEventListener('pointercancel', release);
     this.track.addEventListener('keydown', (event) => {
-      const frame = 1 / this.fps;
-      const now = this.video.currentTime;
+      // Keys move by whole frames, to the middle of the frame so that no rounding of the
+      // media clock lands on the previous one.
+      const now = this.frameAt(this.video.currentTime);
+      const last = Math.max(0, this.frames - 1);
       const steps = {
-        ArrowLeft: now - frame, ArrowDown: now - frame, ArrowRight: now + frame, ArrowUp: now + frame,
-        PageDown: now - 10 * frame, PageUp: now + 10 * frame, Home: 0, End: this.duration(),
+        ArrowLeft: now - 1, ArrowDown: now - 1, ArrowRight: now + 1, ArrowUp: now + 1,
+        PageDown: now - 10, PageUp: now + 10, Home: 0, End: last,
       };
       if (event.key in steps) {
         event.preventDefault();
         this.video.pause();
-        seek(steps[event.key]);
-        const t = this.video.currentTime;
+        const k = Math.min(Math.max(0, steps[event.key]), last);
+        const t = (k + 0.5) / this.fps;
+        seek(t);
         this.showTip(t / this.duration(), t);
       } else if (event.key === 'Enter' || event.key === ' ') {
         event.preventDefault();
@@ -280,7 +288,7 @@ export class Player {
     this.thumb.style.left = `${percent}%`;
     this.track.setAttribute('aria-valuemax', duration.toFixed(2));
     this.track.setAttribute('aria-valuenow', t.toFixed(2));
-    const frame = Math.min(this.frames, Math.floor(t * this.fps) + 1);
+    const frame = this.frameAt(t) + 1;
     this.track.setAttribute('aria-valuetext', `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`);
     this.clock.textContent = `${t.toFixed(2)} / ${duration.toFixed(2)} s`;
   }

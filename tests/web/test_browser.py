@@ -435,6 +435,19 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     page.wait_for_function("() => document.getElementById('result-video').ended")
     assert page.get_by_role("button", name="Play", exact=True).is_visible()
 
+    # The timeline by keyboard: Home, then one frame on; its tile shows as on hover.
+    track.focus()
+    track.press("Home")
+    track.press("ArrowRight")
+    page.wait_for_function(
+        "() => Math.abs(document.getElementById('result-video').currentTime - 1.5 / 12) < 0.01"
+    )
+    assert "frame 2 of 6" in track.get_attribute("aria-valuetext")
+    x, y, _, _ = (int(v) for v in cues[1].split("#xywh=")[1].split(","))
+    assert page.locator("#scrub-tile").evaluate("(t) => t.style.backgroundPosition") == (
+        f"{-x}px {-y}px"
+    )
+
     with page.expect_download() as download:
         page.get_by_role("link", name="Download").click()
     assert download.value.suggested_filename == f"overture-{job_id}.mp4"
