@@ -59,7 +59,13 @@ async def get_job(
     # The store straight from the app, not through StoreDep: one dependency less to solve on
     # GET /v1/jobs/{id}, the hottest route.
     store: JobStore = request.app.state.store
-    record = await run_in_threadpool(store.get, job_id)
+    if store.engine.dialect.name == "sqlite":
+        # One indexed row from a local WAL file takes ~0.1 ms and never waits for a writer;
+        # handing it to a thread costs more than that (measured: a quarter of the throughput
+        # under load, from the GIL hand-offs). A networked database is read in the thread pool.
+        record = store.get(job_id)
+    else:
+        record = await run_in_threadpool(store.get, job_id)
     if record is None:
         raise NotFound(f"no job {job_id!r}")
     return record
