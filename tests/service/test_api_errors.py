@@ -373,3 +373,16 @@ def test_unexpected_error_is_a_500_problem_that_hides_the_internals(client) -> N
     store.close()
     body = assert_problem(client.get(f"/v1/jobs/{job_id}"), 500, "internal-error")
     assert "KeyError" not in body["detail"] and "format" not in body["detail"]
+
+
+def test_queue_unreachable_fails_readiness_but_jobs_are_still_accepted(client_with) -> None:
+    # Nothing listens on port 1: the Redis queue refuses every connection.
+    c = client_with(queue_url="redis://127.0.0.1:1/0")
+    body = assert_problem(c.get("/readyz"), 503, "service-unavailable")
+    assert set(body["checks"]) == {"queue"}
+    # The row is the source of truth: the job is queued and the sweeper will enqueue it.
+    response = submit(c)
+    assert response.status_code == 202
+    assert c.get(response.headers["location"]).json()["status"] == "queued"
+    metrics = c.get("/metrics").text
+    assert "overture_queue_up 0" in metrics and "overture_queue_depth" not in metrics
