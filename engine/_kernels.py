@@ -227,31 +227,16 @@ def _vertical_edge(
 
 @nb.njit(**_JIT)
 def _vertical_resample(
-    src,
-    ch,
-    alpha,
-    bg,
-    bg_stride,
-    out,
-    rows,
-    base,
-    w,
-    first,
-    vstart,
-    vend,
-    istart,
-    iend,
-    ends,
-    long_runs,
-    w0b,
-    w1b,
+    src, ch, alpha, bg, bg_stride, out, rows, base, w, first, vstart, vend, istart, iend
 ):
+    # The general path (bicubic, RGBA): pixel by pixel.
     outc = 3 if alpha else ch
     width = out.shape[0] // rows
     swidth = src.shape[0] // rows
     taps = w.shape[1]
     offs = np.zeros(4, dtype=np.int64)
     valid = np.ones(4, dtype=np.bool_)
+    inner = np.ones(4, dtype=np.bool_)
     for p in range(rows):
         o = p * width
         bo = p * bg_stride
@@ -280,34 +265,10 @@ def _vertical_resample(
             offs,
             valid,
         )
-        if taps == 2 and not alpha and long_runs:
-            n = ia
-            while n < ib:
-                e = min(ends[n], ib)
-                r = (p + base[n]) * swidth
-                _bilinear_run(out, o, src, r, r + swidth, w0b, w1b, n * ch, e * ch)
-                n = e
-        elif taps == 2 and ch == 3 and not alpha:
-            for n in range(ia, ib):
-                s0 = U((p + base[n]) * swidth + n * 3)
-                s1 = s0 + U(swidth)
-                d = U(o + n * 3)
-                w0 = np.int32(w[n, 0])
-                w1 = np.int32(w[n, 1])
-                out[d] = (w0 * np.int32(src[s0]) + w1 * np.int32(src[s1]) + HALF) >> ONE_BITS
-                out[d + U(1)] = (
-                    w0 * np.int32(src[s0 + U(1)]) + w1 * np.int32(src[s1 + U(1)]) + HALF
-                ) >> ONE_BITS
-                out[d + U(2)] = (
-                    w0 * np.int32(src[s0 + U(2)]) + w1 * np.int32(src[s1 + U(2)]) + HALF
-                ) >> ONE_BITS
-        else:
+        for n in range(ia, ib):
             for j in range(taps):
-                valid[j] = True
-            for n in range(ia, ib):
-                for j in range(taps):
-                    offs[j] = (p + base[n] + j) * swidth + n * ch
-                _pixel(src, ch, alpha, out, o + n * outc, bg, bo + n * outc, offs, w[n], valid)
+                offs[j] = (p + base[n] + j) * swidth + n * ch
+            _pixel(src, ch, alpha, out, o + n * outc, bg, bo + n * outc, offs, w[n], inner)
         _vertical_edge(
             src,
             ch,
@@ -332,15 +293,83 @@ def _vertical_resample(
 
 
 @nb.njit(**_JIT)
-def _bilinear_run(out, o, src, s0, s1, w0, w1, lo, hi):
-    # Columns whose two taps come from the same pair of source rows: contiguous bytes.
-    o = U(o)
-    s0 = U(s0)
-    s1 = U(s1)
-    for k in range(U(lo), U(hi)):
-        out[o + k] = (
-            w0[k] * np.int32(src[s0 + k]) + w1[k] * np.int32(src[s1 + k]) + HALF
-        ) >> ONE_BITS
+def _row_blend(g, src, swidth, rows, ch, w0b, w1b, cstart, cend):
+    # g[m] = w0 * src[m] + w1 * src[m + 1] with per-column weights: contiguous and
+    # vectorisable, unlike blending at the sheared positions. 8-bit weights (w0 + w1 = 256)
+    # keep the sums in uint16, 16 lanes a vector: within half a level of the exact blend.
+    # Only the columns [cstart, cend) that some output pixel takes from row m are blended.
+    for m in range(rows - 1):
+        a = U(m * swidth)
+        b = a + U(swidth)
+        for k in range(U(cstart[m] * ch), U(cend[m] * ch)):
+            g[a + k] = np.uint8(
+                (w0b[k] * np.uint16(src[a + k]) + w1b[k] * np.uint16(src[b + k]) + np.uint16(128))
+                >> np.uint16(8)
+            )
+
+
+@nb.njit(**_JIT)
+def _vertical_bilinear(
+    cstart,
+    cend,
+    src,
+    ch,
+    bg,
+    bg_stride,
+    out,
+    rows,
+    base,
+    w,
+    first,
+    vstart,
+    vend,
+    istart,
+    iend,
+    ends,
+    long_runs,
+    w0b,
+    w1b,
+    g,
+):
+    # Two passes: blend each pair of source rows with the columns' weights (g), then the
+    # interior is an integer shift of g per column: the nearest kernel's moves.
+    width = out.shape[0] // rows
+    cols = width // ch
+    lim = cols - (8 + ch - 1) // ch + 1
+    _row_blend(g, src, width, rows, ch, w0b, w1b, cstart, cend)
+    offs = np.zeros(4, dtype=np.int64)
+    valid = np.ones(4, dtype=np.bool_)
+    for p in range(rows):
+        o = p * width
+        bo = p * bg_stride
+        va = vstart[p]
+        vb = vend[p]
+        ia = min(max(istart[p], va), vb)
+        ib = min(max(iend[p], ia), vb)
+        if long_runs:
+            n = ia
+            while n < ib:
+                e = min(ends[n], ib)
+                d = o + n * ch
+                _copy(out, d, g, d + base[n] * width, (e - n) * ch)
+                n = e
+        else:
+            m = max(min(ib, lim), ia)
+            for n in range(ia, m):
+                d = o + n * ch
+                _store8(out, U(d), _load8(g, U(d + base[n] * width)))
+            for n in range(m, ib):
+                d = o + n * ch
+                _copy(out, d, g, d + base[n] * width, ch)
+        # edges and fills last: the 8-byte moves spill a few bytes to the right
+        _vertical_edge(
+            src, ch, False, out, o, bg, bo, p, rows, width, ch, base, w, first, va, ia, offs, valid
+        )
+        _vertical_edge(
+            src, ch, False, out, o, bg, bo, p, rows, width, ch, base, w, first, ib, vb, offs, valid
+        )
+        _copy(out, o, bg, bo, va * ch)
+        _copy(out, o + vb * ch, bg, bo + vb * ch, width - vb * ch)
 
 
 @nb.njit(**_JIT)
@@ -484,12 +513,14 @@ def _keys(x):
 
 
 @nb.njit(**_JIT)
-def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign, taps):
+def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign, taps, scratch):
     """Skew ``src`` over ``bg`` into ``out`` (flat byte arrays), building the tables.
 
     ``taps``: 1 nearest, 2 bilinear, 4 bicubic. ``alpha``: ``src`` is premultiplied RGBA
     and ``out`` / ``bg`` are RGB; otherwise all have ``ch`` channels. ``bg`` row ``p`` starts
     at ``p * bg_stride`` (0 repeats one row). ``tan`` is ``np.tan(np.deg2rad(phi))``.
+    ``scratch``: a byte buffer the size of ``src`` reused between frames (vertical bilinear's
+    first pass), or a smaller one to have it allocated.
     """
     outc = 3 if alpha else ch
     cols = out.shape[0] // rows // outc
@@ -563,25 +594,43 @@ def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign,
             for q in range(ch):
                 w0b[i * ch + q] = w[i, 0]
                 w1b[i * ch + q] = w[i, 1]
+        if taps == 2 and not alpha:
+            if scratch.shape[0] < src.shape[0]:
+                scratch = np.empty(src.shape[0], dtype=np.uint8)
+            w0b8 = np.empty(count * ch, dtype=np.uint16)
+            w1b8 = np.empty(count * ch, dtype=np.uint16)
+            for i in range(count * ch):
+                w0b8[i] = np.uint16((w0b[i] + 32) >> 6)
+                w1b8[i] = np.uint16(256) - w0b8[i]
+            # source rows whose blend some interior pixel reads: r = p + base in [0, rows - 1)
+            used_lo = np.maximum(base, 0)
+            used_hi = np.maximum(np.minimum(base + rows, rows - 1), used_lo)
+            cstart, cend = _ranges(used_lo, used_hi, rows, not increasing)
+            _vertical_bilinear(
+                cstart,
+                cend,
+                src,
+                ch,
+                bg,
+                bg_stride,
+                out,
+                rows,
+                base,
+                w,
+                first,
+                vstart,
+                vend,
+                istart,
+                iend,
+                ends,
+                long_runs,
+                w0b8,
+                w1b8,
+                scratch,
+            )
+            return
         _vertical_resample(
-            src,
-            ch,
-            alpha,
-            bg,
-            bg_stride,
-            out,
-            rows,
-            base,
-            w,
-            first,
-            vstart,
-            vend,
-            istart,
-            iend,
-            ends,
-            long_runs,
-            w0b,
-            w1b,
+            src, ch, alpha, bg, bg_stride, out, rows, base, w, first, vstart, vend, istart, iend
         )
     else:
         _horizontal_resample(
@@ -614,9 +663,11 @@ def skew_into(
     fixed: int,
     sign: int,
     taps: int,
+    scratch: np.ndarray | None = None,
 ) -> None:
     """Python entry: ``src`` (M, N, C), ``bg`` rows (R, N * C_out), ``out`` (M, N, C_out),
-    all C-contiguous uint8; see :func:`render`."""
+    all C-contiguous uint8; ``scratch`` a uint8 buffer of ``src.size`` bytes to reuse (else
+    one is allocated when needed); see :func:`render`."""
     tan = float(np.tan(np.deg2rad(np.float64(phi))))
     render(
         src.reshape(-1),
@@ -631,4 +682,5 @@ def skew_into(
         fixed,
         sign,
         taps,
+        np.empty(0, dtype=np.uint8) if scratch is None else scratch,
     )

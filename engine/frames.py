@@ -99,6 +99,12 @@ class FrameRenderer:
             else:
                 self._bg_rows, self._bg_step = bg.reshape(rows, cols * 3), 1
         self._background = None if background is None else bg
+        # vertical bilinear's first pass; kept so that frames do not each allocate it
+        self._scratch = (
+            np.empty(self._src.size, dtype=np.uint8)
+            if (self._vertical and spec.interpolation == "bilinear")
+            else None
+        )
 
     def render(self, phi: float, *, out: np.ndarray | None = None) -> np.ndarray:
         """The frame skewed by ``phi`` degrees (0..90), composited; written into ``out``
@@ -129,6 +135,7 @@ class FrameRenderer:
             fixed=self._fixed,
             sign=self.spec.sign,
             taps=TAPS[self.spec.interpolation],
+            scratch=self._scratch,
         )
         if self._xor:
             out[...] = composite_paper_xor(out, self._xor_bg)
