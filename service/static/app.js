@@ -134,12 +134,11 @@ function schedulePreview() {
   });
 }
 
-function renderPreview() {
-  const phi = Number(angle.value);
-  $('preview-angle-value').textContent = String(phi);
+function renderPreview(phi = Number(angle.value)) {
+  $('preview-angle-value').textContent = String(Math.round(phi * 100) / 100);
   const foreground = images.foreground ?? sample;
   drawPreview(canvas, { foreground, background: images.background }, form.spec(), phi);
-  canvas.dataset.angle = String(phi);
+  canvas.dataset.angle = String(Math.round(phi * 100) / 100);
   canvas.dataset.composite = images.background ? form.spec().composite : 'colour';
   canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
   const which = images.foreground
@@ -151,16 +150,28 @@ function renderPreview() {
     + ` browser with nearest neighbour.${problems}`;
 }
 
-// Playing the preview steps the slider through the skew angles at the chosen fps (linear
-// spacing, or the explicit angles), so the motion can be judged before rendering.
+// Playing the preview steps through the skew angles at the chosen fps, so the motion can be
+// judged before rendering.
 const play = $('preview-play');
 let playing = null;
 
+const EASINGS = {
+  linear: (u) => u,
+  'ease-in': (u) => u * u,
+  'ease-out': (u) => 1 - (1 - u) ** 2,
+  'ease-in-out': (u) => (u < 0.5 ? 2 * u * u : 1 - 2 * (1 - u) ** 2),
+};
+
+/** The skew angles in showing order, as engine/schedule.py makes them (the paper's step 3). */
 function skewAngles(spec) {
   if (Array.isArray(spec.angles) && spec.angles.every(Number.isFinite)) return spec.angles;
   const n = Math.max(2, Math.floor(Number(spec.frames) || 24));
-  const angles = Array.from({ length: n }, (_, k) => 90 - (90 * k) / (n - 1));
-  return spec.direction === 'out' ? angles.reverse() : angles;
+  const ease = EASINGS[spec.easing] ?? EASINGS.linear;
+  const motion = Array.from({ length: n }, (_, k) => {
+    if (ease === EASINGS.linear) return k === n - 1 ? 0 : 90 - k * (90 / (n - 1));
+    return 90 * (1 - ease(k / (n - 1)));
+  }).map((a) => Math.min(90, Math.max(0, a)));
+  return spec.direction === 'out' ? motion.map((a) => 90 - a) : motion;
 }
 
 function stopPlaying() {
@@ -183,7 +194,7 @@ play.addEventListener('click', () => {
   play.textContent = 'Stop';
   playing = setInterval(() => {
     angle.value = String(Math.round(angles[k]));
-    renderPreview();
+    renderPreview(angles[k]);
     k += 1;
     if (k === angles.length) stopPlaying();
   }, 1000 / fps);

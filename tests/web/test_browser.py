@@ -18,6 +18,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from engine.schedule import skew_angles
+from engine.spec import OvertureSpec
+
 pytestmark = pytest.mark.browser
 
 FINAL = {"succeeded", "failed", "canceled"}
@@ -303,8 +306,14 @@ def test_preview_changes_with_the_slider_and_composites_a_dropped_background(pag
     assert (xor != at_45).any()
 
 
-def test_playing_the_preview_steps_through_the_skew_angles(page):
-    page.locator("#job-form").get_by_label("Skew frames (N1)").fill("4")
+@pytest.mark.parametrize(
+    ("frames", "direction", "easing"), [(4, "in", "linear"), (5, "out", "ease-in")]
+)
+def test_playing_the_preview_steps_through_the_engines_skew_angles(page, frames, direction, easing):
+    form = page.locator("#job-form")
+    form.get_by_label("Skew frames (N1)").fill(str(frames))
+    form.get_by_label("Direction").select_option(direction)
+    form.get_by_label("Easing").select_option(easing)
     play = page.get_by_role("button", name="Play the skew frames")
     play.focus()  # the edit's change event fires here
     # Let the redraws the edit asked for happen, then record every angle drawn from now on.
@@ -313,14 +322,15 @@ def test_playing_the_preview_steps_through_the_skew_angles(page):
             await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
             const canvas = document.getElementById('preview-canvas');
             window.shownAngles = [];
-            new MutationObserver(() => window.shownAngles.push(canvas.dataset.angle))
+            new MutationObserver(() => window.shownAngles.push(Number(canvas.dataset.angle)))
                 .observe(canvas, {attributes: true, attributeFilter: ['data-angle']});
         }"""
     )
     play.press("Enter")
     page.get_by_role("button", name="Stop").wait_for()
     play.wait_for()
-    assert page.evaluate("window.shownAngles") == ["90", "60", "30", "0"]
+    spec = OvertureSpec(frames=frames, direction=direction, easing=easing)
+    np.testing.assert_allclose(page.evaluate("window.shownAngles"), skew_angles(spec), atol=0.01)
 
 
 # Refusals, shown next to the field concerned.
