@@ -19,6 +19,7 @@ Encoding
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import io
 import os
 import queue
@@ -99,7 +100,20 @@ def load_image(source: str | os.PathLike[str] | bytes, max_pixels: int | None = 
     The EXIF orientation is applied; images with transparency keep it as a fourth channel.
     Raises like :func:`probe_image`, and :class:`ImageError` for a file that cannot be read.
     """
-    return decode_image(_read(source), max_pixels)[0]
+    return decode_image(read_source(source), max_pixels)[0]
+
+
+def peek_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
+    """Identify ``data`` and check its size from the header alone, decoding no pixel.
+
+    Cheap, but a truncated or corrupt file passes: :func:`probe_image` is the full check.
+    Raises :class:`ImageDecodeError` (not an image) or :class:`ImageTooLargeError`.
+    """
+    with _open(data, max_pixels, load=False) as im:
+        try:
+            return _info(im, loaded=False)
+        except Exception as exc:  # a header Pillow could identify but not read through
+            raise ImageDecodeError(f"corrupt {im.format} image: {exc}", value=im.format) from None
 
 
 def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray, ImageInfo]:
@@ -119,7 +133,8 @@ def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray
     return pixels, info
 
 
-def _read(source: str | os.PathLike[str] | bytes) -> bytes:
+def read_source(source: str | os.PathLike[str] | bytes) -> bytes:
+    """The bytes of an image given as a path or as bytes (:class:`ImageError` if unreadable)."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         return bytes(source)
     try:
@@ -130,7 +145,7 @@ def _read(source: str | os.PathLike[str] | bytes) -> bytes:
         ) from None
 
 
-def _open(data: bytes, max_pixels: int | None) -> Image.Image:
+def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Image:
     if not data:
         raise ImageDecodeError("the image file is empty", value=0)
     try:
@@ -151,6 +166,8 @@ def _open(data: bytes, max_pixels: int | None) -> Image.Image:
     if max_pixels is not None and pixels > max_pixels:
         im.close()
         raise _too_large(pixels, max_pixels, (im.width, im.height))
+    if not load:
+        return im
     try:
         # Loading decodes every pixel: a truncated or corrupt file fails here, not later.
         # (Pillow's LOAD_TRUNCATED_IMAGES stays at its default, False: it is never set here.)
@@ -178,12 +195,25 @@ def _head(data: bytes) -> str:
     return repr(bytes(data[:16]))
 
 
-def _info(im: Image.Image) -> ImageInfo:
+def _info(im: Image.Image, *, loaded: bool = True) -> ImageInfo:
     width, height = im.size
-    orientation = im.getexif().get(ExifTags.Base.Orientation)
+    if im.format == "PNG" and not loaded:
+        # Pillow's PNG getexif() decodes the whole image to find an eXIf chunk placed after the
+        # pixels; before loading, only one placed before them (the usual place) is known.
+        orientation = _exif_orientation(im.info.get("exif"))
+    else:
+        orientation = im.getexif().get(ExifTags.Base.Orientation)
     if orientation in (5, 6, 7, 8):  # the transposing orientations swap the axes
         width, height = height, width
     return ImageInfo(width=width, height=height, format=im.format or "", mode=im.mode)
+
+
+def _exif_orientation(raw: bytes | None) -> int | None:
+    if not raw:
+        return None
+    exif = Image.Exif()
+    exif.load(raw)
+    return exif.get(ExifTags.Base.Orientation)
 
 
 def _to_array(im: Image.Image) -> np.ndarray:
@@ -466,6 +496,10 @@ class _FfmpegWriter(FrameWriter):
         self._process = subprocess.Popen(
             command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr
         )
+        if hasattr(fcntl, "F_SETPIPE_SZ") and self._process.stdin is not None:
+            # A 1 MiB pipe instead of 64 KiB: sixteen times fewer wake-ups per 1080p frame.
+            with contextlib.suppress(OSError):
+                fcntl.fcntl(self._process.stdin.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
 
     def write(self, frame: np.ndarray) -> None:
         _check_frame(frame, self._size)

@@ -10,11 +10,16 @@ partial output and thumbnails are removed.
 
 from __future__ import annotations
 
+import importlib
 import os
 import shutil
+import sys
+import threading
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -148,26 +153,39 @@ def render_overture(
     -------
     RenderResult
     """
-    # Imported here so that media-only callers (the service's probe) skip the numba core.
-    from engine.frames import frame_count, iter_frames
-
     output = Path(output)
-    fmt = media.output_format(output)  # refuse an unknown suffix before decoding anything
-    fg = media.load_image(foreground, max_image_pixels)
-    bg = None if background is None else media.load_image(background, max_image_pixels)
-    fg_size = (fg.shape[1], fg.shape[0])
-    bg_size = None if bg is None else (bg.shape[1], bg.shape[0])
-    width, height = output_size(fg_size, bg_size, spec)
-    fg = media.fit_image(fg, (width, height), spec.fit)
-    if bg is not None:
-        bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
-    total = frame_count(spec)
+    fmt = media.output_format(output)  # refuse an unknown suffix before reading anything
+    core = _import_core()
+    fg_data = media.read_source(foreground)
+    bg_data = None if background is None else media.read_source(background)
+    # The headers give the frame size, so the encoder starts while the pixels are decoded.
+    fg_info = media.peek_image(fg_data, max_image_pixels)
+    bg_info = None if bg_data is None else media.peek_image(bg_data, max_image_pixels)
+    bg_size = None if bg_info is None else (bg_info.width, bg_info.height)
+    width, height = output_size((fg_info.width, fg_info.height), bg_size, spec)
 
     writer = media.open_writer(output, width, height, spec.fps)
-    sheet = _Thumbnails(thumbnails, (width, height), total) if thumbnails else None
+    sheet: _Thumbnails | None = None
     done = 0
     try:
-        frames = iter_frames(fg, bg, spec)
+        fg = media.decode_image(fg_data, max_image_pixels)[0]
+        bg = None if bg_data is None else media.decode_image(bg_data, max_image_pixels)[0]
+        decoded = output_size(_size(fg), None if bg is None else _size(bg), spec)
+        if decoded != (width, height):
+            # An orientation only found once the pixels were read (a PNG's late eXIf chunk).
+            writer.abort()
+            width, height = decoded
+            writer = media.open_writer(output, width, height, spec.fps)
+        fg = media.fit_image(fg, (width, height), spec.fit)
+        if bg is not None:
+            bg = media.fit_image(bg, (width, height), "cover")
+            bg = media.flatten(bg, spec.background_color)
+        frames_module = core.result()
+        total = frames_module.frame_count(spec)
+        frames = frames_module.iter_frames(fg, bg, spec)
+        del fg, bg, fg_data, bg_data  # the renderer keeps what it needs
+        if thumbnails is not None:
+            sheet = _Thumbnails(thumbnails, (width, height), total)
         while True:
             # Asked before each frame is computed, so a cancel does not wait for a frame.
             if should_stop is not None and should_stop():
@@ -201,6 +219,28 @@ def render_overture(
         frame_width=width,
         frame_height=height,
     )
+
+
+def _size(image: np.ndarray) -> tuple[int, int]:
+    return (image.shape[1], image.shape[0])
+
+
+def _import_core() -> Future[ModuleType]:
+    """Import :mod:`engine.frames` (NumPy kernels compiled by numba: slow to import the first
+    time in a process) in a thread, overlapping the image decoding, which releases the GIL."""
+    future: Future[ModuleType] = Future()
+    if "engine.frames" in sys.modules:
+        future.set_result(sys.modules["engine.frames"])
+        return future
+
+    def run() -> None:
+        try:
+            future.set_result(importlib.import_module("engine.frames"))
+        except BaseException as exc:  # handed to the caller through the future
+            future.set_exception(exc)
+
+    threading.Thread(target=run, name="overture-import", daemon=True).start()
+    return future
 
 
 class _Thumbnails:

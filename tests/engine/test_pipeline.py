@@ -201,3 +201,14 @@ def test_bad_inputs_raise_before_any_output(tmp_path: Path, foreground: Path):
     with pytest.raises(OutputFormatError):
         render_overture(tmp_path / "missing.png", tmp_path / "out.mov", SPEC)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.png", "foreground.png"]
+
+
+@pytest.mark.parametrize("format", ["JPEG", "PNG"])
+def test_exif_rotated_input_renders_at_its_displayed_size(tmp_path: Path, format: str):
+    exif = Image.Exif()
+    exif[0x0112] = 6  # stored landscape 64x48, displayed portrait 48x64
+    path = tmp_path / f"rotated.{format.lower()}"
+    Image.new("RGB", (64, 48), (0, 200, 0)).save(path, format=format, exif=exif)
+    result = render_overture(path, tmp_path / "out.zip", OvertureSpec(frames=2, hold=0))
+    assert (result.width, result.height) == (48, 64)
+    assert read_frames(result.output, "zip")[-1].shape == (64, 48, 3)
