@@ -8,8 +8,10 @@ colour and over an image; ``cv2.warpAffine`` with the same inverse shear matrix 
 interpolation, constant border; Pillow's ``Image.transform(AFFINE)`` with the same inverse
 matrix; and ``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
 schedule (0..90). Each cell is the best of several interleaved repeats (the machine is shared,
-so the best is the least disturbed); ``mean`` is the mean of the per-angle fps and
-``sched`` the schedule's rate (frames / total time of one frame per angle).
+so the best is the least disturbed), timed by this thread's CPU time (``--wall`` for the wall
+clock: on a machine that other jobs load, CPU time is what the renderer itself spent).
+``mean`` is the mean of the per-angle fps and ``sched`` the schedule's rate (frames / total
+time of one frame per angle).
 """
 
 from __future__ import annotations
@@ -39,17 +41,22 @@ def photo_like(rows: int, cols: int, seed: int) -> np.ndarray:
     return np.clip(base + noise, 0, 255).astype(np.uint8)
 
 
-def best_fps(fns: dict[str, Callable[[], object]], repeats: int, inner: int) -> dict[str, float]:
+CLOCK = {"cpu": time.thread_time, "wall": time.perf_counter}
+
+
+def best_fps(
+    fns: dict[str, Callable[[], object]], repeats: int, inner: int, clock: str = "cpu"
+) -> dict[str, float]:
     """Best-of-``repeats`` frames per second of each function, repeats interleaved."""
     for fn in fns.values():
         fn()  # warm-up: numba compile / cache load, first-touch of buffers
     best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeats):
         for name, fn in fns.items():
-            start = time.perf_counter()
+            start = CLOCK[clock]()
             for _ in range(inner):
                 fn()
-            best[name] = min(best[name], (time.perf_counter() - start) / inner)
+            best[name] = min(best[name], (CLOCK[clock]() - start) / inner)
     return {name: 1.0 / seconds for name, seconds in best.items()}
 
 
@@ -91,7 +98,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer angles and repeats")
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
+    parser.add_argument(
+        "--wall",
+        action="store_true",
+        help="time by the wall clock instead of this thread's CPU time",
+    )
     args = parser.parse_args()
+    clock = "wall" if args.wall else "cpu"
 
     import cv2
     from PIL import Image
@@ -105,7 +118,7 @@ def main() -> None:
     dst = np.empty_like(fg)
     fg_pil = Image.fromarray(fg)
 
-    floor = best_fps({"copy": lambda: np.copyto(out, fg)}, repeats, inner * 2)["copy"]
+    floor = best_fps({"copy": lambda: np.copyto(out, fg)}, repeats, inner * 2, clock)["copy"]
     print(
         f"{cols}x{rows} RGB, single thread; np.copyto of one frame: {floor:7.0f} fps "
         f"(memory floor)\n"
@@ -138,6 +151,7 @@ def main() -> None:
                     ),
                     repeats,
                     inner,
+                    clock,
                 )
                 for m in methods:
                     table[m].append(fps[m])

@@ -1,17 +1,22 @@
 """Numba kernels for the skew fast paths; :func:`engine.skew.skew_frame_reference` is the plain
-NumPy reference they are tested against.
+NumPy reference they are tested against (exactly for nearest, within one level otherwise).
 
-Every kernel writes a finished frame: the skewed foreground composited over a background given
-as rows of bytes, ``bg[p * bg_step]`` for output row ``p`` (``bg_step = 0`` repeats one row:
-a colour fill, or zeros for a bare skew). Images are passed as 2-D byte views ``(M, N * C)``.
+Entry point: :func:`skew_into` (Python) -> :func:`render` (one numba call per frame, which also
+builds the per-line tables of :mod:`engine.skew`). Every kernel writes a finished frame: the
+skewed foreground composited over a background given as rows of bytes, row ``p`` at
+``p * bg_stride`` (stride 0 repeats one row: a colour fill, or zeros for a bare skew). Arrays
+are flat bytes.
 
-A shear moves each line (a column for vertical skew, a row for horizontal) by one integer offset
-(see :mod:`engine.skew`), and the valid positions of a line form one interval whose ends are
-monotone across lines. So for each output row the covered columns are one interval: outside it
-the row is a copy of the background, inside it the vertical nearest kernel copies runs of
-columns that share an offset (contiguous bytes of one source row) and the horizontal kernels
-slide a whole row. Interpolated kernels blend with int32 fixed-point weights (``ONE`` = 2**14)
-and take a per-pixel path with coverage only on the at most ``taps`` edge pixels per line.
+Why it is fast. A shear moves each line (a column for vertical skew, a row for horizontal) by
+one integer offset, and the valid positions of a line form one interval whose ends are
+monotone across lines; so each output row is one covered interval between two background
+fills. Horizontal: each row is one slide (a memcpy) of its source row. Vertical nearest: runs of
+columns sharing an offset are copied whole when they are long (small angles), otherwise each
+pixel is one 8-byte move (overlapping the next pixel, which is written after it). Vertical
+bilinear runs in two passes: every pair of source rows is blended with the columns' weights
+(contiguous, 16 uint16 lanes a vector), then the blend is shifted like nearest. Edge pixels
+(at most ``taps`` per line) take a per-pixel path with coverage and int fixed-point weights
+(``ONE`` = 2**14); bicubic and RGBA use that per-pixel path throughout.
 """
 
 from __future__ import annotations
