@@ -59,7 +59,7 @@ def read_events(client: httpx.Client, job_id: str) -> list[tuple[str, dict[str, 
 def big_job_spec() -> dict[str, Any]:
     # Long enough that progress is seen before the end on this 2-core machine, short
     # enough to render twice within the test's budget.
-    return {"frames": 240, "hold": 0, "interpolation": "bicubic", "format": "mp4"}
+    return {"frames": 400, "hold": 0, "format": "mp4", "thumbnail_width": 32}
 
 
 def test_a_job_goes_from_submission_to_video_and_thumbnails(
@@ -130,7 +130,7 @@ def wait_until_rendering(service: Any, job_id: str, wait_for: Any) -> dict[str, 
 def test_sigkill_of_the_worker_mid_job_and_the_job_still_succeeds(
     running_service: Any, tmp_path: Path, wait_for: Any
 ) -> None:
-    job = running_service.submit(png(640, 480), big_job_spec())
+    job = running_service.submit(png(320, 240), big_job_spec())
     wait_until_rendering(running_service, job["id"], wait_for)
     owner = running_service.store().get(job["id"]).lease_owner
     pid = int(owner.split(":")[1])
@@ -145,7 +145,7 @@ def test_sigkill_of_the_worker_mid_job_and_the_job_still_succeeds(
     assert done["status"] == "succeeded", done
     assert done["attempts"] == 2
     video = running_service.client.get(done["links"]["video"])
-    assert decode_video(video.content, tmp_path, ".mp4") == (240, (640, 480))
+    assert decode_video(video.content, tmp_path, ".mp4") == (400, (320, 240))
     # huey's consumer replaced the killed worker.
     assert pid not in running_service.worker_pids()
     assert running_service.worker_pids()
@@ -154,7 +154,7 @@ def test_sigkill_of_the_worker_mid_job_and_the_job_still_succeeds(
 def test_a_restart_with_jobs_queued_loses_none_and_leaves_no_process(
     running_service: Any, tmp_path: Path, wait_for: Any
 ) -> None:
-    first = running_service.submit(png(640, 480), big_job_spec())
+    first = running_service.submit(png(320, 240), big_job_spec())
     others = [
         running_service.submit(png(48, 32, seed), {"frames": 3, "hold": 1, "format": "gif"})
         for seed in range(3)
