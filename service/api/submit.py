@@ -80,7 +80,7 @@ def parse_spec(text: str | None) -> JobRequest:
     fmt = data.get("format", DEFAULT_FORMAT)
     if fmt is None:
         fmt = DEFAULT_FORMAT
-    if fmt not in VIDEO_EXTENSIONS:
+    if not isinstance(fmt, str) or fmt not in VIDEO_EXTENSIONS:
         raise ValidationFailed(
             f"format must be one of {', '.join(VIDEO_EXTENSIONS)}; got {fmt!r}",
             field="format",

@@ -22,8 +22,13 @@ from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
     make_settings,
     submit,
 )
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from service.api.app import create_app
+from service.api.submit import parse_spec
+from service.errors import ServiceError
+from service.schemas import JobSpec
 from service.store import JobStore
 
 
@@ -386,3 +391,26 @@ def test_queue_unreachable_fails_readiness_but_jobs_are_still_accepted(client_wi
     assert c.get(response.headers["location"]).json()["status"] == "queued"
     metrics = c.get("/metrics").text
     assert "overture_queue_up 0" in metrics and "overture_queue_depth" not in metrics
+
+
+_JSON = st.recursive(
+    st.none()
+    | st.booleans()
+    | st.integers(min_value=-(10**20), max_value=10**20)
+    | st.floats(allow_nan=True, allow_infinity=True)
+    | st.text(max_size=12),
+    lambda children: (
+        st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=6), children, max_size=3)
+    ),
+    max_leaves=8,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.dictionaries(st.sampled_from(sorted(JobSpec.model_fields)), _JSON, max_size=4))
+def test_any_json_spec_is_accepted_or_refused_with_a_422(spec: dict) -> None:
+    try:
+        parse_spec(json.dumps(spec))
+    except ServiceError as exc:
+        assert exc.status == 422 and exc.slug == "validation-error"
+        assert exc.extensions["field"] in (*JobSpec.model_fields, "spec")
