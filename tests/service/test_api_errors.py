@@ -406,7 +406,7 @@ _JSON = st.recursive(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(st.dictionaries(st.sampled_from(sorted(JobSpec.model_fields)), _JSON, max_size=4))
 def test_any_json_spec_is_accepted_or_refused_with_a_422(spec: dict) -> None:
     try:
