@@ -26,11 +26,12 @@ async function request(url, options = {}) {
   const type = response.headers.get('Content-Type') || '';
   const body = type.includes('json') ? await response.json().catch(() => null) : null;
   if (!response.ok) {
-    throw new ProblemError(body && typeof body === 'object' ? { status: response.status, ...body } : {
+    const problem = body && typeof body === 'object' ? { status: response.status, ...body } : {
       title: response.statusText || 'Error',
       status: response.status,
       detail: `The service answered ${response.status} ${response.statusText}.`,
-    });
+    };
+    throw new ProblemError(problem);
   }
   return body;
 }
@@ -57,7 +58,8 @@ export function createJob({ foreground, background, spec }) {
 
 export const getJob = (id) => request(`/v1/jobs/${encodeURIComponent(id)}`);
 export const listJobs = (limit = 20) => request(`/v1/jobs?limit=${limit}`);
-export const deleteJob = (id) => request(`/v1/jobs/${encodeURIComponent(id)}`, { method: 'DELETE' });
+export const deleteJob = (id) =>
+  request(`/v1/jobs/${encodeURIComponent(id)}`, { method: 'DELETE' });
 export const getJson = (url) => request(url);
 
 /** GET a text resource (the WebVTT of the sprite sheet). */

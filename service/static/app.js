@@ -67,11 +67,16 @@ async function chooseFile(field) {
   if (file) {
     thumb.src = URL.createObjectURL(file);
     let bitmap = null;
+    decoding += 1;
+    markPending();
     try {
       bitmap = await decodeImage(file);
     } catch {
       // Only a note: the service decides whether the file is usable, and says so on the field.
       if (input.files[0] === file) undecodable[field] = file.name;
+    } finally {
+      decoding -= 1;
+      markPending();
     }
     if (input.files[0] !== file) return; // another file was chosen meanwhile
     images[field] = bitmap;
@@ -124,13 +129,21 @@ function summarise() {
 const canvas = $('preview-canvas');
 const angle = $('preview-angle');
 let previewQueued = false;
+let decoding = 0;
+
+// data-pending="0" says the canvas shows the current inputs (nothing decoding, no redraw due).
+function markPending() {
+  canvas.dataset.pending = previewQueued || decoding > 0 ? '1' : '0';
+}
 
 function schedulePreview() {
   if (previewQueued) return;
   previewQueued = true;
+  markPending();
   requestAnimationFrame(() => {
     previewQueued = false;
     renderPreview();
+    markPending();
   });
 }
 
@@ -297,7 +310,8 @@ function showProgress(job) {
   bar.max = Math.max(1, total);
   bar.value = job.status === 'succeeded' ? bar.max : Math.min(done, bar.max);
   panel.dataset.status = job.status;
-  let text = `${statusWord(job.status)}: ${job.status === 'succeeded' ? total : done} of ${total} frames`;
+  const shown = job.status === 'succeeded' ? total : done;
+  let text = `${statusWord(job.status)}: ${shown} of ${total} frames`;
   const eta = job.progress?.eta_seconds;
   if (job.status === 'running' && eta != null) text += `, about ${formatSeconds(eta)} left`;
   $('progress-text').textContent = `${text}.`;

@@ -132,7 +132,9 @@ export class JobForm {
     const leftover = [];
     let first = null;
     for (const { field, message } of errors) {
-      const slot = field ? this.form.querySelector(`[data-error-for="${CSS.escape(field)}"]`) : null;
+      const slot = field
+        ? this.form.querySelector(`[data-error-for="${CSS.escape(field)}"]`)
+        : null;
       if (!slot) {
         leftover.push(field ? `${field}: ${message}` : message);
         continue;
@@ -147,7 +149,9 @@ export class JobForm {
         first ??= control;
       }
     }
-    if (leftover.length) showMessage(general, `${problem.title || 'Refused'}: ${leftover.join('; ')}`, 'error');
+    if (leftover.length) {
+      showMessage(general, `${problem.title || 'Refused'}: ${leftover.join('; ')}`, 'error');
+    }
     else showMessage(general, 'Please fix the marked fields.', 'error');
     first?.focus();
   }

@@ -16,7 +16,8 @@ export function parseTimestamp(text) {
  *
  * @param {string} text  the VTT file
  * @param {string} baseUrl  the VTT's URL, against which the sprite's relative URL resolves
- * @returns {{start: number, end: number, url: string, x: number, y: number, w: number, h: number}[]}
+ * @returns {{start: number, end: number, url: string,
+ *            x: number, y: number, w: number, h: number}[]}
  */
 export function parseSpriteVtt(text, baseUrl) {
   const cues = [];
@@ -41,7 +42,8 @@ export function parseSpriteVtt(text, baseUrl) {
 /** The cue showing at time `t` (the last one for t past the end). */
 export function cueAt(cues, t) {
   if (!cues.length) return null;
-  return cues.find((cue) => t >= cue.start && t < cue.end) ?? (t < cues[0].start ? cues[0] : cues.at(-1));
+  const found = cues.find((cue) => t >= cue.start && t < cue.end);
+  return found ?? (t < cues[0].start ? cues[0] : cues.at(-1));
 }
 
 export class Player {
@@ -99,7 +101,8 @@ export class Player {
     }
     if (format === 'gif') this.gif.src = `${video}?inline=1`;
     else this.gif.removeAttribute('src');
-    this.note.textContent = `A ${format} file does not play in the browser: download it, or browse its frames below.`;
+    this.note.textContent =
+      `A ${format} file does not play in the browser: download it, or browse its frames below.`;
 
     const size = output.width ? `${output.width} × ${output.height} px, ` : '';
     const duration = output.duration != null ? `, ${Number(output.duration).toFixed(2)} s` : '';
@@ -289,7 +292,8 @@ export class Player {
     this.track.setAttribute('aria-valuemax', duration.toFixed(2));
     this.track.setAttribute('aria-valuenow', t.toFixed(2));
     const frame = this.frameAt(t) + 1;
-    this.track.setAttribute('aria-valuetext', `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`);
+    const where = `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`;
+    this.track.setAttribute('aria-valuetext', where);
     this.clock.textContent = `${t.toFixed(2)} / ${duration.toFixed(2)} s`;
   }
 }

@@ -112,7 +112,8 @@ export function compositeFrame(skewed, background, color, composite = 'mask') {
 export function previewSize(fg, bg, spec, maxSide = 640) {
   let width = fg.width;
   let height = fg.height;
-  if (Number.isInteger(spec.width) && Number.isInteger(spec.height) && spec.width > 0 && spec.height > 0) {
+  const given = (v) => Number.isInteger(v) && v > 0;
+  if (given(spec.width) && given(spec.height)) {
     width = spec.width;
     height = spec.height;
   } else if (bg) {
@@ -185,7 +186,9 @@ export function drawPreview(canvas, { foreground, background }, spec, phi) {
   const color = parseHexColor(spec.background_color);
   const fg = drawFitted(foreground, width, height, fit);
   // As the engine does: the background image covers the frame, flattened over the colour.
-  const bg = background ? flatten(drawFitted(background, width, height, 'cover').data, color) : null;
+  const bg = background
+    ? flatten(drawFitted(background, width, height, 'cover').data, color)
+    : null;
   const skewed = skewNearest(fg, phi, spec);
   const pixels = compositeFrame(skewed, bg, color, spec.composite);
   canvas.width = width;

@@ -71,7 +71,15 @@ def reference_frame(fg, phi, axis, edge, sign, *, color=None, background=None, c
     return np.minimum(r2 * xor + r1, 255).astype(np.uint8)
 
 
+def preview_settled(page) -> None:
+    """Wait until the preview shows the current inputs (no decode or redraw outstanding)."""
+    page.wait_for_function(
+        "() => document.getElementById('preview-canvas').dataset.pending === '0'"
+    )
+
+
 def canvas_pixels(page) -> np.ndarray:
+    preview_settled(page)
     data = page.evaluate(
         """() => {
             const c = document.getElementById('preview-canvas');
@@ -83,12 +91,8 @@ def canvas_pixels(page) -> np.ndarray:
 
 
 def set_angle(page, degrees: int) -> None:
-    """Move the preview slider with the keyboard, as a person would."""
-    slider = page.get_by_label("Angle φ")
-    slider.focus()
-    slider.press("Home")
-    for _ in range(degrees):
-        slider.press("ArrowRight")
+    """Move the preview slider (the keyboard's way is tested on its own, and is slower)."""
+    page.get_by_label("Angle φ").fill(str(degrees))
     page.wait_for_function(
         f"() => document.getElementById('preview-canvas').dataset.angle === '{degrees}'"
     )
@@ -220,6 +224,12 @@ def test_every_control_has_a_label_and_is_reachable_by_keyboard(page):
         "Paper movie 1",
     ]:
         assert wanted in reached, wanted
+    # The slider moves by the arrow keys, and the preview follows.
+    slider = page.get_by_label("Angle φ")
+    slider.focus()
+    slider.press("ArrowLeft")
+    slider.press("ArrowLeft")
+    page.wait_for_function("() => document.getElementById('preview-canvas').dataset.angle === '58'")
     # The focused control shows a ring.
     page.get_by_role("button", name="Paper movie 1").focus()
     page.keyboard.press("Shift+Tab")
