@@ -126,6 +126,12 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
                 "background and spec",
                 errors=[{"field": name, "message": "unknown form field"} for name in unknown],
             )
+        repeated = sorted(name for name in set(form.keys()) if len(form.getlist(name)) > 1)
+        if repeated:
+            raise ValidationFailed(
+                f"form field(s) sent more than once: {', '.join(repeated)}",
+                errors=[{"field": name, "message": "sent more than once"} for name in repeated],
+            )
         foreground = await _image(form.get("foreground"), "foreground", max_pixels)
         if foreground is None:
             raise ValidationFailed("the foreground image is required", field="foreground")

@@ -222,6 +222,30 @@ def test_unknown_form_field_is_refused(client) -> None:
     assert body["field"] == "colour"
 
 
+def test_repeated_form_field_is_refused(client) -> None:
+    files = [
+        ("foreground", ("a.png", image_bytes(), "image/png")),
+        ("foreground", ("b.png", image_bytes(seed=1), "image/png")),
+    ]
+    body = assert_problem(client.post("/v1/jobs", files=files), 422, "validation-error")
+    assert body["field"] == "foreground"
+    assert_nothing_stored(client)
+
+
+def test_parts_of_the_wrong_kind_are_refused(client) -> None:
+    # No file name: a text field in the multipart body.
+    as_text = client.post("/v1/jobs", files={"foreground": (None, b"a.png")})
+    assert assert_problem(as_text, 422, "validation-error")["field"] == "foreground"
+    spec_file = client.post(
+        "/v1/jobs",
+        files={
+            "foreground": ("a.png", image_bytes(), "image/png"),
+            "spec": ("spec.json", b"{}", "application/json"),
+        },
+    )
+    assert assert_problem(spec_file, 422, "validation-error")["field"] == "spec"
+
+
 # -- bad specs ------------------------------------------------------------------------------
 
 
