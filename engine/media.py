@@ -124,7 +124,8 @@ def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray
         try:
             oriented = ImageOps.exif_transpose(im)
             pixels = _to_array(oriented)
-        except ImageError:
+        except (ImageError, MemoryError):
+            # Running out of memory says nothing about the file: never report it as bad input.
             raise
         except Exception as exc:  # Pillow reports bad EXIF or exotic modes many ways
             raise ImageDecodeError(
@@ -172,6 +173,9 @@ def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Im
         # Loading decodes every pixel: a truncated or corrupt file fails here, not later.
         # (Pillow's LOAD_TRUNCATED_IMAGES stays at its default, False: it is never set here.)
         im.load()
+    except MemoryError:
+        im.close()
+        raise
     except Exception as exc:
         im.close()
         raise ImageDecodeError(
