@@ -359,9 +359,30 @@ def base_env(tmp_path: Path, **overrides: str) -> dict[str, str]:
     return env
 
 
+@pytest.fixture(scope="session")
+def warm_kernels(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Render once in this process so numba's on-disk cache holds the kernels: every worker
+    process then loads them instead of compiling them again (which can take most of a
+    minute on a busy 2-core machine, the same for each of the test's many processes)."""
+    from engine.pipeline import ThumbnailSpec, render_overture
+    from engine.spec import OvertureSpec
+
+    folder = tmp_path_factory.mktemp("warm")
+    source = folder / "fg.png"
+    source.write_bytes(png_bytes(24, 16))
+    mapping = {k: v for k, v in SMALL_SPEC.items() if k not in ("format", "thumbnail_width")}
+    for extension in (".zip", ".mp4"):
+        render_overture(
+            source,
+            folder / f"out{extension}",
+            OvertureSpec.from_mapping(mapping),
+            thumbnails=ThumbnailSpec(folder=folder / f"thumbs{extension}", width=16),
+        )
+
+
 @pytest.fixture
 def make_cluster(
-    tmp_path: Path, request: pytest.FixtureRequest
+    tmp_path: Path, request: pytest.FixtureRequest, warm_kernels: None
 ) -> Iterator[Callable[..., Cluster]]:
     clusters: list[Cluster] = []
 
