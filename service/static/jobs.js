@@ -14,6 +14,7 @@ export class JobList {
     this.message = message;
     this.onOpen = onOpen;
     this.onDeleted = onDeleted;
+    this.timer = null;
   }
 
   async refresh() {
@@ -28,6 +29,11 @@ export class JobList {
   render(jobs) {
     showMessage(this.message, jobs.length ? '' : 'No jobs yet.');
     this.list.replaceChildren(...jobs.map((job) => this.item(job)));
+    // Statuses of jobs still queued or running (perhaps from another tab) are looked at again.
+    clearTimeout(this.timer);
+    if (jobs.some((job) => !FINAL_STATUSES.has(job.status))) {
+      this.timer = setTimeout(() => this.refresh(), 3000);
+    }
   }
 
   item(job) {
@@ -88,7 +94,7 @@ function button(text, label, onClick) {
 function describe(job) {
   const spec = job.spec ?? {};
   const total = job.progress?.frames_total ?? job.output?.frames;
-  const parts = [spec.format ?? job.output?.format, spec.axis, spec.direction];
+  const parts = [job.output?.format ?? spec.format, spec.axis, spec.direction];
   if (total) parts.push(`${total} frames`);
   return `${parts.filter(Boolean).join(' · ')} (${job.id.slice(0, 8)})`;
 }

@@ -417,6 +417,7 @@ def test_render_progress_player_frames_sprite_hover_and_download(
     meta = video.evaluate("(v) => ({d: v.duration, w: v.videoWidth, h: v.videoHeight})")
     assert abs(meta["d"] - 6 / 12) <= 1 / 12 + 1e-3, meta
     assert (meta["w"], meta["h"]) == (192, 128)
+    assert video.evaluate("(v) => v.currentSrc").endswith("/video?inline=1")
 
     strip = page.locator("#thumb-strip .strip-frame img")
     page.wait_for_function(
