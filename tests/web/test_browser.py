@@ -531,6 +531,32 @@ def test_progress_falls_back_to_polling_when_the_event_stream_fails(page, images
     assert page.locator("#progress-bar").evaluate("(b) => [b.value, b.max]") == [2, 2]
 
 
+def test_cancel_a_running_job_from_the_progress_panel(page, images):
+    # Long enough (1900 frames of 1280 x 720) that it is still running when the button is
+    # pressed; the worker stops between frames.
+    page.get_by_label("Foreground image").set_input_files(images["foreground"])
+    form = page.locator("#job-form")
+    form.get_by_label("Skew frames (N1)").fill("1900")
+    form.get_by_label("Hold frames (N2)").fill("0")
+    form.get_by_role("spinbutton", name="Width (px, optional)").fill("1280")
+    form.get_by_role("spinbutton", name="Height (px, optional)").fill("720")
+    page.get_by_role("button", name="Render overture").click()
+    page.wait_for_function(
+        "() => document.getElementById('progress-panel').dataset.status === 'running'",
+        timeout=60_000,
+    )
+    page.get_by_role("button", name="Cancel this job").click()
+    page.wait_for_function(
+        "() => ['succeeded', 'failed', 'canceled']"
+        ".includes(document.getElementById('progress-panel').dataset.status)",
+        timeout=60_000,
+    )
+    assert page.locator("#progress-panel").get_attribute("data-status") == "canceled"
+    assert "canceled" in page.locator("#general-message").text_content()
+    assert page.get_by_role("button", name="Cancel this job").is_hidden()
+    assert page.locator("#result-panel").is_hidden()
+
+
 def test_reopen_and_delete_a_job_on_a_phone(make_page, images, server_url, screenshot):
     page = make_page(375, 740)
     answer = api_post(
