@@ -16,8 +16,10 @@ What is timed, in the same run, on the same machine:
 For ``.mp4`` (libx264 veryfast) encoding dominates; for ``.avi`` (rawvideo bgr24) moving the
 bytes does. Target: overture at most 1.1x ffmpeg's time, since rendering overlaps encoding.
 
-Peak memory: the largest RSS of the render subprocess or its ffmpeg child (``os.wait4``), for
-24 and for 240 frames; target: within 10% of each other (memory does not grow with frames).
+Peak memory (``getrusage`` in the child): the render process's own RSS and, apart, its ffmpeg
+child's, for 24 and for 240 frames; target: the render process within 10% (memory does not grow
+with frames). ffmpeg alone is measured too: x264's own queues fill up over the first few dozen
+1080p frames, whoever feeds it.
 Every file goes to a temporary folder that is removed at the end.
 """
 
@@ -56,7 +58,7 @@ def make_foreground(path: Path, width: int, height: int) -> None:
         ],
         axis=2,
     )
-    noise = rng.normal(0, 12, size=base.shape)
+    noise = rng.normal(0, 6, size=base.shape)
     Image.fromarray(np.clip(base + noise, 0, 255).astype(np.uint8)).save(path)
 
 
@@ -113,13 +115,43 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
               f"  ratio {median / ff:5.2f}x ffmpeg")  # fmt: skip
 
 
+# Runs the real command line in a child Python and reports that process's own peak RSS and
+# its ffmpeg child's, separately (os.wait4 alone gives the maximum over the process tree).
+_MEASURED_CLI = """
+import resource, sys
+from service.cli import main
+status = main(sys.argv[1:])
+mib = lambda who: resource.getrusage(who).ru_maxrss // 1024
+print("RSS", mib(resource.RUSAGE_SELF), mib(resource.RUSAGE_CHILDREN), file=sys.stderr)
+sys.exit(status)
+"""
+
+
+def measured_cli(foreground: Path, output: Path, frames: int) -> tuple[int, int]:
+    command = [sys.executable, "-c", _MEASURED_CLI, *cli(foreground, output, frames, 0)[3:]]
+    run = subprocess.run(command, capture_output=True, text=True, check=True)
+    line = next(x for x in run.stderr.splitlines() if x.startswith("RSS "))
+    own, child = (int(v) for v in line.split()[1:])
+    return own, child
+
+
 def memory(tmp: Path, foreground: Path) -> None:
-    print("\npeak RSS (render process tree, .mp4, hold 0)")
-    peaks = {}
+    print("\npeak RSS, .mp4, N skew frames and no hold (MiB)")
+    print("  frames   render process   its ffmpeg   ffmpeg alone (from a raw file)")
+    width, height = Image.open(foreground).size
+    own, child, alone = {}, {}, {}
     for frames in (24, 240):
-        _, peaks[frames] = run(cli(foreground, tmp / f"mem{frames}.mp4", frames, 0))
-        print(f"  {frames:>4} frames: {peaks[frames]:5d} MiB")
-    print(f"  ratio 240/24: {peaks[240] / peaks[24]:.3f} (target <= 1.10)")
+        own[frames], child[frames] = measured_cli(foreground, tmp / f"mem{frames}.mp4", frames)
+        raw = tmp / "frames.raw"
+        prerender(foreground, OvertureSpec(frames=frames, hold=0), raw)
+        command = media.ffmpeg_command("mp4", width, height, 24, str(tmp / "alone.mp4"), str(raw))
+        alone[frames] = run(command)[1]
+        raw.unlink()
+        print(f"  {frames:>6}   {own[frames]:14d}   {child[frames]:10d}   {alone[frames]:12d}")
+    print(
+        f"  ratio 240/24: render process {own[240] / own[24]:.3f} (target <= 1.10), "
+        f"its ffmpeg {child[240] / child[24]:.3f}, ffmpeg alone {alone[240] / alone[24]:.3f}"
+    )
 
 
 def main() -> None:
@@ -136,6 +168,10 @@ def main() -> None:
         make_foreground(foreground, args.width, args.height)
         print(f"overture render vs ffmpeg alone; {os.cpu_count()} cores; ffmpeg "
               f"{media.ffmpeg_command('avi', 1, 1, 24, '-')[0]}")  # fmt: skip
+        tiny = tmp / "tiny.png"
+        make_foreground(tiny, 64, 48)
+        fixed = statistics.median(run(cli(tiny, tmp / "tiny.avi", 2, 0))[0] for _ in range(3))
+        print(f"fixed cost of one CLI run (start-up, imports; 64x48, 2 frames): {fixed:.3f} s")
         for suffix in (".mp4", ".avi"):
             compare(tmp, foreground, suffix, spec, args.repeat)
         memory(tmp, foreground)

@@ -18,12 +18,14 @@ from PIL import Image
 
 from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
 from engine.media import (
+    ImageInfo,
     decode_image,
     encoded_size,
     fit_image,
     load_image,
     open_writer,
     output_format,
+    peek_image,
     probe_image,
 )
 
@@ -379,3 +381,12 @@ def test_a_frame_of_the_wrong_size_fails_and_cleans_up(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="frame must be"):
         writer.close()
     assert list(tmp_path.iterdir()) == []
+
+
+def test_peek_reads_the_header_only_and_probe_everything() -> None:
+    cut = PNG[: len(PNG) // 2]
+    assert peek_image(cut) == ImageInfo(64, 48, "PNG", "RGB")  # header intact
+    with pytest.raises(ImageDecodeError):
+        probe_image(cut)
+    with pytest.raises(ImageTooLargeError):
+        peek_image(png_header_only(100_000, 100_000), max_pixels=10**6)
