@@ -70,6 +70,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=API_VERSION,
         description=DESCRIPTION,
         lifespan=lifespan,
+        # FastAPI's /docs and /redoc pages load their scripts from a CDN; the schema itself is
+        # served at /openapi.json and committed as openapi/openapi.json.
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     install_error_handler(app)
