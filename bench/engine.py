@@ -53,6 +53,7 @@ def best_fps(
     best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeats):
         for name, fn in fns.items():
+            fn()  # untimed: the previous contender (Pillow allocates) has evicted the caches
             start = CLOCK[clock]()
             for _ in range(inner):
                 fn()
@@ -118,9 +119,10 @@ def main() -> None:
     dst = np.empty_like(fg)
     fg_pil = Image.fromarray(fg)
 
+    clock_name = "wall clock" if args.wall else "thread CPU time"
     floor = best_fps({"copy": lambda: np.copyto(out, fg)}, repeats, inner * 2, clock)["copy"]
     print(
-        f"{cols}x{rows} RGB, single thread; np.copyto of one frame: {floor:7.0f} fps "
+        f"{cols}x{rows} RGB, single thread, {clock_name}; np.copyto of one frame: {floor:7.0f} fps "
         f"(memory floor)\n"
     )
     methods = ("ours/colour", "ours/image", "opencv", "pillow")
