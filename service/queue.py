@@ -41,11 +41,25 @@ def make_huey(settings: Settings) -> Huey:
         return RedisHuey(url=url, **common)
     if scheme in ("postgresql", "postgres") or scheme.startswith("postgresql+"):
         dsn = "postgresql" + url[len(scheme) :]  # psycopg wants libpq's scheme
-        return PostgresHuey(dsn=dsn, **common)
+        return _postgres_huey(dsn, common)
     raise ValueError(
         f"unsupported queue URL {url!r}: use sqlite:///<path>, redis://host:port/db "
         "or postgresql://user@host/db"
     )
+
+
+def _postgres_huey(dsn: str, common: dict[str, object]) -> Huey:
+    import psycopg
+
+    for attempt in range(3):
+        try:
+            return PostgresHuey(dsn=dsn, **common)
+        except (psycopg.errors.UniqueViolation, psycopg.errors.DuplicateObject):
+            # Two processes starting together both ran huey's CREATE TABLE IF NOT EXISTS:
+            # PostgreSQL lets one of them fail on its catalog; the tables exist now.
+            if attempt == 2:
+                raise
+    raise AssertionError("unreachable")
 
 
 class JobQueue:

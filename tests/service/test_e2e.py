@@ -196,3 +196,28 @@ def test_ctrl_c_stops_the_service_and_all_its_processes(running_service: Any) ->
     assert running_service.popen.wait(timeout=30) == 0
 
     assert running_service.alive(processes) == []
+
+
+def test_cancel_mid_render_stops_the_worker_and_removes_its_files(
+    running_service: Any, wait_for: Any
+) -> None:
+    from service.files import JobFiles
+
+    job = running_service.submit(png(320, 240), big_job_spec())
+    wait_until_rendering(running_service, job["id"], wait_for)
+    files = JobFiles(running_service.data_dir / "files", job["id"])
+    assert files.work_dir.exists()
+
+    response = running_service.client.delete(f"/v1/jobs/{job['id']}")
+    assert response.status_code == 202
+    assert response.json()["status"] == "canceled"
+
+    wait_for(lambda: not files.work_dir.exists(), timeout=30, what="the attempt's files to go")
+    # The single worker is free again: the next job runs.
+    after = running_service.submit(png(48, 32), {"frames": 2, "hold": 0, "format": "gif"})
+    assert running_service.wait_for_status(after["id"])["status"] == "succeeded"
+    canceled = running_service.job(job["id"])
+    assert canceled["status"] == "canceled"
+    assert canceled["progress"]["frames_done"] < 400
+    assert not files.video_path("mp4").exists()
+    assert not files.thumbnails_dir.exists()

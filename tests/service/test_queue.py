@@ -73,3 +73,58 @@ def test_a_queue_without_handler_does_not_run_tasks(settings: Settings) -> None:
     # huey records the error instead of raising; the job table is untouched either way.
     with pytest.raises(RuntimeError, match="c" * 32):
         task.execute()
+
+
+def _server_url(kind: str) -> str:
+    """The machine's Redis or PostgreSQL (as the scaled-out tests use them), or skip."""
+    import os
+    import socket
+
+    port = 6379 if kind == "redis" else 5432
+    try:
+        socket.create_connection(("127.0.0.1", port), timeout=2).close()
+    except OSError as exc:
+        if os.environ.get("CI"):
+            pytest.fail(f"{kind} is not reachable on 127.0.0.1:{port}: {exc}")
+        pytest.skip(f"{kind} is not reachable on 127.0.0.1:{port}")
+    if kind == "redis":
+        return "redis://127.0.0.1:6379/0"
+    import psycopg
+
+    for user in ("root", "postgres"):
+        url = f"postgresql://{user}@127.0.0.1:5432/test"
+        try:
+            psycopg.connect(url, connect_timeout=3).close()
+            return url.replace("postgresql://", "postgresql+psycopg://")
+        except psycopg.Error:
+            continue
+    pytest.skip("no PostgreSQL role can connect to the test database")
+
+
+@pytest.mark.scale
+@pytest.mark.parametrize(("kind", "huey_class"), [("redis", "RedisHuey"), ("pg", "PostgresHuey")])
+def test_scaled_out_queues_carry_job_ids_between_instances(
+    tmp_path: Path, kind: str, huey_class: str
+) -> None:
+    import uuid
+
+    settings = Settings(
+        data_dir=tmp_path, queue_url=_server_url(kind), queue_name=f"t{uuid.uuid4().hex[:12]}"
+    )
+    api_side = JobQueue(settings)
+    seen: list[str] = []
+    worker_side = JobQueue(settings, handler=seen.append)
+    try:
+        assert type(api_side.huey).__name__ == huey_class
+        api_side.ping()
+        api_side.enqueue("d" * 32)
+        api_side.enqueue("e" * 32)
+        assert api_side.depth() == 2
+        for _ in range(2):
+            worker_side.huey.execute(worker_side.huey.dequeue())
+        assert sorted(seen) == ["d" * 32, "e" * 32]
+        assert api_side.depth() == 0
+    finally:
+        api_side.huey.flush()
+        api_side.close()
+        worker_side.close()
