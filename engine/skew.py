@@ -95,7 +95,9 @@ def _check(
         raise EngineError(
             f"unknown interpolation {interpolation!r}", field="interpolation", value=interpolation
         )
-    if not (isinstance(phi, (int, float, np.floating, np.integer)) and 0 <= phi <= 90):
+    if isinstance(phi, bool) or not (
+        isinstance(phi, (int, float, np.floating, np.integer)) and 0 <= phi <= 90
+    ):
         raise EngineError(
             f"skew angle must be 0..90 degrees, got {phi!r}", field="angles", value=phi
         )
