@@ -83,36 +83,63 @@ def _copy8(dst, d0, src, s0, count):
 
 
 @nb.njit(**_JIT)
+def _moves8(out, src, o, delta, n0, n1, ch):
+    for n in range(n0, n1):
+        d = o + n * ch
+        _store8(out, U(d), _load8(src, U(d + delta[n])))
+
+
+@nb.njit(**_JIT)
 def _vertical_nearest(src, bg, bg_stride, out, rows, ch, delta, start, end, ends, long_runs):
     # Runs of columns sharing an offset are copied whole when they are long (small angles);
-    # otherwise pixel by pixel with one 8-byte move each: at the angles that cost (runs of a
-    # few pixels) a per-run loop measured slower than this.
+    # otherwise pixel by pixel with one 8-byte move each, two output rows interleaved (their
+    # sources are neighbouring rows: measured 1.3-1.6x faster than one row at a time). At the
+    # angles that cost (runs of a few pixels) a per-run loop measured slower than this.
     width = out.shape[0] // rows
     cols = width // ch
     lim = cols - (8 + ch - 1) // ch + 1  # pixels whose 8-byte move stays inside the row
-    for p in range(rows):
+    for p in range(0, rows, 2):
+        q = min(p + 1, rows - 1)
         o = p * width
-        bo = p * bg_stride
-        a = start[p]
-        b = end[p]
+        oq = q * width
         if long_runs:
-            n = a
-            while n < b:
-                e = min(ends[n], b)
-                d = o + n * ch
-                _copy(out, d, src, d + delta[n], (e - n) * ch)
-                n = e
+            for r in range(p, q + 1):
+                orow = r * width
+                n = start[r]
+                while n < end[r]:
+                    e = min(ends[n], end[r])
+                    d = orow + n * ch
+                    _copy(out, d, src, d + delta[n], (e - n) * ch)
+                    n = e
         else:
-            m = max(min(b, lim), a)
-            for n in range(a, m):
-                d = o + n * ch
-                _store8(out, U(d), _load8(src, U(d + delta[n])))
-            for n in range(m, b):
-                d = o + n * ch
-                _copy(out, d, src, d + delta[n], ch)
+            mp = max(min(end[p], lim), start[p])
+            mq = max(min(end[q], lim), start[q])
+            a = max(start[p], start[q])
+            b = max(min(mp, mq), a)
+            # each row in increasing n: a move's spill lands on a pixel written after it
+            _moves8(out, src, o, delta, start[p], min(a, mp), ch)
+            if q != p:
+                _moves8(out, src, oq, delta, start[q], min(a, mq), ch)
+                for n in range(a, b):
+                    d = o + n * ch
+                    dq = oq + n * ch
+                    _store8(out, U(d), _load8(src, U(d + delta[n])))
+                    _store8(out, U(dq), _load8(src, U(dq + delta[n])))
+                _moves8(out, src, oq, delta, max(b, start[q]), mq, ch)
+            else:
+                _moves8(out, src, o, delta, a, b, ch)
+            _moves8(out, src, o, delta, max(b, start[p]), mp, ch)
+            for r in range(p, q + 1):
+                orow = r * width
+                for n in range(max(min(end[r], lim), start[r]), end[r]):
+                    d = orow + n * ch
+                    _copy(out, d, src, d + delta[n], ch)
         # the fills come last: the 8-byte moves spill a few bytes to the right
-        _copy(out, o, bg, bo, a * ch)
-        _copy(out, o + b * ch, bg, bo + b * ch, width - b * ch)
+        for r in range(p, q + 1):
+            orow = r * width
+            bo = r * bg_stride
+            _copy(out, orow, bg, bo, start[r] * ch)
+            _copy(out, orow + end[r] * ch, bg, bo + end[r] * ch, width - end[r] * ch)
 
 
 @nb.njit(**_JIT)
@@ -337,44 +364,64 @@ def _vertical_bilinear(
     g,
 ):
     # Two passes: blend each pair of source rows with the columns' weights (g), then the
-    # interior is an integer shift of g per column: the nearest kernel's moves.
+    # interior is an integer shift of g per column (the nearest kernel, which also lays the
+    # background outside it); the edge pixels, with their coverage, are written last.
     width = out.shape[0] // rows
-    cols = width // ch
-    lim = cols - (8 + ch - 1) // ch + 1
     _row_blend(g, src, width, rows, ch, w0b, w1b, cstart, cend)
+    inner_start = np.empty(rows, dtype=np.int64)
+    inner_end = np.empty(rows, dtype=np.int64)
+    for p in range(rows):
+        inner_start[p] = min(max(istart[p], vstart[p]), vend[p])
+        inner_end[p] = min(max(iend[p], inner_start[p]), vend[p])
+    delta = base * width
+    _vertical_nearest(
+        g, bg, bg_stride, out, rows, ch, delta, inner_start, inner_end, ends, long_runs
+    )
     offs = np.zeros(4, dtype=np.int64)
     valid = np.ones(4, dtype=np.bool_)
     for p in range(rows):
         o = p * width
         bo = p * bg_stride
-        va = vstart[p]
-        vb = vend[p]
-        ia = min(max(istart[p], va), vb)
-        ib = min(max(iend[p], ia), vb)
-        if long_runs:
-            n = ia
-            while n < ib:
-                e = min(ends[n], ib)
-                d = o + n * ch
-                _copy(out, d, g, d + base[n] * width, (e - n) * ch)
-                n = e
-        else:
-            m = max(min(ib, lim), ia)
-            for n in range(ia, m):
-                d = o + n * ch
-                _store8(out, U(d), _load8(g, U(d + base[n] * width)))
-            for n in range(m, ib):
-                d = o + n * ch
-                _copy(out, d, g, d + base[n] * width, ch)
-        # edges and fills last: the 8-byte moves spill a few bytes to the right
         _vertical_edge(
-            src, ch, False, out, o, bg, bo, p, rows, width, ch, base, w, first, va, ia, offs, valid
+            src,
+            ch,
+            False,
+            out,
+            o,
+            bg,
+            bo,
+            p,
+            rows,
+            width,
+            ch,
+            base,
+            w,
+            first,
+            vstart[p],
+            inner_start[p],
+            offs,
+            valid,
         )
         _vertical_edge(
-            src, ch, False, out, o, bg, bo, p, rows, width, ch, base, w, first, ib, vb, offs, valid
+            src,
+            ch,
+            False,
+            out,
+            o,
+            bg,
+            bo,
+            p,
+            rows,
+            width,
+            ch,
+            base,
+            w,
+            first,
+            inner_end[p],
+            vend[p],
+            offs,
+            valid,
         )
-        _copy(out, o, bg, bo, va * ch)
-        _copy(out, o + vb * ch, bg, bo + vb * ch, width - vb * ch)
 
 
 @nb.njit(**_JIT)
