@@ -326,12 +326,13 @@ JOB_PATHS = [
 ]
 
 
+BAD_IDS = ["0" * 32, "not-a-job", "A" * 32, "..%2F..%2Fetc", "0" * 31, "x" * 300]
+
+
 @pytest.mark.parametrize("path", JOB_PATHS)
-@pytest.mark.parametrize(
-    "job_id", ["0" * 32, "not-a-job", "A" * 32, "..%2F..%2Fetc", "0" * 31, "x" * 300]
-)
-def test_unknown_or_malformed_job_id_is_404(client, path: str, job_id: str) -> None:
-    assert_problem(client.get(path.format(id=job_id)), 404, "not-found")
+def test_unknown_or_malformed_job_id_is_404(client, path: str) -> None:
+    for job_id in BAD_IDS:
+        assert_problem(client.get(path.format(id=job_id)), 404, "not-found")
 
 
 @pytest.mark.parametrize("job_id", ["0" * 32, "nope"])
