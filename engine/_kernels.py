@@ -12,7 +12,8 @@ one integer offset, and the valid positions of a line form one interval whose en
 monotone across lines; so each output row is one covered interval between two background
 fills. Horizontal: each row is one slide (a memcpy) of its source row. Vertical nearest: runs of
 columns sharing an offset are copied whole when they are long (small angles), otherwise each
-pixel is one 8-byte move (overlapping the next pixel, which is written after it). Vertical
+pixel is one 8-byte move (overlapping the next pixel, which is written after it), two output
+rows interleaved. Vertical
 bilinear runs in two passes: every pair of source rows is blended with the columns' weights
 (contiguous, 16 uint16 lanes a vector), then the blend is shifted like nearest. Edge pixels
 (at most ``taps`` per line) take a per-pixel path with coverage and int fixed-point weights
