@@ -142,7 +142,7 @@ class OvertureSpec:
         except SpecError as exc:
             raise SpecError(exc.message, field="background_color", value=exc.value) from None
         if self.angles is not None:
-            angles = tuple(self.angles)
+            angles = tuple(self.angles) if isinstance(self.angles, (list, tuple)) else ()
             if len(angles) < 1 or not all(
                 not isinstance(a, bool)
                 and isinstance(a, (int, float))
@@ -186,8 +186,6 @@ class OvertureSpec:
             for k, v in data.items()
             if v is not None or k in ("width", "height", "edge", "angles")
         }
-        if "angles" in values and values["angles"] is not None:
-            values["angles"] = tuple(values["angles"])
         try:
             return cls(**values)
         except TypeError as exc:  # a value of the wrong kind that comparisons choked on
