@@ -9,6 +9,7 @@
    an httpx async client with keep-alive connections; the output says which.
 
     .venv/bin/python bench/service.py [--jobs 50] [--duration 5] [--connections 32]
+                                      [--api-processes 1] [--client auto|wrk|httpx]
 
 The machine is shared and small: read the ratio, not the absolute figures.
 """
@@ -54,14 +55,17 @@ def png(width: int, height: int, seed: int) -> bytes:
     return out.getvalue()
 
 
-def start_service(data_dir: Path, port: int, workers: int | None) -> subprocess.Popen[bytes]:
+def start_service(
+    data_dir: Path, port: int, workers: int | None, api_processes: int
+) -> subprocess.Popen[bytes]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")}
     env.update({"OVERTURE_DATA_DIR": str(data_dir), "OVERTURE_MAX_QUEUED_JOBS": "1000"})
     if workers:
         env["OVERTURE_WORKERS"] = str(workers)
     log = (data_dir.parent / "serve.log").open("wb")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+        [sys.executable, "-m", "service.cli", "serve", "--port", str(port)]
+        + ["--api-processes", str(api_processes)],
         cwd=REPO,
         env=env,
         stdout=log,
@@ -184,6 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--duration", type=float, default=5.0, help="seconds per rate run")
     parser.add_argument("--connections", type=int, default=32)
     parser.add_argument("--workers", type=int, default=None, help="default: the cores")
+    parser.add_argument("--api-processes", type=int, default=1, help="serve --api-processes")
     parser.add_argument("--client", choices=("auto", "wrk", "httpx"), default="auto")
     args = parser.parse_args(argv)
     client = args.client
@@ -194,8 +199,11 @@ def main(argv: list[str] | None = None) -> int:
         data_dir = Path(tmp) / "data"
         port = free_port()
         url = f"http://127.0.0.1:{port}"
-        print(f"overture serve on {url}, cores {os.cpu_count()}, load {os.getloadavg()[0]:.2f}")
-        proc = start_service(data_dir, port, args.workers)
+        print(
+            f"overture serve on {url} (--api-processes {args.api_processes}), "
+            f"cores {os.cpu_count()}, load {os.getloadavg()[0]:.2f}"
+        )
+        proc = start_service(data_dir, port, args.workers, args.api_processes)
         try:
             jobs = asyncio.run(run_jobs(url, args.jobs))
             print(

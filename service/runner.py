@@ -55,6 +55,7 @@ SHUTDOWN_SECONDS = 20.0
 POLL_MAX_SECONDS = 0.5
 # uvicorn stops waiting for open connections (event streams) after this on shutdown.
 API_GRACEFUL_SECONDS = 3
+APP_FACTORY = "service.api.app:create_app"
 WORKER_PROCESS_NAME = "overture-worker"  # /proc/<pid>/comm of huey's job-running children
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 
@@ -122,26 +123,37 @@ def migrate_database(settings: Settings) -> str | None:
 
 
 def run_api(
-    settings: Settings, *, host: str | None = None, port: int | None = None, migrate: bool = True
+    settings: Settings,
+    *,
+    host: str | None = None,
+    port: int | None = None,
+    migrate: bool = True,
+    processes: int = 1,
 ) -> int:
-    """Serve the HTTP API with uvicorn until SIGTERM / SIGINT (uvicorn's own handling)."""
-    import uvicorn
+    """Serve the HTTP API with uvicorn until SIGTERM / SIGINT (uvicorn's own handling).
 
-    from service.api.app import create_app
+    ``processes`` > 1 runs that many uvicorn worker processes on one socket (each builds
+    its app with ``create_app()`` from the same ``OVERTURE_*`` environment).
+    """
+    import uvicorn
 
     settings.ensure_dirs()
     if migrate:
         migrate_database(settings)
-    config = uvicorn.Config(
-        create_app(settings),
-        host=host or settings.host,
-        port=port or settings.port,
-        log_level="info",
+    options: dict[str, object] = {
+        "host": host or settings.host,
+        "port": port or settings.port,
+        "log_level": "info",
         # One log line per request costs more than the request on a small machine.
-        access_log=False,
-        timeout_graceful_shutdown=API_GRACEFUL_SECONDS,
-    )
-    uvicorn.Server(config).run()
+        "access_log": False,
+        "timeout_graceful_shutdown": API_GRACEFUL_SECONDS,
+    }
+    if processes > 1:
+        uvicorn.run(APP_FACTORY, factory=True, workers=processes, **options)  # type: ignore[arg-type]
+        return 0
+    from service.api.app import create_app
+
+    uvicorn.Server(uvicorn.Config(create_app(settings), **options)).run()  # type: ignore[arg-type]
     return 0
 
 
@@ -154,7 +166,19 @@ def _forked_by_huey() -> None:
 
 
 def _worker_started() -> None:
+    from service.worker import warm_up
+
     set_process_name(WORKER_PROCESS_NAME)
+    started = time.monotonic()
+    try:
+        warm_up()
+    except Exception:
+        # A job would meet the same problem and fail with its reason; nothing to stop for.
+        logger.exception("engine warm-up failed")
+    else:
+        logger.info(
+            "worker %d ready (engine warmed up in %.1fs)", os.getpid(), time.monotonic() - started
+        )
 
 
 class _SweepingConsumer(Consumer):
@@ -264,6 +288,7 @@ def serve(
     host: str | None = None,
     port: int | None = None,
     workers: int | None = None,
+    api_processes: int = 1,
 ) -> int:
     """Migrate, then run the API and the consumer as child processes until a signal.
 
@@ -285,7 +310,10 @@ def serve(
     children: dict[str, subprocess.Popen[bytes]] = {}
     status = 0
     try:
-        children["api"] = _spawn(["api", "--host", host, "--port", str(port), "--no-migrate"])
+        children["api"] = _spawn(
+            ["api", "--host", host, "--port", str(port), "--no-migrate"]
+            + ["--processes", str(api_processes)]
+        )
         children["worker"] = _spawn(["worker", "--workers", str(count), "--no-migrate"])
         logger.info(
             "overture serving on http://%s:%d: supervisor %d, api %d, worker %d (%d processes)",

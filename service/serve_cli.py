@@ -45,6 +45,16 @@ def _workers_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def _api_processes_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--api-processes",
+        dest="api_processes",
+        type=_positive,
+        default=1,
+        help="uvicorn processes serving the API (default 1: the cores are for rendering)",
+    )
+
+
 def _no_migrate_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-migrate",
@@ -63,10 +73,18 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
     )
     _listen_arguments(serve)
     _workers_argument(serve)
+    _api_processes_argument(serve)
     serve.set_defaults(handler=_serve)
 
     api = commands.add_parser("api", help="run only the HTTP API (uvicorn)")
     _listen_arguments(api)
+    api.add_argument(
+        "--processes",
+        dest="api_processes",
+        type=_positive,
+        default=1,
+        help="uvicorn processes serving the API (default 1)",
+    )
     _no_migrate_argument(api)
     api.set_defaults(handler=_api)
 
@@ -83,12 +101,24 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
 
 def _serve(args: argparse.Namespace) -> int:
     runner.configure_logging()
-    return runner.serve(get_settings(), host=args.host, port=args.port, workers=args.workers)
+    return runner.serve(
+        get_settings(),
+        host=args.host,
+        port=args.port,
+        workers=args.workers,
+        api_processes=args.api_processes,
+    )
 
 
 def _api(args: argparse.Namespace) -> int:
     runner.configure_logging()
-    return runner.run_api(get_settings(), host=args.host, port=args.port, migrate=args.migrate)
+    return runner.run_api(
+        get_settings(),
+        host=args.host,
+        port=args.port,
+        migrate=args.migrate,
+        processes=args.api_processes,
+    )
 
 
 def _worker(args: argparse.Namespace) -> int:

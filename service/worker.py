@@ -87,6 +87,22 @@ def error_of(exc: BaseException) -> dict[str, str]:
     return {"type": slug, "detail": detail}
 
 
+def warm_up() -> None:
+    """Render a tiny overture so that the engine's compiled kernels are loaded before the
+    first job (a worker process would otherwise pay it on the first job it takes)."""
+    import tempfile
+
+    import numpy as np
+
+    from engine.media import encode_still
+    from engine.pipeline import render_overture
+    from engine.spec import OvertureSpec
+
+    image = encode_still(np.full((8, 8, 3), 128, np.uint8), "jpeg")
+    with tempfile.TemporaryDirectory(prefix="overture-warm-up-") as folder:
+        render_overture(image, Path(folder) / "frames", OvertureSpec(frames=2, hold=1))
+
+
 class Heartbeat(threading.Thread):
     """Renews the lease and writes progress while the render runs in the main thread.
 
