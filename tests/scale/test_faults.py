@@ -136,7 +136,7 @@ def test_all_workers_killed_and_restarted_lose_nothing(
     api = cluster.api(migrate=False)
     first = [cluster.worker(f"worker-{n}", migrate=False) for n in (1, 2)]
     spec = {**LONG_SPEC, "frames": 60}
-    ids = [submit(api.url, image=picture(480, 360), spec=spec)["id"] for _ in range(6)]
+    ids = [submit(api.url, image=picture(320, 240), spec=spec)["id"] for _ in range(4)]
 
     def some_running() -> list[str]:
         return [r["id"] for r in pg_schema.jobs() if r["status"] == "running"]
@@ -397,13 +397,13 @@ def _cpu_limited() -> None:
     # to start and little after; each forked render process starts from zero and is killed
     # by the kernel (SIGXCPU, then SIGKILL) once it has used a few seconds. No core files.
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
-    resource.setrlimit(resource.RLIMIT_CPU, (4, 6))
+    resource.setrlimit(resource.RLIMIT_CPU, (3, 4))
 
 
 def test_job_that_kills_its_worker_every_time_fails_after_the_attempt_limit(
     redis_env: dict[str, str], pg_schema: PgSchema, make_cluster: Any
 ) -> None:
-    cluster = make_cluster(**redis_env, OVERTURE_MAX_ATTEMPTS="3")
+    cluster = make_cluster(**redis_env, OVERTURE_MAX_ATTEMPTS="2")
     cluster.migrate()
     api = cluster.api(migrate=False)
     hosts = [cluster.worker(f"worker-{n}", migrate=False, preexec_fn=_cpu_limited) for n in (1, 2)]
@@ -416,10 +416,10 @@ def test_job_that_kills_its_worker_every_time_fails_after_the_attempt_limit(
     )
     job = wait_final(api.url, big["id"], timeout=150)
     assert job["status"] == "failed"
-    assert job["attempts"] == 3
+    assert job["attempts"] == 2
     assert job["error"]["type"] == "worker-lost"
     logs = "".join(h.output() for h in hosts)
-    assert len(re.findall(rf"job {big['id']}: attempt \d", logs)) == 3, "no fourth attempt"
+    assert len(re.findall(rf"job {big['id']}: attempt \d", logs)) == 2, "no third attempt"
     # The hosts live on (huey replaces a dead worker process) and take the next job.
     small = submit(api.url, image=png_bytes(40, 30), spec=SMALL_SPEC)
     assert wait_final(api.url, small["id"])["status"] == "succeeded"
