@@ -228,15 +228,15 @@ class JobRunner:
         from engine.spec import OvertureSpec
 
         files = JobFiles(self.settings.files_path, job.id)
-        # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
-        shutil.rmtree(files.work_dir, ignore_errors=True)
         attempt = files.work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
-        attempt.mkdir(parents=True)
         heartbeat = Heartbeat(self.store, job.id, owner, self.settings)
         stop = _StopCheck(self.store, job.id, owner, heartbeat)
         started = time.monotonic()
         heartbeat.start()
         try:
+            # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
+            shutil.rmtree(files.work_dir, ignore_errors=True)
+            attempt.mkdir(parents=True)
             mapping, fmt, thumbnail_width = split_spec(job.spec)
             spec = OvertureSpec.from_mapping(mapping)
             background = job.inputs.get("background")
