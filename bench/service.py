@@ -6,10 +6,10 @@
 2. With the workers idle, the request rate that ``GET /v1/jobs/{id}`` sustains (a database
    read per request) against the same-run baseline ``GET /healthz`` (no database work), and
    their ratio. The load comes from ``wrk`` when it is installed (Debian's ``wrk``), else from
-   an httpx async client with keep-alive connections; the output says which.
+   a small asyncio HTTP/1.1 client on keep-alive connections; the output says which.
 
     .venv/bin/python bench/service.py [--jobs 50] [--duration 5] [--connections 32]
-                                      [--api-processes 1] [--client auto|wrk|httpx]
+                                      [--api-processes 1] [--client auto|wrk|asyncio]
 
 The machine is shared and small: read the ratio, not the absolute figures.
 """
@@ -31,6 +31,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.parse
 from pathlib import Path
 from typing import Any
 
@@ -157,29 +158,39 @@ def rate_wrk(url: str, duration: float, connections: int) -> float:
     return float(match.group(1))
 
 
-async def _rate_httpx(url: str, duration: float, connections: int) -> float:
-    limits = httpx.Limits(max_connections=connections, max_keepalive_connections=connections)
+async def _rate_asyncio(url: str, duration: float, connections: int) -> float:
+    """Keep-alive HTTP/1.1 GETs on ``connections`` raw asyncio streams (httpx's async pool
+    slows down past a few connections and would measure itself, not the server)."""
+    parts = urllib.parse.urlsplit(url)
+    request = (f"GET {parts.path or '/'} HTTP/1.1\r\nHost: {parts.netloc}\r\n\r\n").encode()
     done = 0
-    async with httpx.AsyncClient(timeout=30, limits=limits) as client:
-        stop = time.monotonic() + duration
+    stop = time.monotonic() + duration
 
-        async def hammer() -> None:
-            nonlocal done
+    async def hammer() -> None:
+        nonlocal done
+        reader, writer = await asyncio.open_connection(parts.hostname, parts.port)
+        try:
             while time.monotonic() < stop:
-                response = await client.get(url)
-                if response.status_code != 200:
-                    raise SystemExit(f"{url} answered {response.status_code}")
+                writer.write(request)
+                head = await reader.readuntil(b"\r\n\r\n")
+                status = int(head.split(b" ", 2)[1])
+                match = re.search(rb"(?i)\r\ncontent-length:\s*(\d+)", head)
+                if status != 200 or match is None:
+                    raise SystemExit(f"{url} answered {head[:200]!r}")
+                await reader.readexactly(int(match.group(1)))
                 done += 1
+        finally:
+            writer.close()
 
-        started = time.monotonic()
-        await asyncio.gather(*(hammer() for _ in range(connections)))
-        return done / (time.monotonic() - started)
+    started = time.monotonic()
+    await asyncio.gather(*(hammer() for _ in range(connections)))
+    return done / (time.monotonic() - started)
 
 
 def rate(url: str, duration: float, connections: int, client: str) -> float:
     if client == "wrk":
         return rate_wrk(url, duration, connections)
-    return asyncio.run(_rate_httpx(url, duration, connections))
+    return asyncio.run(_rate_asyncio(url, duration, connections))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -189,11 +200,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--connections", type=int, default=32)
     parser.add_argument("--workers", type=int, default=None, help="default: the cores")
     parser.add_argument("--api-processes", type=int, default=1, help="serve --api-processes")
-    parser.add_argument("--client", choices=("auto", "wrk", "httpx"), default="auto")
+    parser.add_argument("--client", choices=("auto", "wrk", "asyncio"), default="auto")
     args = parser.parse_args(argv)
     client = args.client
     if client == "auto":
-        client = "wrk" if shutil.which("wrk") else "httpx"
+        client = "wrk" if shutil.which("wrk") else "asyncio"
 
     with tempfile.TemporaryDirectory(prefix="overture-bench-") as tmp:
         data_dir = Path(tmp) / "data"
