@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 from collections.abc import Callable
 from pathlib import Path
 
@@ -19,12 +18,6 @@ def gradient(width: int = 64, height: int = 48, seed: int = 0) -> np.ndarray:
     green = 10 + (rows * 240 // max(height - 1, 1))
     blue = np.rint(130 + 100 * np.sin(cols / 5 + rows / 7 + seed))
     return np.stack([red, green, blue], axis=2).astype(np.uint8)
-
-
-def encode(image: Image.Image, format: str, **options: object) -> bytes:
-    buffer = io.BytesIO()
-    image.save(buffer, format=format, **options)
-    return buffer.getvalue()
 
 
 MakeImage = Callable[..., Path]
