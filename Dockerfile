@@ -36,11 +36,23 @@ COPY --from=build /opt/overture /opt/overture
 ENV PATH=/opt/overture/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    NUMBA_CACHE_DIR=/opt/overture/numba-cache \
     OVERTURE_HOST=0.0.0.0 \
     OVERTURE_PORT=8000 \
     OVERTURE_DATA_DIR=/data \
     OVERTURE_FILES_DIR=/data/files
+
+# Compile the engine's numba kernels into the image (each axis and interpolation), so a new
+# worker container's first job does not spend most of a minute compiling them.
+RUN python -c "from PIL import Image; Image.new('RGB', (32, 24), 'teal').save('/tmp/warm.png')" \
+ && for axis in vertical horizontal; do \
+      for interpolation in nearest bilinear bicubic; do \
+        overture render /tmp/warm.png -o /tmp/warm.mp4 --frames 3 --hold 1 --axis $axis \
+          --interpolation $interpolation --thumbnails /tmp/warm-thumbs || exit 1; \
+      done; \
+    done \
+ && rm -rf /tmp/warm.png /tmp/warm.mp4 /tmp/warm-thumbs \
+ && chown -R overture:overture /opt/overture/numba-cache
 
 USER overture
 WORKDIR /home/overture

@@ -336,6 +336,11 @@ class Cluster:
         wait_for(ready, timeout=timeout, interval=0.2, what=f"{proc.name} to be ready")
 
     def close(self) -> None:
+        # All at once: each host's shutdown takes a moment, and they do not depend on each other.
+        for proc in self.procs:
+            if proc.alive():
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(proc.popen.pid, signal.SIGTERM)
         for proc in self.procs:
             proc.stop(timeout=10)
 

@@ -186,6 +186,27 @@ def test_dockerfile_command_and_health_check_use_the_real_cli_and_port(
     assert "OVERTURE_PORT" in probe[-1] and str(port) in probe[-1]
 
 
+def test_dockerfile_kernel_warm_up_runs_real_render_commands() -> None:
+    """The build compiles the numba kernels with `overture render`: each command line it
+    runs (every value of its loops) must be one the real parser accepts."""
+    (run,) = [i.args for i in final_stage() if i.keyword == "RUN" and "overture render" in i.args]
+    loops = dict(re.findall(r"for (\w+) in ([^;]+);", run))
+    assert loops, "the warm-up loops over axes and interpolations"
+    (template,) = re.findall(r"overture render [^|;&]+", run)
+    names = list(loops)
+    combinations = [{}]
+    for name in names:
+        combinations = [{**c, name: v} for c in combinations for v in loops[name].split()]
+    for values in combinations:
+        line = template
+        for name, value in values.items():
+            line = line.replace(f"${name}", value)
+        # argparse rejects a value that is not one of the flag's choices.
+        assert parse(shlex.split(line)).command == "render"
+    warm = dockerfile_env().get("NUMBA_CACHE_DIR")
+    assert warm and f"chown -R overture:overture {warm}" in run, "the cache must be writable"
+
+
 def test_dockerfile_copies_only_what_the_package_needs_and_dockerignore_lets_it_through() -> None:
     patterns = [
         line.strip()
