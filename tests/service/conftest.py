@@ -14,6 +14,10 @@ Reusable by any test under ``tests/service`` (or a conftest that imports these f
     ``.start()`` (again on the same data folder) and ``.store()`` (the job table, read
     directly).
 
+``shared_service``
+    The same, module-scoped: one service for every test of a module that only submits jobs
+    and reads them back.
+
 ``start_service(**env)``
     A factory for a service with other settings (``OVERTURE_*`` variables); every one started
     is stopped at teardown.
@@ -310,6 +314,19 @@ def start_service(
 def running_service(start_service: Callable[..., ServiceProcess]) -> ServiceProcess:
     """The real ``overture serve`` on a free port, ready (see the module docstring)."""
     return start_service()
+
+
+@pytest.fixture(scope="module")
+def shared_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceProcess]:
+    """One ``overture serve`` for the tests of a module that only submit jobs and read them
+    back (saves a start per test); tests that stop, kill or restart use ``running_service``."""
+    root = tmp_path_factory.mktemp("shared-service")
+    (root / "logs").mkdir()
+    service = ServiceProcess(root / "data", dict(FAST_RECOVERY), root / "logs")
+    try:
+        yield service.start()
+    finally:
+        service.close()
 
 
 @pytest.hookimpl(hookwrapper=True, tryfirst=True)

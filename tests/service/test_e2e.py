@@ -18,6 +18,7 @@ import pytest
 from PIL import Image
 
 pytestmark = pytest.mark.e2e
+BIG_FRAMES = 1200
 
 
 def png(width: int, height: int, seed: int = 0) -> bytes:
@@ -57,25 +58,25 @@ def read_events(client: httpx.Client, job_id: str) -> list[tuple[str, dict[str, 
 
 
 def big_job_spec() -> dict[str, Any]:
-    # Long enough that progress is seen before the end on this 2-core machine, short
-    # enough to render twice within the test's budget.
-    return {"frames": 400, "hold": 0, "format": "mp4", "thumbnail_width": 32}
+    # Long enough that progress (written every 0.5 s) is seen well before the end even on
+    # an idle machine (~1 s there, a few seconds under load), short enough to render twice.
+    return {"frames": BIG_FRAMES, "hold": 0, "format": "mp4", "thumbnail_width": 32}
 
 
 def test_a_job_goes_from_submission_to_video_and_thumbnails(
-    running_service: Any, tmp_path: Path
+    shared_service: Any, tmp_path: Path
 ) -> None:
     spec = {"frames": 6, "hold": 2, "lead": 1, "format": "mp4", "thumbnail_width": 32}
-    job = running_service.submit(png(64, 48), spec)
+    job = shared_service.submit(png(64, 48), spec)
     assert job["status"] == "queued"
 
-    events = read_events(running_service.client, job["id"])
+    events = read_events(shared_service.client, job["id"])
     assert events, "the event stream sent nothing"
     last_name, last = events[-1]
     assert last["status"] == "succeeded", last
     assert {name for name, _ in events} <= {"progress", "status"}
 
-    done = running_service.job(job["id"])
+    done = shared_service.job(job["id"])
     assert done["status"] == "succeeded"
     assert done["attempts"] == 1
     assert done["progress"]["frames_done"] == done["progress"]["frames_total"] == 9
@@ -85,32 +86,32 @@ def test_a_job_goes_from_submission_to_video_and_thumbnails(
         48,
     )
 
-    video = running_service.client.get(done["links"]["video"])
+    video = shared_service.client.get(done["links"]["video"])
     assert video.status_code == 200
     assert video.headers["content-type"] == "video/mp4"
     assert decode_video(video.content, tmp_path, ".mp4") == (9, (64, 48))
 
-    listing = running_service.client.get(done["links"]["thumbnails"]).json()
+    listing = shared_service.client.get(done["links"]["thumbnails"]).json()
     assert listing["count"] == 9 and len(listing["items"]) == 9
     for url in listing["items"]:
-        thumb = running_service.client.get(url)
+        thumb = shared_service.client.get(url)
         assert thumb.status_code == 200, url
         with Image.open(io.BytesIO(thumb.content)) as image:
             assert (image.format, image.size) == ("JPEG", (32, 24))
-    sprite = running_service.client.get(done["links"]["sprite"])
+    sprite = shared_service.client.get(done["links"]["sprite"])
     assert sprite.status_code == 200
     with Image.open(io.BytesIO(sprite.content)) as image:
         assert image.size == (9 * 32, 24)
 
 
 def test_a_gif_over_an_image_background_followed_by_polling(
-    running_service: Any, tmp_path: Path
+    shared_service: Any, tmp_path: Path
 ) -> None:
     spec = {"frames": 4, "hold": 1, "direction": "out", "format": "gif"}
-    job = running_service.submit(png(40, 30, 1), spec, background=png(50, 36, 2))
-    done = running_service.wait_for_status(job["id"])
+    job = shared_service.submit(png(40, 30, 1), spec, background=png(50, 36, 2))
+    done = shared_service.wait_for_status(job["id"])
     assert done["status"] == "succeeded", done
-    video = running_service.client.get(done["links"]["video"])
+    video = shared_service.client.get(done["links"]["video"])
     assert video.headers["content-type"] == "image/gif"
     with Image.open(io.BytesIO(video.content)) as gif:
         assert (gif.size, gif.n_frames) == ((50, 36), 5)
@@ -145,7 +146,7 @@ def test_sigkill_of_the_worker_mid_job_and_the_job_still_succeeds(
     assert done["status"] == "succeeded", done
     assert done["attempts"] == 2
     video = running_service.client.get(done["links"]["video"])
-    assert decode_video(video.content, tmp_path, ".mp4") == (400, (320, 240))
+    assert decode_video(video.content, tmp_path, ".mp4") == (BIG_FRAMES, (320, 240))
     # huey's consumer replaced the killed worker.
     assert pid not in running_service.worker_pids()
     assert running_service.worker_pids()
@@ -199,25 +200,25 @@ def test_ctrl_c_stops_the_service_and_all_its_processes(running_service: Any) ->
 
 
 def test_cancel_mid_render_stops_the_worker_and_removes_its_files(
-    running_service: Any, wait_for: Any
+    shared_service: Any, wait_for: Any
 ) -> None:
     from service.files import JobFiles
 
-    job = running_service.submit(png(320, 240), big_job_spec())
-    wait_until_rendering(running_service, job["id"], wait_for)
-    files = JobFiles(running_service.data_dir / "files", job["id"])
+    job = shared_service.submit(png(320, 240), big_job_spec())
+    wait_until_rendering(shared_service, job["id"], wait_for)
+    files = JobFiles(shared_service.data_dir / "files", job["id"])
     assert files.work_dir.exists()
 
-    response = running_service.client.delete(f"/v1/jobs/{job['id']}")
+    response = shared_service.client.delete(f"/v1/jobs/{job['id']}")
     assert response.status_code == 202
     assert response.json()["status"] == "canceled"
 
     wait_for(lambda: not files.work_dir.exists(), timeout=30, what="the attempt's files to go")
     # The single worker is free again: the next job runs.
-    after = running_service.submit(png(48, 32), {"frames": 2, "hold": 0, "format": "gif"})
-    assert running_service.wait_for_status(after["id"])["status"] == "succeeded"
-    canceled = running_service.job(job["id"])
+    after = shared_service.submit(png(48, 32), {"frames": 2, "hold": 0, "format": "gif"})
+    assert shared_service.wait_for_status(after["id"])["status"] == "succeeded"
+    canceled = shared_service.job(job["id"])
     assert canceled["status"] == "canceled"
-    assert canceled["progress"]["frames_done"] < 400
+    assert canceled["progress"]["frames_done"] < BIG_FRAMES
     assert not files.video_path("mp4").exists()
     assert not files.thumbnails_dir.exists()
