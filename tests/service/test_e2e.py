@@ -222,3 +222,89 @@ def test_cancel_mid_render_stops_the_worker_and_removes_its_files(
     assert canceled["progress"]["frames_done"] < BIG_FRAMES
     assert not files.video_path("mp4").exists()
     assert not files.thumbnails_dir.exists()
+
+
+def test_migrate_command_brings_a_fresh_data_folder_to_the_latest_schema(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from service.migrate import current_revision
+    from service.store import create_db_engine
+
+    env = {**os.environ, "OVERTURE_DATA_DIR": str(tmp_path / "data")}
+    repo = Path(__file__).resolve().parents[2]
+    done = subprocess.run(
+        [sys.executable, "-m", "service.cli", "migrate"],
+        cwd=repo,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    engine = create_db_engine(f"sqlite:///{tmp_path / 'data' / 'overture.db'}")
+    try:
+        revision = current_revision(engine)
+    finally:
+        engine.dispose()
+    assert revision is not None and revision in done.stdout
+
+
+def test_serve_on_a_busy_port_exits_1_and_leaves_no_process(tmp_path: Path) -> None:
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    repo = Path(__file__).resolve().parents[2]
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        env = {
+            **{k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")},
+            "OVERTURE_DATA_DIR": str(tmp_path / "data"),
+            "OVERTURE_WORKERS": "1",
+        }
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "service.cli", "serve", "--port", str(port)],
+            cwd=repo,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        seen: dict[int, int | None] = {}
+        deadline = time.monotonic() + 120
+        # Record every process the supervisor starts while it is up, to check them after.
+        while proc.poll() is None and time.monotonic() < deadline:
+            for pid in _descendants(proc.pid):
+                seen.setdefault(pid, _start_time(pid))
+            time.sleep(0.02)
+        output = proc.communicate(timeout=60)[0].decode(errors="replace")
+    assert proc.returncode == 1, output
+    assert "api exited" in output
+    assert len(seen) >= 2, f"the supervisor started {sorted(seen)} only"  # api, worker
+    leftovers = [pid for pid, started in seen.items() if _start_time(pid) == started]
+    assert leftovers == [], f"still running: {leftovers}"
+
+
+def _descendants(pid: int) -> list[int]:
+    found, todo = [], [pid]
+    while todo:
+        for task in Path(f"/proc/{todo.pop()}/task").glob("*/children"):
+            try:
+                children = [int(p) for p in task.read_text().split()]
+            except (FileNotFoundError, ProcessLookupError):
+                continue
+            found.extend(children)
+            todo.extend(children)
+    return found
+
+
+def _start_time(pid: int) -> int | None:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return None
+    fields = stat.rsplit(")", 1)[1].split()
+    return None if fields[0] == "Z" else int(fields[19])
