@@ -45,7 +45,7 @@ pytestmark = pytest.mark.scale
 
 FINAL = ("succeeded", "failed", "canceled")
 # A job of a few seconds on this machine: long enough to be caught running.
-LONG_SPEC = {"frames": 160, "hold": 0, "fps": 24, "format": "mp4", "thumbnail_width": 16}
+LONG_SPEC = {"frames": 240, "hold": 0, "fps": 24, "format": "mp4", "thumbnail_width": 16}
 LONG_IMAGE = (640, 480)
 
 
