@@ -38,9 +38,10 @@ REPO = Path(__file__).resolve().parents[1]
 OVERTURE = [sys.executable, "-m", "service.cli"]
 PG = {"host": "127.0.0.1", "port": 5432, "dbname": "test"}
 REDIS_URL = "redis://127.0.0.1:6379/0"
-# The same small job every time: a 320x240 picture, 24 skew frames and 6 held, as mp4.
-SPEC = {"frames": 24, "hold": 6, "fps": 24, "format": "mp4", "thumbnail_width": 32}
-SIZE = (320, 240)
+# The same small job every time: a 480x360 picture, 48 skew frames and 12 held, as mp4. It
+# takes several times longer to render than to submit, so the burst is never starved.
+SPEC = {"frames": 48, "hold": 12, "fps": 24, "format": "mp4", "thumbnail_width": 32}
+SIZE = (480, 360)
 
 
 def picture() -> bytes:
@@ -179,17 +180,21 @@ class Deployment:
             client.delete(*keys)
 
 
-def measure(deployment: Deployment, image: bytes, workers: int, jobs: int) -> float:
-    """Seconds from the first job created to the last finished, with ``workers`` processes."""
+def measure(deployment: Deployment, image: bytes, workers: int, jobs: int) -> tuple[float, float]:
+    """Seconds from the first job created to the last finished with ``workers`` processes,
+    and the seconds the burst took to submit (it must be much shorter)."""
     procs = [deployment.start(["worker", "--workers", "1", "--no-migrate"]) for _ in range(workers)]
     try:
         # Warm-up: every process loads the engine and its compiled kernels before the clock.
         deployment.wait_done(deployment.submit(image, 2 * workers))
-        rows = deployment.wait_done(deployment.submit(image, jobs))
+        started = time.monotonic()
+        ids = deployment.submit(image, jobs)
+        submitted = time.monotonic() - started
+        rows = deployment.wait_done(ids)
     finally:
         for proc in procs:
             deployment.stop(proc)
-    return max(r[2] for r in rows) - min(r[1] for r in rows)
+    return max(r[2] for r in rows) - min(r[1] for r in rows), submitted
 
 
 def main() -> int:
@@ -207,14 +212,18 @@ def main() -> int:
         f"# {args.jobs} jobs of {SIZE[0]}x{SIZE[1]}, {SPEC['frames']}+{SPEC['hold']} frames "
         f"{SPEC['format']}; PostgreSQL job table, {args.queue} queue; {os.cpu_count()} cores"
     )
-    print(f"{'workers':>7} {'seconds':>8} {'jobs/min':>9} {'speed-up':>9}")
+    print(f"{'workers':>7} {'seconds':>8} {'jobs/min':>9} {'speed-up':>9} {'submit s':>9}")
     try:
         baseline = None
         for count in args.workers:
-            seconds = measure(deployment, image, count, args.jobs)
+            seconds, submitted = measure(deployment, image, count, args.jobs)
             rate = args.jobs * 60.0 / seconds
             baseline = baseline or rate
-            print(f"{count:>7} {seconds:>8.2f} {rate:>9.1f} {rate / baseline:>8.2f}x", flush=True)
+            print(
+                f"{count:>7} {seconds:>8.2f} {rate:>9.1f} {rate / baseline:>8.2f}x "
+                f"{submitted:>9.2f}",
+                flush=True,
+            )
     finally:
         deployment.close()
     return 0
