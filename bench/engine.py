@@ -1,6 +1,6 @@
 """Frames per second of the skew kernels against OpenCV, Pillow and a plain memory copy.
 
-Run: ``/work/main/.venv/bin/python bench/engine.py [--quick]``.
+Run: ``/work/main/.venv/bin/python bench/engine.py [--quick] [--only vertical-nearest]``.
 
 Every figure is measured in the same run, single-threaded (``cv2.setNumThreads(1)``), on a
 1920x1080 RGB frame rendered into a preallocated buffer: ours (``FrameRenderer.render``) over a
@@ -104,6 +104,12 @@ def main() -> None:
         action="store_true",
         help="time by the wall clock instead of this thread's CPU time",
     )
+    parser.add_argument(
+        "--only",
+        action="append",
+        metavar="AXIS-INTERP",
+        help="bench only these cells, e.g. vertical-nearest (repeatable)",
+    )
     args = parser.parse_args()
     clock = "wall" if args.wall else "cpu"
 
@@ -136,6 +142,8 @@ def main() -> None:
     summary = []
     for axis in ("vertical", "horizontal"):
         for interpolation in ("nearest", "bilinear"):
+            if args.only and f"{axis}-{interpolation}" not in args.only:
+                continue
             spec = OvertureSpec(axis=axis, interpolation=interpolation, background_color=COLOR)
             on_colour = FrameRenderer(fg, None, spec)
             on_image = FrameRenderer(fg, bg, spec)

@@ -10,14 +10,12 @@ are flat bytes.
 Why it is fast. A shear moves each line (a column for vertical skew, a row for horizontal) by
 one integer offset, and the valid positions of a line form one interval whose ends are
 monotone across lines; so each output row is one covered interval between two background
-fills. Horizontal: each row is one slide (a memcpy) of its source row. Vertical nearest: runs of
-columns sharing an offset are copied whole when they are long (small angles), otherwise each
-pixel is one 8-byte move (overlapping the next pixel, which is written after it), two output
-rows interleaved. Vertical
-bilinear runs in two passes: every pair of source rows is blended with the columns' weights
-(contiguous, 16 uint16 lanes a vector), then the blend is shifted like nearest. Edge pixels
-(at most ``taps`` per line) take a per-pixel path with coverage and int fixed-point weights
-(``ONE`` = 2**14); bicubic and RGBA use that per-pixel path throughout.
+fills. Horizontal: each row is one slide (a memcpy) of its source row. Vertical nearest:
+:func:`engine._kernels_vertical.vertical_shift`, one fixed-size move per run of columns sharing
+an offset. Vertical bilinear runs in two passes: every pair of source rows is blended with the
+columns' weights (contiguous, 16 uint16 lanes a vector), then the blend is shifted like
+nearest. Edge pixels (at most ``taps`` per line) take a per-pixel path with coverage and int
+fixed-point weights (``ONE`` = 2**14); bicubic and RGBA use that per-pixel path throughout.
 """
 
 from __future__ import annotations
@@ -25,6 +23,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from engine._kernels_vertical import vertical_shift
 from engine.skew import ONE, ONE_BITS
 
 HALF = ONE >> 1
@@ -36,7 +35,6 @@ _JIT = {"cache": True, "nogil": True, "boundscheck": False}
 # indices keeps LLVM from vectorising the copy loops (10x slower).
 
 U = np.uint64
-LONG_RUN = 16  # mean run length (pixels) from which whole-run copies beat pixel moves
 
 
 @nb.njit(**_JIT)
@@ -45,102 +43,6 @@ def _copy(dst, d0, src, s0, count):
     s0 = U(s0)
     for k in range(U(count)):
         dst[d0 + k] = src[s0 + k]
-
-
-@nb.njit(inline="always", **_JIT)
-def _load8(a, i):
-    # LLVM merges these byte loads (and _store8's stores) into one 8-byte move; a plain
-    # byte loop cannot be merged because source and destination might alias.
-    return (
-        U(a[i])
-        | (U(a[i + U(1)]) << U(8))
-        | (U(a[i + U(2)]) << U(16))
-        | (U(a[i + U(3)]) << U(24))
-        | (U(a[i + U(4)]) << U(32))
-        | (U(a[i + U(5)]) << U(40))
-        | (U(a[i + U(6)]) << U(48))
-        | (U(a[i + U(7)]) << U(56))
-    )
-
-
-@nb.njit(inline="always", **_JIT)
-def _store8(a, i, v):
-    for k in range(8):
-        a[i + U(k)] = np.uint8((v >> U(8 * k)) & U(255))
-
-
-@nb.njit(**_JIT)
-def _copy8(dst, d0, src, s0, count):
-    # Copies count bytes rounded up to 8: the caller guarantees that the slack lies inside
-    # both buffers and is overwritten later. Short runs (a few pixels) cost ~1 ns this way
-    # against ~4 ns for a vectorised loop's set-up.
-    d = U(d0)
-    s = U(s0)
-    e = d + U(count)
-    while d < e:
-        _store8(dst, d, _load8(src, s))
-        d += U(8)
-        s += U(8)
-
-
-@nb.njit(**_JIT)
-def _moves8(out, src, o, delta, n0, n1, ch):
-    for n in range(n0, n1):
-        d = o + n * ch
-        _store8(out, U(d), _load8(src, U(d + delta[n])))
-
-
-@nb.njit(**_JIT)
-def _vertical_nearest(src, bg, bg_stride, out, rows, ch, delta, start, end, ends, long_runs):
-    # Runs of columns sharing an offset are copied whole when they are long (small angles);
-    # otherwise pixel by pixel with one 8-byte move each, two output rows interleaved (their
-    # sources are neighbouring rows: measured 1.3-1.6x faster than one row at a time). At the
-    # angles that cost (runs of a few pixels) a per-run loop measured slower than this.
-    width = out.shape[0] // rows
-    cols = width // ch
-    lim = cols - (8 + ch - 1) // ch + 1  # pixels whose 8-byte move stays inside the row
-    for p in range(0, rows, 2):
-        q = min(p + 1, rows - 1)
-        o = p * width
-        oq = q * width
-        if long_runs:
-            for r in range(p, q + 1):
-                orow = r * width
-                n = start[r]
-                while n < end[r]:
-                    e = min(ends[n], end[r])
-                    d = orow + n * ch
-                    _copy(out, d, src, d + delta[n], (e - n) * ch)
-                    n = e
-        else:
-            mp = max(min(end[p], lim), start[p])
-            mq = max(min(end[q], lim), start[q])
-            a = max(start[p], start[q])
-            b = max(min(mp, mq), a)
-            # each row in increasing n: a move's spill lands on a pixel written after it
-            _moves8(out, src, o, delta, start[p], min(a, mp), ch)
-            if q != p:
-                _moves8(out, src, oq, delta, start[q], min(a, mq), ch)
-                for n in range(a, b):
-                    d = o + n * ch
-                    dq = oq + n * ch
-                    _store8(out, U(d), _load8(src, U(d + delta[n])))
-                    _store8(out, U(dq), _load8(src, U(dq + delta[n])))
-                _moves8(out, src, oq, delta, max(b, start[q]), mq, ch)
-            else:
-                _moves8(out, src, o, delta, a, b, ch)
-            _moves8(out, src, o, delta, max(b, start[p]), mp, ch)
-            for r in range(p, q + 1):
-                orow = r * width
-                for n in range(max(min(end[r], lim), start[r]), end[r]):
-                    d = orow + n * ch
-                    _copy(out, d, src, d + delta[n], ch)
-        # the fills come last: the 8-byte moves spill a few bytes to the right
-        for r in range(p, q + 1):
-            orow = r * width
-            bo = r * bg_stride
-            _copy(out, orow, bg, bo, start[r] * ch)
-            _copy(out, orow + end[r] * ch, bg, bo + end[r] * ch, width - end[r] * ch)
 
 
 @nb.njit(**_JIT)
@@ -358,8 +260,6 @@ def _vertical_bilinear(
     vend,
     istart,
     iend,
-    ends,
-    long_runs,
     w0b,
     w1b,
     g,
@@ -374,10 +274,7 @@ def _vertical_bilinear(
     for p in range(rows):
         inner_start[p] = min(max(istart[p], vstart[p]), vend[p])
         inner_end[p] = min(max(iend[p], inner_start[p]), vend[p])
-    delta = base * width
-    _vertical_nearest(
-        g, bg, bg_stride, out, rows, ch, delta, inner_start, inner_end, ends, long_runs
-    )
+    vertical_shift(g, bg, bg_stride, out, rows, ch, -base, inner_start, inner_end)
     offs = np.zeros(4, dtype=np.int64)
     valid = np.ones(4, dtype=np.bool_)
     for p in range(rows):
@@ -541,20 +438,6 @@ def _ranges(lo, hi, extent, increasing):
 
 
 @nb.njit(**_JIT)
-def _run_ends(c):
-    count = c.shape[0]
-    ends = np.empty(count, dtype=np.int64)
-    runs = 0
-    e = count
-    for i in range(count - 1, -1, -1):
-        if i + 1 < count and c[i] != c[i + 1]:
-            e = i + 1
-            runs += 1
-        ends[i] = e
-    return ends, (runs + 1) * LONG_RUN <= count
-
-
-@nb.njit(**_JIT)
 def _keys(x):
     a = -0.5
     x = abs(x)
@@ -599,11 +482,7 @@ def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign,
             if alpha:
                 _vertical_nearest_alpha(src, bg, bg_stride, out, rows, c, start, end)
             else:
-                ends, long_runs = _run_ends(c)
-                delta = -c * (cols * ch)
-                _vertical_nearest(
-                    src, bg, bg_stride, out, rows, ch, delta, start, end, ends, long_runs
-                )
+                vertical_shift(src, bg, bg_stride, out, rows, ch, c, start, end)
         elif alpha:
             _horizontal_nearest_alpha(src, bg, bg_stride, out, rows, c, lo, hi)
         else:
@@ -640,7 +519,6 @@ def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign,
     if vertical:
         vstart, vend = _ranges(any_lo, any_hi, extent, increasing)
         istart, iend = _ranges(all_lo, all_hi, extent, increasing)
-        ends, long_runs = _run_ends(base)
         w0b = np.empty(count * ch, dtype=np.int32)
         w1b = np.empty(count * ch, dtype=np.int32)
         for i in range(count):
@@ -675,8 +553,6 @@ def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign,
                 vend,
                 istart,
                 iend,
-                ends,
-                long_runs,
                 w0b8,
                 w1b8,
                 scratch,
