@@ -7,9 +7,10 @@ Every figure is measured in the same run, single-threaded (``cv2.setNumThreads(1
 colour and over an image; ``cv2.warpAffine`` with the same inverse shear matrix and
 interpolation, constant border; Pillow's ``Image.transform(AFFINE)`` with the same inverse
 matrix; and ``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
-schedule (0..90). Each cell is the best of several interleaved repeats (the machine is shared,
-so the best is the least disturbed), timed by this thread's CPU time (``--wall`` for the wall
-clock: on a machine that other jobs load, CPU time is what the renderer itself spent).
+schedule (0..90). Each cell is the best of several interleaved repeats, the contenders' order
+rotating between repeats (the machine is shared, so the best is the least disturbed), timed
+by this thread's CPU time (``--wall`` for the wall clock: on a machine that other jobs load,
+CPU time is what the renderer itself spent).
 ``mean`` is the mean of the per-angle fps and ``sched`` the schedule's rate (frames / total
 time of one frame per angle).
 """
@@ -51,8 +52,13 @@ def best_fps(
     for fn in fns.values():
         fn()  # warm-up: numba compile / cache load, first-touch of buffers
     best = dict.fromkeys(fns, float("inf"))
-    for _ in range(repeats):
-        for name, fn in fns.items():
+    names = list(fns)
+    for repeat in range(repeats):
+        # The order rotates: whichever runs right after Pillow (which allocates a frame per
+        # call) measured 15-25% slow even after an untimed call, so no one may always be there.
+        turn = repeat % len(names)
+        for name in names[turn:] + names[:turn]:
+            fn = fns[name]
             fn()  # untimed: the previous contender (Pillow allocates) has evicted the caches
             start = CLOCK[clock]()
             for _ in range(inner):
