@@ -109,10 +109,20 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
     print(f"\n{suffix}  {width}x{height}, {spec.frames} skew + {spec.hold} hold = {total} frames, "
           f"median of {repeat}")  # fmt: skip
     print(f"  ffmpeg args: {' '.join(media.ffmpeg_output_args(fmt, width, height))}")
+    ff_min = min(times["ffmpeg"])
     for name, values in times.items():
         median = statistics.median(values)
-        print(f"  {name:<11} {median:6.3f} s  ({total / median:6.1f} fps, min {min(values):.3f} s)"
-              f"  ratio {median / ff:5.2f}x ffmpeg")  # fmt: skip
+        fastest = min(values)
+        print(
+            f"  {name:<11} median {median:6.3f} s ({total / median:5.1f} fps) ratio "  # fmt: skip
+            f"{median / ff:4.2f}x | min {fastest:6.3f} s ratio {fastest / ff_min:4.2f}x"
+        )
+    started = time.perf_counter()
+    media.load_image(foreground)
+    print(
+        f"  (of which decoding the {foreground.stat().st_size / 1e6:.1f} MB PNG, which the "
+        f"baseline does not do: {time.perf_counter() - started:.3f} s)"
+    )
 
 
 # Runs the real command line in a child Python and reports that process's own peak RSS and
