@@ -108,7 +108,7 @@ def test_migrations_run_once_when_processes_start_together(
 
 
 def test_two_apis_three_workers_render_every_job_exactly_once(
-    scaled_env: dict[str, str], pg_schema: PgSchema, make_cluster: Any
+    scaled_env: dict[str, str], pg_schema: PgSchema, queue_kind: str, make_cluster: Any
 ) -> None:
     # Leases far longer than any render here: a second attempt can only mean a bug.
     cluster = make_cluster(**scaled_env, OVERTURE_LEASE_SECONDS="30")
@@ -175,6 +175,15 @@ def test_two_apis_three_workers_render_every_job_exactly_once(
     ]
     assert [j["id"] for j in listings[0]["items"]] == [j["id"] for j in listings[1]["items"]]
     assert set(j["id"] for j in listings[0]["items"]) == set(ids)
+
+    if queue_kind == "postgres":
+        # PostgresHuey's tables live in this run's schema (dropped with it), not in public.
+        with pg_schema.connect() as conn:
+            tables = conn.execute(
+                "SELECT table_name FROM information_schema.tables WHERE table_schema = %s",
+                (pg_schema.name,),
+            ).fetchall()
+        assert ("huey_task",) in tables, tables
 
     # One output per job in the shared folder, and no attempt's scratch space left behind.
     files = Path(cluster.env["OVERTURE_FILES_DIR"])
