@@ -124,7 +124,12 @@ def test_worker_killed_mid_job_is_redone_by_another_worker(
     assert done["attempts"] == 2
     assert done["output"]["frames"] == LONG_SPEC["frames"]
     assert video_frames(api.url, job["id"], tmp_path) == LONG_SPEC["frames"]
-    assert f"job {job['id']} succeeded" in survivor.output()
+    # The survivor's own record (logged just after the row changed: wait for the line).
+    wait_for(
+        lambda: f"job {job['id']} succeeded" in survivor.output(),
+        timeout=30,
+        what="the survivor's log",
+    )
     assert f"job {job['id']} succeeded" not in victim.output()
 
 
@@ -239,7 +244,7 @@ def test_redis_restarted_while_jobs_are_queued_loses_nothing(
         job = wait_final(api.url, job_id, timeout=120)
         assert job["status"] == "succeeded", job["error"]
         assert job["attempts"] == 1
-    assert "sweep re-enqueued" in worker.output()
+    wait_for(lambda: "sweep re-enqueued" in worker.output(), timeout=30, what="a sweep")
 
 
 # -- PostgreSQL connection dropped -----------------------------------------------------------

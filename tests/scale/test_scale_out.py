@@ -145,7 +145,9 @@ def test_two_apis_three_workers_render_every_job_exactly_once(
         r["id"]: r["attempts"] for r in rows.values()
     }
 
-    # Exactly once: one attempt logged for each job, by one worker, which finished it.
+    # Exactly once: one attempt logged for each job, by one worker, which finished it. (A
+    # worker logs "succeeded" just after the row says so: wait for the last lines.)
+    wait_for(lambda: set(ids) <= set(rendered_by(cluster)), timeout=30, what="the workers' logs")
     attempts: dict[str, list[str]] = {}
     for proc in cluster.procs:
         for job_id, number, _owner in ATTEMPT.findall(proc.output()):
