@@ -96,13 +96,27 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
                                     source=str(raw))  # fmt: skip
     command = cli(foreground, tmp / f"cli{suffix}", spec.frames, spec.hold)
     render_overture(foreground, tmp / f"warm{suffix}", spec)  # JIT and caches warm
-    times: dict[str, list[float]] = {"ffmpeg": [], "overture": [], "in-process": []}
-    for _ in range(repeat):  # interleaved, so drift on the shared machine hits all three
-        times["ffmpeg"].append(run(baseline)[0])
-        times["overture"].append(run(command)[0])
+    (tmp / f"warm{suffix}").unlink()
+
+    def in_process() -> float:
         started = time.perf_counter()
         render_overture(foreground, tmp / f"inproc{suffix}", spec)
-        times["in-process"].append(time.perf_counter() - started)
+        return time.perf_counter() - started
+
+    contenders = {
+        "ffmpeg": lambda: run(baseline)[0],
+        "overture": lambda: run(command)[0],
+        "in-process": in_process,
+    }
+    times: dict[str, list[float]] = {name: [] for name in contenders}
+    order = list(contenders)
+    for _ in range(repeat):  # interleaved, so drift on the shared machine hits all three
+        for name in order:
+            times[name].append(contenders[name]())
+            # Deleting each output drops its dirty pages: no write-back left for the next one.
+            for leftover in tmp.glob(f"*{suffix}"):
+                leftover.unlink()
+        order = order[1:] + order[:1]  # and nobody always goes first
     raw.unlink()
     total = spec.total_frames
     ff = statistics.median(times["ffmpeg"])
