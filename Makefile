@@ -19,4 +19,5 @@ lint:
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
 
 bench:
-	$(VENV)/bin/python bench/engine.py && $(VENV)/bin/python bench/render.py
+	$(VENV)/bin/python bench/engine.py && $(VENV)/bin/python bench/render.py && \
+	$(VENV)/bin/python bench/service.py && $(VENV)/bin/python bench/scale.py

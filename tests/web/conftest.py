@@ -198,13 +198,17 @@ def _picture(width: int, height: int) -> Image.Image:
 
 @pytest.fixture
 def screenshot():
-    """Save a full-page screenshot under test-output/web/ (``readme``: also docs/screenshot.png)."""
+    """Save a full-page screenshot under test-output/web/.
+
+    With ``readme`` and OVERTURE_UPDATE_SCREENSHOT=1 set, also refresh docs/screenshot.png (the
+    README's picture), so that an ordinary test run leaves the work tree clean.
+    """
 
     def save(page, name: str, *, readme: bool = False) -> Path:
         OUTPUT_DIR.mkdir(parents=True, exist_ok=True)
         path = OUTPUT_DIR / name
         page.screenshot(path=str(path), full_page=True)
-        if readme:
+        if readme and os.environ.get("OVERTURE_UPDATE_SCREENSHOT") == "1":
             shutil.copyfile(path, REPO / "docs" / "screenshot.png")
         return path
 
