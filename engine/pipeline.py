@@ -10,6 +10,7 @@ partial output and thumbnails are removed.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import os
 import shutil
@@ -180,12 +181,17 @@ def render_overture(
         if bg is not None:
             bg = media.fit_image(bg, (width, height), "cover")
             bg = media.flatten(bg, spec.background_color)
+        bgr = writer.channels == "bgr"
+        if bgr:
+            # Every step is per channel, so swapping the inputs' channels once gives frames
+            # already in the writer's order, at no cost per frame.
+            fg, bg, spec = _to_bgr(fg, bg, spec)
         frames_module = core.result()
         total = frames_module.frame_count(spec)
         frames = frames_module.iter_frames(fg, bg, spec)
         del fg, bg, fg_data, bg_data  # the renderer keeps what it needs
         if thumbnails is not None:
-            sheet = _Thumbnails(thumbnails, (width, height), total)
+            sheet = _Thumbnails(thumbnails, (width, height), total, bgr=bgr)
         while True:
             # Asked before each frame is computed, so a cancel does not wait for a frame.
             if should_stop is not None and should_stop():
@@ -221,6 +227,18 @@ def render_overture(
     )
 
 
+def _to_bgr(
+    fg: np.ndarray, bg: np.ndarray | None, spec: OvertureSpec
+) -> tuple[np.ndarray, np.ndarray | None, OvertureSpec]:
+    """The inputs with red and blue swapped (alpha stays last), the background colour too."""
+    order = [2, 1, 0, 3][: fg.shape[2]]
+    fg = np.ascontiguousarray(fg[..., order])
+    if bg is not None:
+        bg = np.ascontiguousarray(bg[..., ::-1])
+    red, green, blue = spec.background_color
+    return fg, bg, dataclasses.replace(spec, background_color=(blue, green, red))
+
+
 def _size(image: np.ndarray) -> tuple[int, int]:
     return (image.shape[1], image.shape[0])
 
@@ -246,8 +264,11 @@ def _import_core() -> Future[ModuleType]:
 class _Thumbnails:
     """Writes each frame's thumbnail as it comes and pastes it into the sprite sheet."""
 
-    def __init__(self, spec: ThumbnailSpec, frame_size: tuple[int, int], total: int) -> None:
+    def __init__(
+        self, spec: ThumbnailSpec, frame_size: tuple[int, int], total: int, *, bgr: bool = False
+    ) -> None:
         self.spec = spec
+        self._bgr = bgr  # frames come in BGR order: thumbnails are swapped back to RGB
         self.folder = Path(spec.folder)
         self.suffix = media.THUMBNAIL_FORMATS[spec.format]
         self.tile_w, self.tile_h = media.thumbnail_size(frame_size, spec.width)
@@ -271,6 +292,8 @@ class _Thumbnails:
             small, data = self._last[1], self._last[2]
         else:
             small = media.shrink(frame, self.spec.width)
+            if self._bgr:
+                small = np.ascontiguousarray(small[..., ::-1])
             data = media.encode_still(small, self.spec.format)
             self._last = (frame, small, data)
         path = self.folder / f"{k:05d}.{self.suffix}"

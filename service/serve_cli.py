@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from service import runner
-from service.settings import get_settings
+# service.runner and service.settings (huey, redis, SQLAlchemy, pydantic-settings) are imported
+# by the handlers: building the parser for ``overture render`` must not pay for them.
 
 
 def _positive(text: str) -> int:
@@ -100,6 +100,9 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
 
 
 def _serve(args: argparse.Namespace) -> int:
+    from service import runner
+    from service.settings import get_settings
+
     runner.configure_logging()
     return runner.serve(
         get_settings(),
@@ -111,6 +114,9 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _api(args: argparse.Namespace) -> int:
+    from service import runner
+    from service.settings import get_settings
+
     runner.configure_logging()
     return runner.run_api(
         get_settings(),
@@ -122,11 +128,17 @@ def _api(args: argparse.Namespace) -> int:
 
 
 def _worker(args: argparse.Namespace) -> int:
+    from service import runner
+    from service.settings import get_settings
+
     runner.configure_logging()
     return runner.run_worker(get_settings(), workers=args.workers, migrate=args.migrate)
 
 
 def _migrate(args: argparse.Namespace) -> int:
+    from service import runner
+    from service.settings import get_settings
+
     runner.configure_logging()
     revision = runner.migrate_database(get_settings())
     print(f"job table at revision {revision}")
