@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
-from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
@@ -71,35 +70,6 @@ _move32 = _mover(32)
 MOVES = (4, 8, 16, 32)
 
 
-@intrinsic
-def _stream64(typingctx, dst, d0, src, s0):
-    """Moves 64 bytes with a non-temporal store; ``dst[d0]`` must be 64-byte aligned."""
-
-    def codegen(context, builder, signature, args):
-        dp, sp = _byte_pointers(context, builder, signature, args)
-        line = ir.VectorType(ir.IntType(8), 64)
-        value = builder.load(builder.bitcast(sp, line.as_pointer()), align=1)
-        store = builder.store(value, builder.bitcast(dp, line.as_pointer()), align=64)
-        store.set_metadata("nontemporal", builder.module.add_metadata([ir.IntType(32)(1)]))
-        return context.get_dummy_value()
-
-    return types.void(dst, d0, src, s0), codegen
-
-
-@intrinsic
-def _sfence(typingctx):
-    """Orders the non-temporal stores before any later store (the frame's hand-over)."""
-
-    def codegen(context, builder, signature, args):
-        fence = builder.module.declare_intrinsic(
-            "llvm.x86.sse.sfence", fnty=ir.FunctionType(ir.VoidType(), [])
-        )
-        builder.call(fence, [])
-        return context.get_dummy_value()
-
-    return types.void(), codegen
-
-
 @nb.njit(**_JIT)
 def copy_bytes(dst, d0, src, s0, count):
     """``dst[d0:d0 + count] = src[s0:s0 + count]`` (nothing when ``count <= 0``)."""
@@ -107,39 +77,22 @@ def copy_bytes(dst, d0, src, s0, count):
         _memcpy(dst, d0, src, s0, count)
 
 
-STREAM_MIN = 1024  # bytes from which a copy streams past the caches
-
-
-@nb.njit(**_JIT)
-def stream_bytes(dst, d0, src, s0, count):
-    """:func:`copy_bytes` with non-temporal stores for long copies: a frame is written once
-    and read by the encoder, and skipping the read-for-ownership of every destination line
-    measured ~25% faster for a copy from an image (a copy of a colour row, from L1, gains
-    nothing). Call :func:`_sfence` once the frame is done."""
-    if count < STREAM_MIN:
-        copy_bytes(dst, d0, src, s0, count)
-        return
-    head = (-(dst.ctypes.data + d0)) & 63
-    copy_bytes(dst, d0, src, s0, head)
-    k = head
-    while k + 64 <= count:
-        _stream64(dst, d0 + k, src, s0 + k)
-        k += 64
-    copy_bytes(dst, d0 + k, src, s0 + k, count - k)
-
-
 @nb.njit(**_JIT)
 def run_table(c, ch, width, rows):
     """Runs of equal ``c``: ``tab[2j]`` the first byte of run ``j`` in a row, ``tab[2j + 1]``
     the source byte it reads (relative to the output row), ``tab[2 * runs]`` the row's end;
-    ``run_of[n]`` the run of column ``n``; ``longest`` the longest run (bytes) of the columns
-    that some row can see (``|c| < rows``)."""
+    ``run_of[n]`` the run of column ``n``; ``longest`` the longest run (bytes) and ``step`` the
+    largest change of ``c`` between neighbours, both over the columns that some row can see
+    (``|c| < rows``)."""
     cols = c.shape[0]
     tab = np.empty(2 * cols + 2, dtype=np.int64)
     run_of = np.empty(cols, dtype=np.int64)
     j = -1
     longest = 0
+    step = 0
     for n in range(cols):
+        if n > 0 and -rows < c[n] < rows and -rows < c[n - 1] < rows:
+            step = max(step, abs(c[n] - c[n - 1]))
         if n == 0 or c[n] != c[n - 1]:
             j += 1
             tab[2 * j] = n * ch
@@ -151,7 +104,7 @@ def run_table(c, ch, width, rows):
     tab[2 * j + 3] = 0
     if -rows < c[cols - 1] < rows:
         longest = max(longest, tab[2 * j + 2] - tab[2 * j])
-    return tab, run_of, longest
+    return tab, run_of, longest, step
 
 
 @nb.njit(inline="always", **_JIT)
@@ -185,24 +138,40 @@ def _span(out, src, o, tab, j0, j1, size):
 
 
 @nb.njit(**_JIT)
-def _span2(out, src, o, oq, tab, j0, j1, size):
-    # the same runs of two rows, interleaved
+def _span4(out, src, o0, o1, o2, o3, tab, j0, j1, size):
+    # the same runs of four rows, interleaved
     if size == 4:
         for j in range(U(2 * j0), U(2 * j1), U(2)):
-            _move4(out, o + tab[j], src, o + tab[j + U(1)])
-            _move4(out, oq + tab[j], src, oq + tab[j + U(1)])
+            t0 = tab[j]
+            t1 = tab[j + U(1)]
+            _move4(out, o0 + t0, src, o0 + t1)
+            _move4(out, o1 + t0, src, o1 + t1)
+            _move4(out, o2 + t0, src, o2 + t1)
+            _move4(out, o3 + t0, src, o3 + t1)
     elif size == 8:
         for j in range(U(2 * j0), U(2 * j1), U(2)):
-            _move8(out, o + tab[j], src, o + tab[j + U(1)])
-            _move8(out, oq + tab[j], src, oq + tab[j + U(1)])
+            t0 = tab[j]
+            t1 = tab[j + U(1)]
+            _move8(out, o0 + t0, src, o0 + t1)
+            _move8(out, o1 + t0, src, o1 + t1)
+            _move8(out, o2 + t0, src, o2 + t1)
+            _move8(out, o3 + t0, src, o3 + t1)
     elif size == 16:
         for j in range(U(2 * j0), U(2 * j1), U(2)):
-            _move16(out, o + tab[j], src, o + tab[j + U(1)])
-            _move16(out, oq + tab[j], src, oq + tab[j + U(1)])
+            t0 = tab[j]
+            t1 = tab[j + U(1)]
+            _move16(out, o0 + t0, src, o0 + t1)
+            _move16(out, o1 + t0, src, o1 + t1)
+            _move16(out, o2 + t0, src, o2 + t1)
+            _move16(out, o3 + t0, src, o3 + t1)
     else:
         for j in range(U(2 * j0), U(2 * j1), U(2)):
-            _move32(out, o + tab[j], src, o + tab[j + U(1)])
-            _move32(out, oq + tab[j], src, oq + tab[j + U(1)])
+            t0 = tab[j]
+            t1 = tab[j + U(1)]
+            _move32(out, o0 + t0, src, o0 + t1)
+            _move32(out, o1 + t0, src, o1 + t1)
+            _move32(out, o2 + t0, src, o2 + t1)
+            _move32(out, o3 + t0, src, o3 + t1)
 
 
 @nb.njit(**_JIT)
@@ -212,7 +181,50 @@ def _runs_by_copy(out, src, o, tab, run_of, a, b, ch):
         for j in range(run_of[a], run_of[b - 1] + 1):
             x = max(tab[2 * j], a * ch)
             y = min(tab[2 * j + 2], b * ch)
-            stream_bytes(out, o + x, src, o + x + tab[2 * j + 1] - tab[2 * j], y - x)
+            _memcpy(out, o + x, src, o + x + tab[2 * j + 1] - tab[2 * j], y - x)
+
+
+@nb.njit(**_JIT)
+def _quad(src, bg, bg_stride, out, ch, width, tab, run_of, start, end, size, lim, p, j0, j1):
+    # rows p .. p + 3: the runs all four have interleaved, each row's others before and after
+    for i in range(4):
+        r = p + i
+        a = start[r]
+        b = min(end[r], lim)
+        j0[i] = j1[i] = 0
+        # the row's first run starts at the row's start, maybe inside the run
+        if a < b:
+            j0[i] = run_of[a]
+            j1[i] = run_of[b - 1] + 1
+            d = r * width + a * ch
+            _move(out, d, src, d + tab[2 * j0[i] + 1] - tab[2 * j0[i]], size)
+            j0[i] += 1
+    ja = max(max(j0[0], j0[1]), max(j0[2], j0[3]))
+    jb = max(min(min(j1[0], j1[1]), min(j1[2], j1[3])), ja)
+    for i in range(4):
+        _span(out, src, (p + i) * width, tab, j0[i], min(ja, j1[i]), size)
+    o = p * width
+    _span4(out, src, o, o + width, o + 2 * width, o + 3 * width, tab, ja, jb, size)
+    for i in range(4):
+        _span(out, src, (p + i) * width, tab, max(jb, j0[i]), j1[i], size)
+    for r in range(p, p + 4):
+        _tail_and_background(src, bg, bg_stride, out, ch, width, tab, run_of, start, end, lim, r)
+
+
+@nb.njit(inline="always", **_JIT)
+def _tail_and_background(src, bg, bg_stride, out, ch, width, tab, run_of, start, end, lim, r):
+    o = r * width
+    for n in range(max(start[r], lim), end[r]):
+        j = run_of[n]
+        s = o + n * ch + tab[2 * j + 1] - tab[2 * j]
+        for k in range(ch):
+            out[o + n * ch + k] = src[s + k]
+    # the background last: the moves spill a few bytes past the runs
+    bo = r * bg_stride
+    a = start[r]
+    e = max(end[r], a)
+    copy_bytes(out, o, bg, bo, a * ch)
+    copy_bytes(out, o + e * ch, bg, bo + e * ch, width - e * ch)
 
 
 @nb.njit(**_JIT)
@@ -224,68 +236,55 @@ def vertical_shift(src, bg, bg_stride, out, rows, ch, c, start, end):
     """
     width = out.shape[0] // rows
     cols = width // ch
-    tab, run_of, longest = run_table(c, ch, width, rows)
+    tab, run_of, longest, step = run_table(c, ch, width, rows)
     size = 0  # runs too long for one move: memcpy each
     for m in MOVES:
         if size == 0 and longest <= m:
             size = m
     # columns from lim on are copied byte by byte: a move there could leave the row
     lim = cols if size == 0 else max((width - size) // ch + 1, 0)
-    pair = abs(c[cols - 1] - c[0]) <= cols
-    step = 2 if (pair and size != 0) else 1
-    for p in range(0, rows, step):
-        q = min(p + step - 1, rows - 1)
-        o = p * width
-        oq = q * width
-        if size == 0:
-            for r in range(p, q + 1):
-                _runs_by_copy(out, src, r * width, tab, run_of, start[r], end[r], ch)
-        else:
-            ap = start[p]
-            bp = min(end[p], lim)
-            aq = start[q]
-            bq = min(end[q], lim)
-            j0p = j1p = j0q = j1q = 0
-            # each row's first run starts at the row's start, maybe inside the run
-            if ap < bp:
-                j0p = run_of[ap]
-                j1p = run_of[bp - 1] + 1
-                d = ap * ch
-                _move(out, o + d, src, o + d + tab[2 * j0p + 1] - tab[2 * j0p], size)
-                j0p += 1
-            if q != p:
-                if aq < bq:
-                    j0q = run_of[aq]
-                    j1q = run_of[bq - 1] + 1
-                    d = aq * ch
-                    _move(out, oq + d, src, oq + d + tab[2 * j0q + 1] - tab[2 * j0q], size)
-                    j0q += 1
-                ja = max(j0p, j0q)
-                jb = max(min(j1p, j1q), ja)
-                _span(out, src, o, tab, j0p, min(ja, j1p), size)
-                _span(out, src, oq, tab, j0q, min(ja, j1q), size)
-                _span2(out, src, o, oq, tab, ja, jb, size)
-                _span(out, src, o, tab, max(jb, j0p), j1p, size)
-                _span(out, src, oq, tab, max(jb, j0q), j1q, size)
-            else:
-                _span(out, src, o, tab, j0p, j1p, size)
-            for r in range(p, q + 1):
-                orow = r * width
-                for n in range(max(start[r], lim), end[r]):
-                    j = run_of[n]
-                    s = orow + n * ch + tab[2 * j + 1] - tab[2 * j]
-                    for k in range(ch):
-                        out[orow + n * ch + k] = src[s + k]
-        # the background last: the moves spill a few bytes past the runs
-        for r in range(p, q + 1):
-            orow = r * width
-            bo = r * bg_stride
-            a = start[r]
-            e = max(end[r], a)
-            if bg_stride == 0:
-                copy_bytes(out, orow, bg, bo, a * ch)
-                copy_bytes(out, orow + e * ch, bg, bo + e * ch, width - e * ch)
-            else:
-                stream_bytes(out, orow, bg, bo, a * ch)
-                stream_bytes(out, orow + e * ch, bg, bo + e * ch, width - e * ch)
-    _sfence()
+    # Four rows at a time when the offset changes by at most one a column: their sources are
+    # then neighbouring rows of the same cache lines (measured 10-20% faster at 15-45 degrees
+    # than two rows, and two than one); at steeper angles one row at a time was faster.
+    first = 0
+    if size != 0 and step <= 1:
+        j0 = np.zeros(4, dtype=np.int64)
+        j1 = np.zeros(4, dtype=np.int64)
+        while first + 4 <= rows:
+            _quad(
+                src,
+                bg,
+                bg_stride,
+                out,
+                ch,
+                width,
+                tab,
+                run_of,
+                start,
+                end,
+                size,
+                lim,
+                first,
+                j0,
+                j1,
+            )
+            first += 4
+    # the rest one row at a time, but two rows' runs before their backgrounds (measured ~8%
+    # faster at 90 degrees, where a row is one pixel and two background copies)
+    for p0 in range(first, rows, 2):
+        p1 = min(p0 + 2, rows)
+        for p in range(p0, p1):
+            o = p * width
+            a = start[p]
+            b = min(end[p], lim)
+            if size == 0:
+                _runs_by_copy(out, src, o, tab, run_of, a, end[p], ch)
+            elif a < b:
+                j0p = run_of[a]
+                d = o + a * ch
+                _move(out, d, src, d + tab[2 * j0p + 1] - tab[2 * j0p], size)
+                _span(out, src, o, tab, j0p + 1, run_of[b - 1] + 1, size)
+        for p in range(p0, p1):
+            _tail_and_background(
+                src, bg, bg_stride, out, ch, width, tab, run_of, start, end, lim, p
+            )
