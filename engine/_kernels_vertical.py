@@ -10,9 +10,14 @@ byte where each starts and the source byte it reads, relative to the row) is bui
 frame, and each row is one pass over its runs with one fixed-size unaligned move per run, the
 smallest of 4, 8, 16 or 32 bytes that holds the frame's longest run (longer runs take a
 ``memcpy`` each). A move may spill past its run: the row's runs are written left to right, so
-the spill lands on the next run, or on the background, which is written after them. Two rows
+the spill lands on the next run, or on the background, which is written after them. Four rows
 are interleaved when the offset changes by at most one per column (their sources are then
 neighbouring rows of the same cache lines); the background is one ``memcpy`` each side.
+
+Caching. :func:`engine._kernels.render` calls :func:`vertical_shift`, and numba's on-disk cache
+of ``render`` holds the code compiled from this file without checking this file's date: after
+editing it, delete ``engine/__pycache__/_kernels.*.nbi`` (or touch ``engine/_kernels.py``), or
+the old kernel keeps running.
 """
 
 from __future__ import annotations
