@@ -75,7 +75,7 @@ _move32 = _mover(32)
 MOVES = (4, 8, 16, 32)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def copy_bytes(dst, d0, src, s0, count):
     """``dst[d0:d0 + count] = src[s0:s0 + count]`` (nothing when ``count <= 0``)."""
     if count > 0:
@@ -124,7 +124,7 @@ def _move(out, d, src, s, size):
         _move32(out, d, src, s)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _span(out, src, o, tab, j0, j1, size):
     # runs j0 <= j < j1 of the row at byte o, left to right; the size test is hoisted so
     # that each loop is four instructions a run
@@ -142,7 +142,7 @@ def _span(out, src, o, tab, j0, j1, size):
             _move32(out, o + tab[j], src, o + tab[j + U(1)])
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _span4(out, src, o0, o1, o2, o3, tab, j0, j1, size):
     # the same runs of four rows, interleaved
     if size == 4:
@@ -179,7 +179,7 @@ def _span4(out, src, o0, o1, o2, o3, tab, j0, j1, size):
             _move32(out, o3 + t0, src, o3 + t1)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _runs_by_copy(out, src, o, tab, run_of, a, b, ch):
     # long runs: one exact memcpy each, the first and last clipped to [a, b)
     if a < b:
@@ -189,7 +189,7 @@ def _runs_by_copy(out, src, o, tab, run_of, a, b, ch):
             _memcpy(out, o + x, src, o + x + tab[2 * j + 1] - tab[2 * j], y - x)
 
 
-@nb.njit(**_JIT)
+@nb.njit(inline="always", **_JIT)
 def _quad(src, bg, bg_stride, out, ch, width, tab, run_of, start, end, size, lim, p, j0, j1):
     # rows p .. p + 3: the runs all four have interleaved, each row's others before and after
     for i in range(4):
