@@ -183,6 +183,9 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument(
+        "--only", choices=(".mp4", ".avi"), help="time one format (and skip the memory part)"
+    )
     args = parser.parse_args()
     os.chdir(ROOT)  # so that ``python -m service.cli`` finds the project
     spec = OvertureSpec(frames=48, hold=24)
@@ -196,9 +199,10 @@ def main() -> None:
         make_foreground(tiny, 64, 48)
         fixed = statistics.median(run(cli(tiny, tmp / "tiny.avi", 2, 0))[0] for _ in range(3))
         print(f"fixed cost of one CLI run (start-up, imports; 64x48, 2 frames): {fixed:.3f} s")
-        for suffix in (".mp4", ".avi"):
+        for suffix in (".mp4", ".avi") if args.only is None else (args.only,):
             compare(tmp, foreground, suffix, spec, args.repeat)
-        memory(tmp, foreground)
+        if args.only is None:
+            memory(tmp, foreground)
 
 
 if __name__ == "__main__":

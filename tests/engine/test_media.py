@@ -18,6 +18,7 @@ from PIL import Image
 
 from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
 from engine.media import (
+    AviWriter,
     ImageInfo,
     decode_image,
     encoded_size,
@@ -317,6 +318,88 @@ def test_avi_is_uncompressed_and_exact(tmp_path: Path) -> None:
     np.testing.assert_array_equal(bgr[..., ::-1], FRAMES[0])
     payload = len(FRAMES) * 63 * 47 * 3
     assert payload <= path.stat().st_size <= payload + 16_384
+
+
+EVEN_FRAMES = [np.roll(pattern(64, 48), 7 * k, axis=0) for k in range(5)]
+
+
+def riff_chunks(path: Path) -> list[tuple[bytes, int, bytes]]:
+    """The top-level ``(RIFF, size, form)`` chunks of a file, walked by their sizes."""
+    chunks = []
+    with path.open("rb") as f:
+        while header := f.read(12):
+            kind, size, form = struct.unpack("<4sI4s", header)
+            chunks.append((kind, size, form))
+            f.seek(size - 4 + size % 2, 1)
+    return chunks
+
+
+def write_bgr(path: Path, frames: list[np.ndarray], riff_limit: int | None = None) -> AviWriter:
+    height, width = frames[0].shape[:2]
+    writer = AviWriter(path, width, height, 24)
+    if riff_limit is not None:
+        writer._riff_limit = riff_limit  # several RIFF chunks without writing a gigabyte
+    for frame in frames:
+        writer.write(np.ascontiguousarray(frame[..., ::-1]))
+    writer.close()
+    return writer
+
+
+def test_avi_of_width_multiple_of_4_is_written_directly_in_bgr(tmp_path: Path) -> None:
+    cv2 = pytest.importorskip("cv2")
+
+    writer = open_writer(tmp_path / "out.avi", 64, 48, 24)
+    assert writer.channels == "bgr"
+    for frame in EVEN_FRAMES:
+        writer.write(np.ascontiguousarray(frame[..., ::-1]))
+    path = writer.close()
+    for got, want in zip(iio.imiter(path, plugin="FFMPEG"), EVEN_FRAMES, strict=True):
+        np.testing.assert_array_equal(got, want)
+    capture = cv2.VideoCapture(str(path))
+    ok, bgr = capture.read()
+    capture.release()
+    assert ok
+    np.testing.assert_array_equal(bgr[..., ::-1], EVEN_FRAMES[0])
+    assert "Video: rawvideo" in ffmpeg_stream_info(path)
+    assert "bgr24" in ffmpeg_stream_info(path)
+    assert riff_chunks(path) == [(b"RIFF", path.stat().st_size - 8, b"AVI ")]
+    payload = len(EVEN_FRAMES) * 64 * 48 * 3
+    assert payload <= path.stat().st_size <= payload + 16_384
+
+
+def test_avi_over_the_riff_limit_continues_in_avix_chunks(tmp_path: Path) -> None:
+    frames = EVEN_FRAMES * 3  # 15 frames of 9 KiB in RIFFs of at most 40 kB: 4 chunks
+    path = tmp_path / "long.avi"
+    write_bgr(path, frames, riff_limit=40_000)
+    chunks = riff_chunks(path)
+    assert [(kind, form) for kind, _, form in chunks] == [(b"RIFF", b"AVI ")] + [
+        (b"RIFF", b"AVIX")
+    ] * (len(chunks) - 1)
+    assert len(chunks) == 4 and all(size + 8 <= 40_000 for _, size, _ in chunks)
+    assert sum(size + 8 for _, size, _ in chunks) == path.stat().st_size
+    decoded = list(iio.imiter(path, plugin="FFMPEG"))
+    assert len(decoded) == len(frames)
+    for k, (got, want) in enumerate(zip(decoded, frames, strict=True)):
+        np.testing.assert_array_equal(got, want, err_msg=f"frame {k}")
+    assert imageio_ffmpeg.count_frames_and_secs(str(path))[0] == len(frames)
+
+
+def test_avi_over_one_gibibyte_is_read_back_whole(tmp_path: Path) -> None:
+    first = np.full((1080, 1920, 3), 40, np.uint8)
+    last = np.ascontiguousarray(np.broadcast_to(pattern(64, 48)[:1, :1], first.shape))
+    path = tmp_path / "big.avi"
+    write_bgr(path, [first] * 179 + [last])  # 1.12 GB
+    chunks = riff_chunks(path)
+    assert path.stat().st_size > 1 << 30
+    assert [form for _, _, form in chunks] == [b"AVI ", b"AVIX"]
+    assert all(size < 1 << 30 for _, size, _ in chunks)
+    count = 0
+    for count, frame in enumerate(iio.imiter(path, plugin="FFMPEG"), start=1):
+        if count in (1, 179):
+            np.testing.assert_array_equal(frame, first)
+    assert count == 180
+    np.testing.assert_array_equal(frame, last)
+    path.unlink()
 
 
 def test_gif_has_every_frame(tmp_path: Path) -> None:

@@ -17,7 +17,7 @@ from PIL import Image
 
 from engine.errors import ImageDecodeError, ImageTooLargeError, OutputFormatError, RenderCanceled
 from engine.frames import iter_frames
-from engine.media import load_image
+from engine.media import load_image, shrink
 from engine.pipeline import RenderResult, ThumbnailSpec, render_overture
 from engine.spec import OvertureSpec
 
@@ -212,3 +212,38 @@ def test_exif_rotated_input_renders_at_its_displayed_size(tmp_path: Path, format
     result = render_overture(path, tmp_path / "out.zip", OvertureSpec(frames=2, hold=0))
     assert (result.width, result.height) == (48, 64)
     assert read_frames(result.output, "zip")[-1].shape == (64, 48, 3)
+
+
+@pytest.mark.parametrize(
+    "spec",
+    [
+        OvertureSpec(frames=4, hold=1, lead=1, composite="mask"),
+        OvertureSpec(frames=4, hold=1, composite="paper-xor"),
+        OvertureSpec(frames=4, hold=1, axis="vertical", interpolation="bilinear"),
+    ],
+)
+def test_avi_with_a_background_and_alpha_holds_exactly_the_frames(
+    tmp_path: Path, make_image, background: Path, spec: OvertureSpec
+):
+    # The AVI writer takes BGR frames, so the pipeline renders from channel-swapped inputs:
+    # alpha, a background image and both composites must still give iter_frames' RGB pixels.
+    rgba = np.dstack([load_image(background)[::-1], np.tile(np.arange(0, 256, 4, np.uint8), 48)
+                      .reshape(48, 64)])  # fmt: skip
+    foreground = make_image("alpha.png", pixels=rgba)
+    result = render_overture(foreground, tmp_path / "out.avi", spec, background=background)
+    got = read_frames(result.output, "avi")
+    want = expected_frames(foreground, spec, background)
+    assert len(got) == len(want) == spec.total_frames
+    for k, (a, b) in enumerate(zip(got, want, strict=True)):
+        np.testing.assert_array_equal(a, b, err_msg=f"frame {k}")
+
+
+def test_avi_thumbnails_keep_their_colours(tmp_path: Path, foreground: Path):
+    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=16)
+    result = render_overture(foreground, tmp_path / "out.avi", SPEC, thumbnails=thumbs)
+    lead = np.asarray(Image.open(result.thumbnails[0])).astype(int)  # SPEC's red background
+    assert np.abs(lead - [255, 0, 0]).max() < 8
+    hold = np.asarray(Image.open(result.thumbnails[-1])).astype(int)
+    # A 16x12 JPEG of a noisy gradient is off by ~11 on average; swapped channels by ~49.
+    want = shrink(expected_frames(foreground, SPEC)[-1], 16).astype(int)
+    assert np.abs(hold - want).mean() < 16 < np.abs(hold - want[..., ::-1]).mean()
