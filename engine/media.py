@@ -13,7 +13,9 @@ Decoding
 Encoding
     :func:`open_writer` picks the format from the output path (see :data:`FORMATS`) and returns
     a :class:`FrameWriter` fed one frame at a time from a bounded queue by a thread, so that
-    rendering the next frame overlaps encoding this one and memory stays flat.
+    rendering the next frame overlaps encoding this one and memory stays flat. ffmpeg encodes;
+    an uncompressed ``.avi`` of a width that is a multiple of 4 is written here directly
+    (:class:`AviWriter`), from frames rendered in BGR order.
 """
 
 from __future__ import annotations
@@ -630,8 +632,8 @@ class AviWriter(FrameWriter):
             0,
             0,
             0,
-            width,
-            height,
+            min(width, 0x7FFF),  # rcFrame is 16-bit; readers take the size from strf
+            min(height, 0x7FFF),
         )
         # A negative height: rows top-down, as the frames are in memory.
         strf = struct.pack(
