@@ -118,3 +118,23 @@ def test_the_installed_command_runs(tmp_path: Path, foreground: Path):
     assert run.stderr == ""  # not a terminal: no progress bar
     with Image.open(out) as gif:
         assert gif.n_frames == 3
+
+
+def test_render_loads_none_of_the_service(tmp_path: Path, foreground: Path):
+    # A render on the command line has no use for the job queue, the database or the API; they
+    # would only add to its start-up.
+    out = tmp_path / "out.avi"
+    script = (
+        "import sys; from service.cli import main; status = main(sys.argv[1:]); "
+        "print(sorted({m.split('.')[0] for m in sys.modules} & "
+        "{'huey', 'redis', 'sqlalchemy', 'fastapi', 'pydantic_settings', 'psycopg'}))"
+    )
+    run = subprocess.run(
+        [sys.executable, "-c", script, "render", str(foreground), "--frames", "2", "--hold", "0",
+         "-o", str(out)],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT,
+        timeout=120,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines()[-1] == "[]"
+    assert len(list(iio.imiter(out, plugin="FFMPEG"))) == 2
