@@ -5,8 +5,10 @@ Run: ``/work/main/.venv/bin/python bench/engine.py [--quick] [--only vertical-ne
 Every figure is measured in the same run, single-threaded (``cv2.setNumThreads(1)``), on a
 1920x1080 RGB frame rendered into a preallocated buffer: ours (``FrameRenderer.render``) over a
 colour and over an image; ``cv2.warpAffine`` with the same inverse shear matrix and
-interpolation, constant border; Pillow's ``Image.transform(AFFINE)`` with the same inverse
-matrix; and ``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
+interpolation, over the colour (constant border) and over the image (the faster of a
+transparent border onto a copy of the background, or a warped mask and ``copyTo`` /
+``blendLinear``); Pillow's ``Image.transform(AFFINE)`` with the same inverse matrix; and
+``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
 schedule (0..90). Each cell is the best of several interleaved repeats, the contenders' order
 rotating between repeats (the machine is shared, so the best is the least disturbed), timed
 by this thread's CPU time (``--wall`` for the wall clock: on a machine that other jobs load,
@@ -75,17 +77,24 @@ def shear_matrices(axis: str, phi: float) -> tuple[np.ndarray, tuple[float, ...]
     return np.array([[1.0, -t, 0.0], [0.0, 1.0, 0.0]]), (1.0, -t, 0.0, 0.0, 1.0, 0.0)
 
 
-def contenders(on_colour, on_image, fg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag):
-    """The four renderers of one (axis, interpolation, angle) cell."""
+def contenders(on_colour, on_image, fg, bg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag):
+    """The renderers of one (axis, interpolation, angle) cell.
+
+    OpenCV over an image is timed two ways, and ours is compared with the faster at each
+    angle: the background copied into the destination and ``warpAffine`` with
+    ``BORDER_TRANSPARENT``; or the warp over black, a warped coverage mask and
+    ``copyTo`` (nearest) / ``blendLinear`` (bilinear) over the background.
+    """
     import cv2
     from PIL import Image
 
     rows, cols = fg.shape[:2]
     matrix, affine = shear_matrices(axis, phi)
+    ones = _ones(rows, cols)
     return {
         "ours/colour": lambda: on_colour.render(phi, out=out),
         "ours/image": lambda: on_image.render(phi, out=out),
-        "opencv": lambda: cv2.warpAffine(
+        "opencv/colour": lambda: cv2.warpAffine(
             fg,
             matrix,
             (cols, rows),
@@ -94,10 +103,48 @@ def contenders(on_colour, on_image, fg, fg_pil, out, dst, axis, phi, cv_flag, pi
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=COLOR,
         ),
+        "opencv/image-transparent": lambda: cv2.warpAffine(
+            fg,
+            matrix,
+            (cols, rows),
+            dst=_copied(dst, bg),
+            flags=cv_flag | cv2.WARP_INVERSE_MAP,
+            borderMode=cv2.BORDER_TRANSPARENT,
+        ),
+        "opencv/image-mask": lambda: _opencv_masked(fg, bg, ones, matrix, cv_flag, dst),
         "pillow": lambda: fg_pil.transform(
             (cols, rows), Image.Transform.AFFINE, affine, resample=pil_flag, fillcolor=COLOR
         ),
     }
+
+
+_ONES: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _ones(rows: int, cols: int) -> np.ndarray:
+    if (rows, cols) not in _ONES:
+        _ONES[(rows, cols)] = np.full((rows, cols), 255, np.uint8)
+    return _ONES[(rows, cols)]
+
+
+def _opencv_masked(fg, bg, ones, matrix, cv_flag, dst):
+    """OpenCV's other way over an image: warp, warp a coverage mask, composite by it."""
+    import cv2
+
+    rows, cols = fg.shape[:2]
+    flags = cv_flag | cv2.WARP_INVERSE_MAP
+    warped = cv2.warpAffine(fg, matrix, (cols, rows), flags=flags, borderValue=0)
+    mask = cv2.warpAffine(ones, matrix, (cols, rows), flags=flags, borderValue=0)
+    if cv_flag == cv2.INTER_NEAREST:
+        np.copyto(dst, bg)
+        return cv2.copyTo(warped, mask, dst)
+    weight = mask.astype(np.float32) * (1 / 255)
+    return cv2.blendLinear(warped, bg, weight, 1 - weight, dst=dst)
+
+
+def _copied(dst: np.ndarray, src: np.ndarray) -> np.ndarray:
+    np.copyto(dst, src)
+    return dst
 
 
 def main() -> None:
@@ -137,9 +184,16 @@ def main() -> None:
         f"{cols}x{rows} RGB, single thread, {clock_name}; np.copyto of one frame: {floor:7.0f} fps "
         f"(memory floor)\n"
     )
-    methods = ("ours/colour", "ours/image", "opencv", "pillow")
+    methods = (
+        "ours/colour",
+        "opencv/colour",
+        "ours/image",
+        "opencv/image-transparent",
+        "opencv/image-mask",
+        "pillow",
+    )
     header = (
-        f"{'axis':<10} {'interp':<8} {'method':<12}"
+        f"{'axis':<10} {'interp':<8} {'method':<25}"
         + "".join(f"{a:>7}" for a in angles)
         + f"{'mean':>8}{'sched':>8}{'x cv2':>7}{'xcv2 s':>7}"
     )
@@ -159,11 +213,11 @@ def main() -> None:
                 if interpolation == "nearest"
                 else Image.Resampling.BILINEAR
             )
-            table = {m: [] for m in methods}
+            table = {m: [] for m in (*methods, "opencv/image")}
             for phi in angles:
                 fps = best_fps(
                     contenders(
-                        on_colour, on_image, fg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag
+                        on_colour, on_image, fg, bg, fg_pil, out, dst, axis, phi, cv_flag, pil_flag
                     ),
                     repeats,
                     inner,
@@ -171,14 +225,23 @@ def main() -> None:
                 )
                 for m in methods:
                     table[m].append(fps[m])
-            cv_mean = float(np.mean(table["opencv"]))
-            cv_sched = len(angles) / float(np.sum(1.0 / np.array(table["opencv"])))
+                table["opencv/image"].append(
+                    max(fps["opencv/image-transparent"], fps["opencv/image-mask"])
+                )
             for m in methods:
                 values = np.array(table[m])
                 mean = float(values.mean())
                 sched = len(angles) / float(np.sum(1.0 / values))
+                # Each is compared with OpenCV doing the same job: over a colour, or over the
+                # image (the faster of its two ways at each angle); Pillow with OpenCV over a
+                # colour, which is what it does.
+                baseline = np.array(
+                    table["opencv/image" if m.endswith("image") else "opencv/colour"]
+                )
+                cv_mean = float(baseline.mean())
+                cv_sched = len(angles) / float(np.sum(1.0 / baseline))
                 print(
-                    f"{axis:<10} {interpolation:<8} {m:<12}"
+                    f"{axis:<10} {interpolation:<8} {m:<25}"
                     + "".join(f"{v:7.0f}" for v in values)
                     + f"{mean:8.0f}{sched:8.0f}{mean / cv_mean:7.2f}{sched / cv_sched:7.2f}"
                 )
