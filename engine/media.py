@@ -14,8 +14,8 @@ Encoding
     :func:`open_writer` picks the format from the output path (see :data:`FORMATS`) and returns
     a :class:`FrameWriter` fed one frame at a time from a bounded queue by a thread, so that
     rendering the next frame overlaps encoding this one and memory stays flat. ffmpeg encodes;
-    an uncompressed ``.avi`` of a width that is a multiple of 4 is written here directly
-    (:class:`AviWriter`), from frames rendered in BGR order.
+    the uncompressed ``.avi`` is written here directly (:class:`AviWriter`), from frames
+    rendered in BGR order.
 """
 
 from __future__ import annotations
@@ -480,8 +480,8 @@ def open_writer(
     PNG folder receives ``frame_00000.png``, ``frame_00001.png``, ... directly. Frames are
     handed to the encoder by a thread through a queue of ``queue_frames`` frames.
 
-    An ``.avi`` whose rows need no padding (width a multiple of 4) is written by
-    :class:`AviWriter`, without ffmpeg, and takes BGR frames (``writer.channels == "bgr"``).
+    An ``.avi`` is written by :class:`AviWriter`, without ffmpeg, and takes BGR frames
+    (``writer.channels == "bgr"``).
     """
     path = Path(path)
     fmt = output_format(path)
@@ -491,7 +491,7 @@ def open_writer(
         writer = _PngWriter(path, fmt, None)
     elif fmt == "zip":
         writer = _PngWriter(path, fmt, _partial(path))
-    elif fmt == "avi" and width % 4 == 0:
+    elif fmt == "avi":
         writer = AviWriter(path, width, height, fps)
     else:
         writer = _FfmpegWriter(path, fmt, width, height, fps)
@@ -569,18 +569,21 @@ class AviWriter(FrameWriter):
     follow OpenDML (AVI 2.0): the first ``RIFF AVI`` and then ``RIFF AVIX`` chunks of under
     1 GiB each, each ``movi`` list indexed by an ``ix00`` standard index, all reached from the
     ``indx`` super index in the stream header; the first RIFF also has an ``idx1`` for AVI 1.0
-    readers. Takes ``(H, W, 3)`` uint8 frames in **BGR** order; ``W`` must be a multiple of 4
-    (DIB rows are padded to 4 bytes; this writer does not pad).
+    readers. Takes ``(H, W, 3)`` uint8 frames in **BGR** order. DIB rows are padded to a
+    multiple of 4 bytes: when ``3 * W`` is not one, each frame is copied into a padded buffer
+    first (ffmpeg's own muxer leaves them unpadded, which the format does not allow).
     """
 
     channels = "bgr"
 
     def __init__(self, path: Path, width: int, height: int, fps: float) -> None:
-        if width < 1 or height < 1 or width % 4:
-            raise ValueError(f"AVI width must be a positive multiple of 4, got {width}x{height}")
+        if width < 1 or height < 1:
+            raise ValueError(f"AVI frame size must be positive, got {width}x{height}")
         self.path, self.format, self._size = path, "avi", (width, height)
         self._rate = Fraction(fps).limit_denominator(1001)
-        self._frame_bytes = width * height * 3
+        stride = -(-width * 3 // 4) * 4
+        self._frame_bytes = stride * height
+        self._padded = np.zeros((height, stride), np.uint8) if stride != width * 3 else None
         self._riff_limit = _AVI_RIFF_LIMIT
         self._partial = _partial(path)
         self._fd = os.open(self._partial, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
@@ -657,7 +660,11 @@ class AviWriter(FrameWriter):
         if self._offsets and self._pos + chunk + closing - self._riff_start > self._riff_limit:
             self._close_riff()
             self._open_riff()
-        data = np.ascontiguousarray(frame)
+        if self._padded is not None:
+            self._padded[:, : frame.shape[1] * 3] = frame.reshape(frame.shape[0], -1)
+            data = self._padded
+        else:
+            data = np.ascontiguousarray(frame)
         head = _AVI_CHUNK + struct.pack("<I", self._frame_bytes)
         parts = [head, memoryview(data).cast("B")]
         expected = chunk

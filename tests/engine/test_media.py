@@ -264,7 +264,9 @@ def write_all(path: Path, frames: list[np.ndarray], fps: float = 24.0) -> Path:
     height, width = frames[0].shape[:2]
     with open_writer(path, width, height, fps) as writer:
         for frame in frames:
-            writer.write(frame)
+            writer.write(
+                np.ascontiguousarray(frame[..., ::-1]) if writer.channels == "bgr" else frame
+            )
     return path
 
 
@@ -316,7 +318,7 @@ def test_avi_is_uncompressed_and_exact(tmp_path: Path) -> None:
     capture.release()
     assert ok
     np.testing.assert_array_equal(bgr[..., ::-1], FRAMES[0])
-    payload = len(FRAMES) * 63 * 47 * 3
+    payload = len(FRAMES) * 192 * 47  # rows of 189 bytes padded to 192, as DIBs want
     assert payload <= path.stat().st_size <= payload + 16_384
 
 
@@ -345,7 +347,7 @@ def write_bgr(path: Path, frames: list[np.ndarray], riff_limit: int | None = Non
     return writer
 
 
-def test_avi_of_width_multiple_of_4_is_written_directly_in_bgr(tmp_path: Path) -> None:
+def test_avi_takes_bgr_frames_and_needs_no_padding_at_width_64(tmp_path: Path) -> None:
     cv2 = pytest.importorskip("cv2")
 
     writer = open_writer(tmp_path / "out.avi", 64, 48, 24)

@@ -247,3 +247,13 @@ def test_avi_thumbnails_keep_their_colours(tmp_path: Path, foreground: Path):
     # A 16x12 JPEG of a noisy gradient is off by ~11 on average; swapped channels by ~49.
     want = shrink(expected_frames(foreground, SPEC)[-1], 16).astype(int)
     assert np.abs(hold - want).mean() < 16 < np.abs(hold - want[..., ::-1]).mean()
+
+
+def test_avi_of_odd_width_holds_exactly_the_frames(tmp_path: Path, make_image):
+    foreground = make_image("odd.png", 33, 25)  # 99-byte rows, padded to 100 in the file
+    result = render_overture(foreground, tmp_path / "out.avi", SPEC)
+    got = read_frames(result.output, "avi")
+    want = expected_frames(foreground, SPEC)
+    assert (result.width, result.height) == (33, 25) and len(got) == len(want) == 8
+    for k, (a, b) in enumerate(zip(got, want, strict=True)):
+        np.testing.assert_array_equal(a, b, err_msg=f"frame {k}")
