@@ -163,8 +163,10 @@ def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Im
         limit = ceiling if max_pixels is None else min(max_pixels, ceiling)
         raise _too_large(pixels, limit) from None
     except Exception as exc:
+        # Pillow names the in-memory file object in its message; the reason is all we keep.
+        reason = re.sub(r"\s*<_io\.BytesIO object at 0x[0-9a-f]+>", "", str(exc)).strip()
         raise ImageDecodeError(
-            f"not a supported image ({', '.join(INPUT_FORMATS)}): {exc}", value=_head(data)
+            f"not a supported image ({', '.join(INPUT_FORMATS)}): {reason}", value=_head(data)
         ) from None
     pixels = im.width * im.height
     if max_pixels is not None and pixels > max_pixels:

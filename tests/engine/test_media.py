@@ -198,8 +198,11 @@ def test_bad_bytes_raise_image_decode_error(data: bytes) -> None:
 def test_html_named_png_is_refused(tmp_path: Path) -> None:
     path = tmp_path / "photo.png"
     path.write_text("<html><head><title>404</title></head></html>")
-    with pytest.raises(ImageDecodeError):
+    with pytest.raises(ImageDecodeError) as caught:
         load_image(path)
+    # The message reaches users (the API's detail): no Python object addresses in it.
+    assert "cannot identify image file" in str(caught.value)
+    assert "0x" not in str(caught.value)
 
 
 def test_missing_file_is_an_image_error(tmp_path: Path) -> None:
