@@ -40,6 +40,7 @@ from engine.errors import (
 )
 from service.files import JobFiles
 from service.queue import JobQueue
+from service.schemas import DEFAULT_FORMAT, DEFAULT_THUMBNAIL_WIDTH
 from service.settings import Settings
 from service.store import JobRecord, JobStore
 
@@ -50,8 +51,6 @@ logger = logging.getLogger("overture.worker")
 STOP_CHECK_SECONDS = 0.05
 # Progress is written at least this often while it changes (the lease at heartbeat_seconds).
 PROGRESS_SECONDS = 0.5
-DEFAULT_FORMAT = "mp4"
-DEFAULT_THUMBNAIL_WIDTH = 160
 THUMBNAIL_FORMAT = "jpeg"
 
 
