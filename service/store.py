@@ -293,22 +293,29 @@ class JobStore:
             total, count = conn.execute(query).one()
         return float(total), int(count)
 
+    def _update(self, *where: Any, **values: Any) -> bool:
+        """One conditional UPDATE; True when it changed the row (the condition held)."""
+        with self._begin() as conn:
+            result = conn.execute(jobs.update().where(*where).values(**values))
+        return result.rowcount == 1
+
+    @staticmethod
+    def _held_by(job_id: str, worker: str) -> tuple[Any, ...]:
+        """The job is running under ``worker``'s lease."""
+        return (jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker)
+
     def cancel(self, job_id: str) -> bool:
         """Queued or running becomes canceled; the worker notices at its next heartbeat."""
         now = self._clock()
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(jobs.c.id == job_id, jobs.c.status.in_(("queued", "running")))
-                .values(
-                    status="canceled",
-                    lease_owner=None,
-                    lease_expires_at=None,
-                    finished_at=now,
-                    updated_at=now,
-                )
-            )
-        return result.rowcount == 1
+        return self._update(
+            jobs.c.id == job_id,
+            jobs.c.status.in_(("queued", "running")),
+            status="canceled",
+            lease_owner=None,
+            lease_expires_at=None,
+            finished_at=now,
+            updated_at=now,
+        )
 
     def delete(self, job_id: str) -> bool:
         """Delete a finished job's row (its files are the caller's)."""
@@ -325,28 +332,22 @@ class JobStore:
         + 1. Returns the claimed job, or None if it is not claimable (someone else has it,
         it is finished, or it has used up its attempts)."""
         now = self._clock()
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(
-                    jobs.c.id == job_id,
-                    jobs.c.attempts < jobs.c.max_attempts,
-                    sa.or_(
-                        jobs.c.status == "queued",
-                        sa.and_(jobs.c.status == "running", jobs.c.lease_expires_at < now),
-                    ),
-                )
-                .values(
-                    status="running",
-                    attempts=jobs.c.attempts + 1,
-                    lease_owner=worker,
-                    lease_expires_at=now + lease_seconds,
-                    started_at=sa.func.coalesce(jobs.c.started_at, now),
-                    frames_done=0,
-                    updated_at=now,
-                )
-            )
-        return self.get(job_id) if result.rowcount == 1 else None
+        claimed = self._update(
+            jobs.c.id == job_id,
+            jobs.c.attempts < jobs.c.max_attempts,
+            sa.or_(
+                jobs.c.status == "queued",
+                sa.and_(jobs.c.status == "running", jobs.c.lease_expires_at < now),
+            ),
+            status="running",
+            attempts=jobs.c.attempts + 1,
+            lease_owner=worker,
+            lease_expires_at=now + lease_seconds,
+            started_at=sa.func.coalesce(jobs.c.started_at, now),
+            frames_done=0,
+            updated_at=now,
+        )
+        return self.get(job_id) if claimed else None
 
     def heartbeat(
         self,
@@ -365,22 +366,12 @@ class JobStore:
             values["frames_done"] = frames_done
         if frames_total is not None:
             values["frames_total"] = frames_total
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(
-                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
-                )
-                .values(**values)
-            )
-        return result.rowcount == 1
+        return self._update(*self._held_by(job_id, worker), **values)
 
     def is_held(self, job_id: str, worker: str) -> bool:
         """Whether ``worker`` still holds the job's lease: a read cheap enough to ask between
         two frames, so that a cancel stops the render at once."""
-        query = sa.select(jobs.c.id).where(
-            jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
-        )
+        query = sa.select(jobs.c.id).where(*self._held_by(job_id, worker))
         with self.engine.connect() as conn:
             return conn.execute(query).first() is not None
 
@@ -388,25 +379,18 @@ class JobStore:
         self, job_id: str, worker: str, output: dict[str, Any], *, render_seconds: float
     ) -> bool:
         now = self._clock()
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(
-                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
-                )
-                .values(
-                    status="succeeded",
-                    output=json.dumps(output, sort_keys=True),
-                    frames_done=jobs.c.frames_total,
-                    lease_owner=None,
-                    lease_expires_at=None,
-                    finished_at=now,
-                    updated_at=now,
-                    render_seconds=render_seconds,
-                    error=None,
-                )
-            )
-        return result.rowcount == 1
+        return self._update(
+            *self._held_by(job_id, worker),
+            status="succeeded",
+            output=json.dumps(output, sort_keys=True),
+            frames_done=jobs.c.frames_total,
+            lease_owner=None,
+            lease_expires_at=None,
+            finished_at=now,
+            updated_at=now,
+            render_seconds=render_seconds,
+            error=None,
+        )
 
     def fail(self, job_id: str, worker: str | None, error: dict[str, Any]) -> bool:
         """Mark the job failed with a reason; with ``worker`` only while it holds the lease."""
@@ -414,42 +398,30 @@ class JobStore:
         condition = [jobs.c.id == job_id, jobs.c.status.in_(("queued", "running"))]
         if worker is not None:
             condition.append(jobs.c.lease_owner == worker)
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(*condition)
-                .values(
-                    status="failed",
-                    error=json.dumps(error, sort_keys=True),
-                    lease_owner=None,
-                    lease_expires_at=None,
-                    finished_at=now,
-                    updated_at=now,
-                )
-            )
-        return result.rowcount == 1
+        return self._update(
+            *condition,
+            status="failed",
+            error=json.dumps(error, sort_keys=True),
+            lease_owner=None,
+            lease_expires_at=None,
+            finished_at=now,
+            updated_at=now,
+        )
 
     def release(self, job_id: str, worker: str) -> bool:
         """Give a running job back to the queue without counting the attempt (a graceful
         shutdown interrupted it; the job did nothing wrong)."""
         now = self._clock()
-        with self._begin() as conn:
-            result = conn.execute(
-                jobs.update()
-                .where(
-                    jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker
-                )
-                .values(
-                    status="queued",
-                    attempts=jobs.c.attempts - 1,
-                    lease_owner=None,
-                    lease_expires_at=None,
-                    frames_done=0,
-                    enqueued_at=now,
-                    updated_at=now,
-                )
-            )
-        return result.rowcount == 1
+        return self._update(
+            *self._held_by(job_id, worker),
+            status="queued",
+            attempts=jobs.c.attempts - 1,
+            lease_owner=None,
+            lease_expires_at=None,
+            frames_done=0,
+            enqueued_at=now,
+            updated_at=now,
+        )
 
     # -- the sweeper's side -----------------------------------------------------------------
 
