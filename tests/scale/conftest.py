@@ -17,10 +17,8 @@ import io
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
-import time
 import urllib.parse
 import uuid
 from collections.abc import Callable, Iterator
@@ -33,6 +31,7 @@ import psycopg
 import pytest
 import redis
 from PIL import Image
+from waiting import free_port, wait_for
 
 PG_HOST = "127.0.0.1"
 PG_PORT = 5432
@@ -61,31 +60,6 @@ def unavailable(what: str, error: object) -> NoReturn:
     if os.environ.get("CI"):
         pytest.fail(f"{message} (CI is set: scripts/services.sh should have started it)")
     pytest.skip(message)
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def wait_for(
-    condition: Callable[[], Any], *, timeout: float, interval: float = 0.1, what: str = ""
-) -> Any:
-    """Poll ``condition`` until it returns something truthy; fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    last_error: BaseException | None = None
-    while True:
-        try:
-            value = condition()
-        except Exception as exc:  # the condition may fail while a server is coming up
-            last_error, value = exc, None
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            detail = f" (last error: {last_error!r})" if last_error else ""
-            raise AssertionError(f"timed out after {timeout}s waiting for {what}{detail}")
-        time.sleep(interval)
 
 
 # -- servers ---------------------------------------------------------------------------------

@@ -36,16 +36,16 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+from waiting import free_port
+from waiting import wait_for as _wait_for
 
 from engine.spec import OvertureSpec
 from service.files import JobFiles
@@ -70,29 +70,17 @@ FAST_RECOVERY = {
 FINAL = ("succeeded", "failed", "canceled")
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 def wait_for(
     condition: Callable[[], Any], *, timeout: float, interval: float = 0.05, what: str = ""
 ) -> Any:
-    """Poll ``condition`` until it returns something truthy; fail after ``timeout`` s."""
-    deadline = time.monotonic() + timeout
-    last_error: BaseException | None = None
-    while True:
-        try:
-            value = condition()
-        except (httpx.HTTPError, OSError) as exc:  # a server coming up or going down
-            last_error, value = exc, None
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            detail = f" (last error: {last_error!r})" if last_error else ""
-            raise AssertionError(f"timed out after {timeout}s waiting for {what}{detail}")
-        time.sleep(interval)
+    """:func:`waiting.wait_for`, where only HTTP and socket errors mean "not yet"."""
+    return _wait_for(
+        condition,
+        timeout=timeout,
+        interval=interval,
+        what=what,
+        retry_on=(httpx.HTTPError, OSError),
+    )
 
 
 # -- processes, read from /proc ---------------------------------------------------------------
