@@ -5,13 +5,10 @@ from __future__ import annotations
 
 import json
 import socket
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import uvicorn
 from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
     PROBLEM,
     api_client,
@@ -20,12 +17,12 @@ from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
     client_with_fixture,
     image_bytes,
     make_settings,
+    served_in_thread,
     submit,
 )
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from service.api.app import create_app
 from service.api.submit import parse_spec
 from service.errors import ServiceError
 from service.schemas import JobSpec
@@ -76,19 +73,8 @@ def test_chunked_body_over_upload_limit_is_cut_off_while_streaming(client_with) 
 @pytest.fixture
 def live_server(tmp_path: Path) -> Iterator[tuple[str, int]]:
     """The app under a real uvicorn on a loopback port, in a thread."""
-    settings = make_settings(tmp_path, max_upload_bytes=1_000_000)
-    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.01)
-    port = server.servers[0].sockets[0].getsockname()[1]
-    yield "127.0.0.1", port
-    server.should_exit = True
-    thread.join(timeout=10)
+    with served_in_thread(make_settings(tmp_path, max_upload_bytes=1_000_000)) as port:
+        yield "127.0.0.1", port
 
 
 def test_declared_length_over_limit_is_refused_before_the_body_is_sent(live_server) -> None:

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import httpx
 import pytest
-import uvicorn
 from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
     assert_problem,
     client_fixture,
@@ -21,12 +20,12 @@ from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
     image_bytes,
     make_settings,
     run_worker,
+    served_in_thread,
     submit,
 )
 
 from engine.spec import OvertureSpec
 from service.api import sse
-from service.api.app import create_app
 from service.files import JobFiles
 from service.store import JobStore
 
@@ -275,20 +274,12 @@ def test_events_of_a_finished_job_are_one_final_status(client) -> None:
 def live(tmp_path: Path) -> Iterator[tuple[str, JobStore]]:
     """The app under a real uvicorn (SSE needs a real stream), and a worker-side store."""
     settings = make_settings(tmp_path)
-    config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=0, log_level="warning")
-    server = uvicorn.Server(config)
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        assert time.monotonic() < deadline, "uvicorn did not start"
-        time.sleep(0.01)
-    port = server.servers[0].sockets[0].getsockname()[1]
-    store = JobStore.from_url(settings.resolved_database_url)
-    yield f"http://127.0.0.1:{port}", store
-    store.close()
-    server.should_exit = True
-    thread.join(timeout=10)
+    with served_in_thread(settings) as port:
+        store = JobStore.from_url(settings.resolved_database_url)
+        try:
+            yield f"http://127.0.0.1:{port}", store
+        finally:
+            store.close()
 
 
 def _read_events(lines: Iterator[str]) -> Iterator[tuple[str, dict]]:
