@@ -16,8 +16,15 @@ COPY pyproject.toml README.md ./
 COPY engine ./engine
 COPY service ./service
 # imageio-ffmpeg's wheel carries a static ffmpeg, so the image needs no ffmpeg package.
+# The skew kernel is compiled ahead of time (numba's pycc links it with gcc) for a portable
+# x86-64 level (v3: AVX2, any server CPU since 2013), not this builder's CPU: the image may
+# run on other machines.
+RUN apt-get update -q \
+ && apt-get install -y -q --no-install-recommends gcc libc6-dev \
+ && rm -rf /var/lib/apt/lists/*
 RUN /opt/overture/bin/pip install . \
- && /opt/overture/bin/python -c "import imageio_ffmpeg; print(imageio_ffmpeg.get_ffmpeg_exe())"
+ && /opt/overture/bin/python -c "import imageio_ffmpeg; print(imageio_ffmpeg.get_ffmpeg_exe())" \
+ && /opt/overture/bin/python -m engine.build_kernels --cpu x86-64-v3 --force
 
 # -- runtime: the environment and nothing to build with -------------------------------------
 FROM python:3.11-slim AS runtime
@@ -36,23 +43,17 @@ COPY --from=build /opt/overture /opt/overture
 ENV PATH=/opt/overture/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     PYTHONDONTWRITEBYTECODE=1 \
-    NUMBA_CACHE_DIR=/opt/overture/numba-cache \
     OVERTURE_HOST=0.0.0.0 \
     OVERTURE_PORT=8000 \
     OVERTURE_DATA_DIR=/data \
     OVERTURE_FILES_DIR=/data/files
 
-# Compile the engine's numba kernels into the image (each axis and interpolation), so a new
-# worker container's first job does not spend most of a minute compiling them.
-RUN python -c "from PIL import Image; Image.new('RGB', (32, 24), 'teal').save('/tmp/warm.png')" \
- && for axis in vertical horizontal; do \
-      for interpolation in nearest bilinear bicubic; do \
-        overture render /tmp/warm.png -o /tmp/warm.mp4 --frames 3 --hold 1 --axis $axis \
-          --interpolation $interpolation --thumbnails /tmp/warm-thumbs || exit 1; \
-      done; \
-    done \
- && rm -rf /tmp/warm.png /tmp/warm.mp4 /tmp/warm-thumbs \
- && chown -R overture:overture /opt/overture/numba-cache
+# The ahead-of-time kernel must be the one that runs (not numba's JIT, which would compile
+# for most of a minute in every new worker container): a render proves it.
+RUN python -c "from PIL import Image; Image.new('RGB', (32, 24), 'teal').save('/tmp/smoke.png')" \
+ && overture render /tmp/smoke.png -o /tmp/smoke.mp4 --frames 3 --hold 1 \
+ && python -c "from engine.kernels import kernel_build; assert kernel_build() == 'aot', kernel_build()" \
+ && rm -f /tmp/smoke.png /tmp/smoke.mp4
 
 USER overture
 WORKDIR /home/overture

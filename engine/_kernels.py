@@ -1,11 +1,12 @@
 """Numba kernels for the skew fast paths; :func:`engine.skew.skew_frame_reference` is the plain
 NumPy reference they are tested against (exactly for nearest, within one level otherwise).
 
-Entry point: :func:`skew_into` (Python) -> :func:`render` (one numba call per frame, which also
-builds the per-line tables of :mod:`engine.skew`). Every kernel writes a finished frame: the
-skewed foreground composited over a background given as rows of bytes, row ``p`` at
-``p * bg_stride`` (stride 0 repeats one row: a colour fill, or zeros for a bare skew). Arrays
-are flat bytes.
+Entry point: :func:`engine.kernels.skew_into` (Python) -> :func:`render` (one numba call per
+frame, which also builds the per-line tables of :mod:`engine.skew`). Every kernel writes a
+finished frame: the skewed foreground composited over a background given as rows of bytes, row
+``p`` at ``p * bg_stride`` (stride 0 repeats one row: a colour fill, or zeros for a bare skew).
+Arrays are flat bytes. The same source is built twice (see :mod:`engine.kernels`): ahead of
+time by :mod:`engine.build_kernels`, and by numba's JIT when that build is missing or stale.
 
 Why it is fast. A shear moves each line (a column for vertical skew, a row for horizontal) by
 one integer offset, and the valid positions of a line form one interval whose ends are
@@ -448,6 +449,10 @@ def _keys(x):
     return 0.0
 
 
+# render's one signature, for the ahead-of-time build (engine.build_kernels)
+RENDER_SIGNATURE = "void(u1[::1], i8, b1, u1[::1], i8, u1[::1], i8, b1, f8, i8, i8, i8, u1[::1])"
+
+
 @nb.njit(**_JIT)
 def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign, taps, scratch):
     """Skew ``src`` over ``bg`` into ``out`` (flat byte arrays), building the tables.
@@ -578,38 +583,3 @@ def render(src, ch, alpha, bg, bg_stride, out, rows, vertical, tan, fixed, sign,
             np.clip(all_lo, 0, extent),
             np.clip(all_hi, 0, extent),
         )
-
-
-def skew_into(
-    src: np.ndarray,
-    bg: np.ndarray,
-    bg_step: int,
-    out: np.ndarray,
-    *,
-    alpha: bool,
-    vertical: bool,
-    phi: float,
-    fixed: int,
-    sign: int,
-    taps: int,
-    scratch: np.ndarray | None = None,
-) -> None:
-    """Python entry: ``src`` (M, N, C), ``bg`` rows (R, N * C_out), ``out`` (M, N, C_out),
-    all C-contiguous uint8; ``scratch`` a uint8 buffer of ``src.size`` bytes to reuse (else
-    one is allocated when needed); see :func:`render`."""
-    tan = float(np.tan(np.deg2rad(np.float64(phi))))
-    render(
-        src.reshape(-1),
-        src.shape[2],
-        alpha,
-        bg.reshape(-1),
-        bg_step * bg.shape[1],
-        out.reshape(-1),
-        out.shape[0],
-        vertical,
-        tan,
-        fixed,
-        sign,
-        taps,
-        np.empty(0, dtype=np.uint8) if scratch is None else scratch,
-    )

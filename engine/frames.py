@@ -24,7 +24,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
-from engine import _kernels
+from engine import kernels
 from engine.composite import composite_paper_xor, premultiply
 from engine.errors import EngineError, ImageError
 from engine.plan import frame_count, frame_plan
@@ -124,7 +124,7 @@ class FrameRenderer:
             raise EngineError(
                 f"out must be a C-contiguous {self.shape} uint8 array", field="out", value=out.shape
             )
-        _kernels.skew_into(
+        kernels.skew_into(
             self._src,
             self._bg_rows,
             self._bg_step,

@@ -244,8 +244,9 @@ def _size(image: np.ndarray) -> tuple[int, int]:
 
 
 def _import_core() -> Future[ModuleType]:
-    """Import :mod:`engine.frames` (NumPy kernels compiled by numba: slow to import the first
-    time in a process) in a thread, overlapping the image decoding, which releases the GIL."""
+    """Import :mod:`engine.frames` and load its kernel in a thread, overlapping the image
+    decoding, which releases the GIL. That matters when the kernel is numba's JIT (about 0.4 s
+    to import numba and load its cache); the ahead-of-time build loads in a millisecond."""
     future: Future[ModuleType] = Future()
     if "engine.frames" in sys.modules:
         future.set_result(sys.modules["engine.frames"])
@@ -253,7 +254,9 @@ def _import_core() -> Future[ModuleType]:
 
     def run() -> None:
         try:
-            future.set_result(importlib.import_module("engine.frames"))
+            module = importlib.import_module("engine.frames")
+            importlib.import_module("engine.kernels").kernel_build()
+            future.set_result(module)
         except BaseException as exc:  # handed to the caller through the future
             future.set_exception(exc)
 

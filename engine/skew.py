@@ -42,6 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from engine import kernels
 from engine.errors import EngineError
 from engine.spec import EDGES_BY_AXIS, INTERPOLATIONS
 
@@ -287,8 +288,6 @@ def skew_frame(
         Nearest: bool, true where the source is inside the image. Bilinear / bicubic:
         float32 in 0..1, the sum of the in-range weights clipped to 0..1.
     """
-    from engine import _kernels
-
     edge = _check(image, phi, axis, edge, sign, interpolation)
     src = np.ascontiguousarray(image)
     rows, cols, channels = src.shape
@@ -297,7 +296,7 @@ def skew_frame(
     fixed = 0 if edge == EDGES_BY_AXIS[axis][0] else extent_axis - 1
     out = np.empty_like(src)
     zero = np.zeros((1, cols * channels), dtype=np.uint8)
-    _kernels.skew_into(
+    kernels.skew_into(
         src,
         zero,
         0,

@@ -22,3 +22,5 @@ if [ "${1:-}" = "test" ]; then
 else
   "$VENV/bin/python" -m pip install -q -e .
 fi
+# The skew kernel compiled ahead of time (engine/kernels.py); a no-op when it is current.
+"$VENV/bin/python" -m engine.build_kernels

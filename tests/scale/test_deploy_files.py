@@ -162,8 +162,10 @@ def test_dockerfile_is_a_slim_multi_stage_image_run_by_a_non_root_user() -> None
     assert users and users[-1] not in ("root", "0"), users
     # The user exists: it is created in the runtime stage.
     assert any(i.keyword == "RUN" and "useradd" in i.args and users[-1] in i.args for i in runtime)
-    # No system ffmpeg: the one imageio-ffmpeg's wheel ships is used.
-    assert not any(i.keyword == "RUN" and "apt-get" in i.args for i in instructions)
+    # No system ffmpeg: the one imageio-ffmpeg's wheel ships is used. Only the build stage
+    # installs Debian packages (the C compiler for the kernel); the runtime has none.
+    assert not any("ffmpeg" in i.args for i in instructions if "apt-get install" in i.args)
+    assert not any(i.keyword == "RUN" and "apt-get" in i.args for i in runtime)
 
 
 def test_dockerfile_command_and_health_check_use_the_real_cli_and_port(
@@ -186,25 +188,20 @@ def test_dockerfile_command_and_health_check_use_the_real_cli_and_port(
     assert "OVERTURE_PORT" in probe[-1] and str(port) in probe[-1]
 
 
-def test_dockerfile_kernel_warm_up_runs_real_render_commands() -> None:
-    """The build compiles the numba kernels with `overture render`: each command line it
-    runs (every value of its loops) must be one the real parser accepts."""
+def test_dockerfile_builds_the_kernel_ahead_of_time_for_a_portable_cpu() -> None:
+    """The build stage compiles the kernel for a named x86-64 level, not the builder's own CPU
+    (``host``), rebuilding even if a build came along; the runtime stage proves with a real
+    render command that the ahead-of-time kernel is the one that runs."""
+    (build,) = [i.args for i in dockerfile() if i.keyword == "RUN" and "build_kernels" in i.args]
+    (command,) = re.findall(r"python -m engine\.build_kernels [^&|;]+", build)
+    args = shlex.split(command)[3:]
+    assert "--force" in args
+    cpu = args[args.index("--cpu") + 1]
+    assert cpu != "host" and cpu.startswith("x86-64"), cpu
     (run,) = [i.args for i in final_stage() if i.keyword == "RUN" and "overture render" in i.args]
-    loops = dict(re.findall(r"for (\w+) in ([^;]+);", run))
-    assert loops, "the warm-up loops over axes and interpolations"
-    (template,) = re.findall(r"overture render [^|;&]+", run)
-    names = list(loops)
-    combinations = [{}]
-    for name in names:
-        combinations = [{**c, name: v} for c in combinations for v in loops[name].split()]
-    for values in combinations:
-        line = template
-        for name, value in values.items():
-            line = line.replace(f"${name}", value)
-        # argparse rejects a value that is not one of the flag's choices.
-        assert parse(shlex.split(line)).command == "render"
-    warm = dockerfile_env().get("NUMBA_CACHE_DIR")
-    assert warm and f"chown -R overture:overture {warm}" in run, "the cache must be writable"
+    (line,) = re.findall(r"overture render [^|;&]+", run)
+    assert parse(shlex.split(line)).command == "render"
+    assert "kernel_build() == 'aot'" in run
 
 
 def test_dockerfile_copies_only_what_the_package_needs_and_dockerignore_lets_it_through() -> None:
