@@ -27,7 +27,7 @@ import numpy as np
 from engine import kernels
 from engine.composite import composite_paper_xor, premultiply
 from engine.errors import EngineError, ImageError
-from engine.plan import frame_count, frame_plan
+from engine.plan import frame_count, frame_plan, still_of
 from engine.skew import EDGES_BY_AXIS, TAPS
 from engine.spec import OvertureSpec
 
@@ -180,20 +180,16 @@ def iter_frames(
 
 
 def _frames(renderer: FrameRenderer, spec: OvertureSpec) -> Iterator[np.ndarray]:
-    still: dict[str, np.ndarray] = {}
+    stills: dict[str, np.ndarray] = {}
     for step in frame_plan(spec):
-        if step.kind == "skew":
-            if step.angle == 0.0 and "hold" in still:
-                frame = still["hold"]
-            else:
+        key = still_of(step)
+        frame = None if key is None else stills.get(key)
+        if frame is None:
+            if step.kind == "skew":
                 frame = renderer.render(step.angle)
-                frame.flags.writeable = False
-                if step.angle == 0.0:
-                    still["hold"] = frame
-        else:
-            frame = still.get(step.kind)
-            if frame is None:
+            else:
                 frame = renderer.hold() if step.kind == "hold" else renderer.lead()
-                frame.flags.writeable = False
-                still[step.kind] = frame
+            frame.flags.writeable = False
+            if key is not None:
+                stills[key] = frame
         yield frame

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import functools
 import io
 import os
 import queue
@@ -35,6 +36,7 @@ import zipfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from PIL import ExifTags, Image, ImageOps
@@ -335,7 +337,23 @@ def encoded_size(fmt: str, width: int, height: int) -> Size:
     return (width, height)
 
 
-def ffmpeg_output_args(fmt: str, width: int, height: int) -> list[str]:
+class Repeats(NamedTuple):
+    """Runs of one frame at the ends of a movie of ``total`` frames: frames ``1..first`` are
+    frame 0 again, and the last ``last`` frames are the one before them again (an overture's
+    lead and hold). ffmpeg is sent each run's frame once and repeats it itself."""
+
+    first: int = 0
+    last: int = 0
+    total: int = 0
+
+    def repeated(self, k: int) -> bool:
+        """Frame ``k`` is a repeat, not sent."""
+        return 1 <= k <= self.first or k >= self.total - self.last
+
+
+def ffmpeg_output_args(
+    fmt: str, width: int, height: int, repeats: Repeats | None = None
+) -> list[str]:
     """The ffmpeg encoder and muxer arguments used for ``fmt`` (after ``-i``).
 
     ``mp4``: H.264 (libx264, preset veryfast, CRF 20), yuv420p with the BT.709 matrix and tags,
@@ -343,7 +361,22 @@ def ffmpeg_output_args(fmt: str, width: int, height: int) -> list[str]:
     CRF 32, constant quality, ``-deadline good -cpu-used 4 -row-mt 1``), yuv420p. ``avi``:
     uncompressed ``rawvideo`` bgr24, like the paper's movies. ``gif``: a palette per frame
     (``palettegen=stats_mode=single`` / ``paletteuse=new=1``) so nothing is buffered.
+
+    ``repeats``: the frames at the ends that are not sent are made by ffmpeg's ``tpad``
+    (``clone``) at the end of the filter chain, after the colour conversion, so each run's
+    frame is converted once; the encoder still receives every frame.
     """
+    args = _encoder_args(fmt, width, height)
+    if repeats is None or not (repeats.first or repeats.last):
+        return args
+    tpad = f"tpad=start_mode=clone:start={repeats.first}:stop_mode=clone:stop={repeats.last}"
+    if "-vf" not in args:
+        return ["-vf", tpad, *args]
+    at = args.index("-vf") + 1
+    return [*args[:at], f"{args[at]},{tpad}", *args[at + 1 :]]
+
+
+def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
     bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
     tags = [
         "-colorspace",
@@ -411,14 +444,18 @@ def ffmpeg_output_args(fmt: str, width: int, height: int) -> list[str]:
 
 
 def ffmpeg_command(
-    fmt: str, width: int, height: int, fps: float, output: str, source: str = "-"
+    fmt: str,
+    width: int,
+    height: int,
+    fps: float,
+    output: str,
+    source: str = "-",
+    repeats: Repeats | None = None,
 ) -> list[str]:
     """The whole ffmpeg command reading raw rgb24 frames from ``source`` (stdin by default)."""
-    import imageio_ffmpeg
-
     rate = Fraction(fps).limit_denominator(1001)
     return [
-        imageio_ffmpeg.get_ffmpeg_exe(),
+        ffmpeg_exe(),
         "-hide_banner",
         "-loglevel",
         "error",
@@ -433,9 +470,29 @@ def ffmpeg_command(
         f"{rate.numerator}/{rate.denominator}",
         "-i",
         source,
-        *ffmpeg_output_args(fmt, width, height),
+        *ffmpeg_output_args(fmt, width, height, repeats),
         output,
     ]
+
+
+@functools.cache
+def ffmpeg_exe() -> str:
+    """The ffmpeg binary imageio-ffmpeg ships (or the one ``IMAGEIO_FFMPEG_EXE`` names).
+
+    imageio-ffmpeg's own lookup runs ``ffmpeg -version`` to check the binary, 20 ms of every
+    command-line render; its wheel's binary is taken as it is when it is there.
+    """
+    import imageio_ffmpeg
+
+    if not os.environ.get("IMAGEIO_FFMPEG_EXE"):
+        with contextlib.suppress(ImportError, AttributeError, KeyError):
+            from imageio_ffmpeg._definitions import FNAME_PER_PLATFORM, get_platform
+            from imageio_ffmpeg._utils import _get_bin_dir
+
+            bundled = Path(_get_bin_dir()) / FNAME_PER_PLATFORM[get_platform()]
+            if bundled.is_file() and os.access(bundled, os.X_OK):
+                return str(bundled)
+    return imageio_ffmpeg.get_ffmpeg_exe()
 
 
 class FrameWriter:
@@ -474,13 +531,24 @@ class FrameWriter:
 
 
 def open_writer(
-    path: str | os.PathLike[str], width: int, height: int, fps: float, *, queue_frames: int = 2
+    path: str | os.PathLike[str],
+    width: int,
+    height: int,
+    fps: float,
+    *,
+    queue_frames: int = 2,
+    repeats: Repeats | None = None,
 ) -> FrameWriter:
     """Open the writer for ``path`` (format from :func:`output_format`).
 
     Files are written under a temporary name beside ``path`` and renamed on :meth:`close`; a
     PNG folder receives ``frame_00000.png``, ``frame_00001.png``, ... directly. Frames are
     handed to the encoder by a thread through a queue of ``queue_frames`` frames.
+
+    ``repeats``: the movie's runs of one frame at its ends (every frame is still written to
+    the writer, each repeat as the same array object as its run's frame). ffmpeg is sent each
+    run's frame once (:func:`ffmpeg_output_args`); a repeat that is another array is an error.
+    A frame given again as the same object is encoded once for PNG frames, whatever the run.
 
     An ``.avi`` is written by :class:`AviWriter`, without ffmpeg, and takes BGR frames
     (``writer.channels == "bgr"``).
@@ -496,7 +564,7 @@ def open_writer(
     elif fmt == "avi":
         writer = AviWriter(path, width, height, fps)
     else:
-        writer = _FfmpegWriter(path, fmt, width, height, fps)
+        writer = _FfmpegWriter(path, fmt, width, height, fps, repeats)
     return _ThreadedWriter(writer, queue_frames) if queue_frames > 0 else writer
 
 
@@ -504,12 +572,20 @@ def _partial(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
 
 
+_OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|out of memory", re.I)
+
+
 class _FfmpegWriter(FrameWriter):
-    def __init__(self, path: Path, fmt: str, width: int, height: int, fps: float) -> None:
+    def __init__(
+        self, path: Path, fmt: str, width: int, height: int, fps: float, repeats: Repeats | None
+    ) -> None:
         self.path, self.format, self._size = path, fmt, (width, height)
         self._partial = _partial(path)
+        self._repeats = repeats
+        self._count = 0
+        self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as ffmpeg)
-        command = ffmpeg_command(fmt, width, height, fps, str(self._partial))
+        command = ffmpeg_command(fmt, width, height, fps, str(self._partial), repeats=repeats)
         self._process = subprocess.Popen(
             command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr
         )
@@ -519,15 +595,27 @@ class _FfmpegWriter(FrameWriter):
                 fcntl.fcntl(self._process.stdin.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
 
     def write(self, frame: np.ndarray) -> None:
+        k = self._count
+        self._count += 1
+        if self._repeats is not None and self._repeats.repeated(k):
+            if frame is not self._sent:
+                raise ValueError(f"frame {k} is not the frame that ffmpeg repeats there")
+            return
         _check_frame(frame, self._size)
         assert self._process.stdin is not None
         try:
             self._process.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
+        self._sent = frame if self._repeats is not None else None
 
     def close(self) -> Path:
         assert self._process.stdin is not None
+        self._sent = None
+        if self._repeats is not None and self._count != self._repeats.total:
+            total = self._repeats.total
+            self.abort()
+            raise ValueError(f"{self._count} frames written of the {total} the repeats assume")
         with contextlib.suppress(BrokenPipeError):
             self._process.stdin.close()
         if self._process.wait() != 0:
@@ -550,10 +638,15 @@ class _FfmpegWriter(FrameWriter):
         self._stderr.close()
         self._partial.unlink(missing_ok=True)
 
-    def _failure(self) -> RuntimeError:
+    def _failure(self) -> RuntimeError | MemoryError:
+        """ffmpeg's error: its last line, or the allocation that failed when it ran out of
+        memory (its first line then; the last only says that nothing was written)."""
         self._process.wait()
         self._stderr.seek(0)
         lines = self._stderr.read().decode(errors="replace").strip().splitlines()
+        short = [line for line in lines if _OUT_OF_MEMORY.search(line)]
+        if short:
+            return MemoryError(f"ffmpeg ran out of memory writing {self.format}: {short[0]}")
         detail = lines[-1] if lines else f"exit status {self._process.returncode}"
         return RuntimeError(f"ffmpeg could not write {self.format}: {detail}")
 
@@ -758,6 +851,7 @@ class _PngWriter(FrameWriter):
     def __init__(self, path: Path, fmt: str, partial: Path | None) -> None:
         self.path, self.format, self._partial = path, fmt, partial
         self._count = 0
+        self._last: tuple[np.ndarray, bytes] | None = None  # a frame given again is not re-encoded
         self._written: list[Path] = []
         self._made_folder = False
         self._zip: zipfile.ZipFile | None = None
@@ -771,17 +865,23 @@ class _PngWriter(FrameWriter):
     def write(self, frame: np.ndarray) -> None:
         name = f"frame_{self._count:05d}.png"
         self._count += 1
-        buffer = io.BytesIO()
-        # Level 1: most of the size for a fraction of the default level's time.
-        Image.fromarray(frame).save(buffer, format="PNG", compress_level=1)
+        if self._last is not None and self._last[0] is frame:
+            data = self._last[1]
+        else:
+            buffer = io.BytesIO()
+            # Level 1: most of the size for a fraction of the default level's time.
+            Image.fromarray(frame).save(buffer, format="PNG", compress_level=1)
+            data = buffer.getvalue()
+            self._last = (frame, data)
         if self._zip is not None:
-            self._zip.writestr(name, buffer.getvalue())
+            self._zip.writestr(name, data)
         else:
             target = self.path / name
-            target.write_bytes(buffer.getvalue())
+            target.write_bytes(data)
             self._written.append(target)
 
     def close(self) -> Path:
+        self._last = None
         if self._zip is not None and self._partial is not None:
             self._zip.close()
             os.replace(self._partial, self.path)

@@ -27,6 +27,7 @@ import numpy as np
 from engine import media
 from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
+from engine.plan import frame_count, repeated_ends
 from engine.spec import OvertureSpec
 
 # JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
@@ -164,8 +165,10 @@ def render_overture(
     bg_info = None if bg_data is None else media.peek_image(bg_data, max_image_pixels)
     bg_size = None if bg_info is None else (bg_info.width, bg_info.height)
     width, height = output_size((fg_info.width, fg_info.height), bg_size, spec)
+    # The lead and hold frames at the ends go to ffmpeg once each; it repeats them.
+    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
 
-    writer = media.open_writer(output, width, height, spec.fps)
+    writer = media.open_writer(output, width, height, spec.fps, repeats=repeats)
     sheet: _Thumbnails | None = None
     done = 0
     try:
@@ -176,7 +179,7 @@ def render_overture(
             # An orientation only found once the pixels were read (a PNG's late eXIf chunk).
             writer.abort()
             width, height = decoded
-            writer = media.open_writer(output, width, height, spec.fps)
+            writer = media.open_writer(output, width, height, spec.fps, repeats=repeats)
         fg = media.fit_image(fg, (width, height), spec.fit)
         if bg is not None:
             bg = media.fit_image(bg, (width, height), "cover")
@@ -187,7 +190,7 @@ def render_overture(
             # already in the writer's order, at no cost per frame.
             fg, bg, spec = _to_bgr(fg, bg, spec)
         frames_module = core.result()
-        total = frames_module.frame_count(spec)
+        total = repeats.total
         frames = frames_module.iter_frames(fg, bg, spec)
         del fg, bg, fg_data, bg_data  # the renderer keeps what it needs
         if thumbnails is not None:

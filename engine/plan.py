@@ -55,6 +55,43 @@ def frame_plan(spec: OvertureSpec) -> list[FrameStep]:
     return [FrameStep(index=i, kind=kind, angle=angle) for i, (kind, angle) in enumerate(order)]
 
 
+def still_of(step: FrameStep) -> StepKind | None:
+    """The still image a step shows, or None for a skew frame of its own.
+
+    Lead steps show the background alone and hold steps the full image; a skew step at 0
+    degrees is the full image too (T is the identity there). Steps with the same still are
+    one frame, rendered once (:func:`engine.frames.iter_frames`).
+    """
+    if step.kind == "skew":
+        return "hold" if step.angle == 0.0 else None
+    return step.kind
+
+
+def repeated_ends(spec: OvertureSpec) -> tuple[int, int]:
+    """``(first, last)``: the movie's frames ``1..first`` repeat frame 0 and its last ``last``
+    frames repeat the one before them, being the same still (:func:`still_of`).
+
+    Examples
+    --------
+    Paper movie 2 (lead 3, N1 = 7, N2 = 3): the lead's first frame is repeated twice; the
+    last skew frame (0 degrees) is the full image, repeated by the three hold frames.
+
+    >>> repeated_ends(OvertureSpec(lead=3, frames=7, hold=3))
+    (2, 3)
+    """
+    stills = [still_of(step) for step in frame_plan(spec)]
+
+    def run(sequence: list[StepKind | None]) -> int:
+        length = 0
+        while length + 1 < len(sequence) and sequence[0] and sequence[length + 1] == sequence[0]:
+            length += 1
+        return length
+
+    first = run(stills)
+    last = 0 if first == len(stills) - 1 else run(stills[::-1])
+    return first, last
+
+
 def frame_count(spec: OvertureSpec) -> int:
     """Number of frames in the movie: lead + skew frames + hold (paper: N1 + N2)."""
     return spec.total_frames

@@ -154,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
         return _report(exc.message, USAGE_ERROR)
     except KeyboardInterrupt:
         return _report("interrupted; the partial output was removed", 130)
-    except (RuntimeError, OSError) as exc:
+    except (RuntimeError, OSError, MemoryError) as exc:
         return _report(str(exc), FAILURE)
     print(
         f"wrote {result.output}: {result.frames} frames, {result.width}x{result.height}, "

@@ -14,12 +14,13 @@ import imageio.v3 as iio
 import imageio_ffmpeg
 import numpy as np
 import pytest
-from PIL import Image
+from PIL import Image, ImageSequence
 
 from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
 from engine.media import (
     AviWriter,
     ImageInfo,
+    Repeats,
     decode_image,
     encoded_size,
     fit_image,
@@ -467,6 +468,62 @@ def test_a_frame_of_the_wrong_size_fails_and_cleans_up(tmp_path: Path) -> None:
     writer = open_writer(tmp_path / "out.mp4", 63, 47, 24)
     writer.write(np.zeros((10, 10, 3), np.uint8))
     with pytest.raises(ValueError, match="frame must be"):
+        writer.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+# A movie of 10 frames with runs at both ends, as an overture's lead and hold: frame 0 three
+# times, four distinct frames, then frame 5 three times. Flat colours far apart, so that each
+# decoded frame is told by its mean even through lossy H.264, VP9 and a GIF palette.
+COLOURS = [
+    (200, 40, 40),
+    (40, 200, 40),
+    (40, 40, 200),
+    (200, 200, 40),
+    (40, 200, 200),
+    (220, 220, 220),
+]
+RUNS = [0, 0, 0, 1, 2, 3, 4, 5, 5, 5]
+SOLID = [np.full((48, 64, 3), colour, np.uint8) for colour in COLOURS]
+
+
+@pytest.mark.parametrize("suffix", [".mp4", ".webm", ".gif", ".zip", ".avi"])
+def test_repeated_end_frames_come_back_as_every_frame_in_order(tmp_path: Path, suffix) -> None:
+    """ffmpeg is sent each run's frame once; the file must still hold all ten, in order."""
+    path = tmp_path / f"out{suffix}"
+    with open_writer(path, 64, 48, 24, repeats=Repeats(2, 2, len(RUNS))) as writer:
+        solid = SOLID if writer.channels == "rgb" else [f[..., ::-1].copy() for f in SOLID]
+        for k in RUNS:
+            writer.write(solid[k])  # the same array object for a run, as iter_frames gives
+    if suffix == ".zip":
+        with zipfile.ZipFile(path) as archive:
+            decoded = [iio.imread(archive.read(name)) for name in sorted(archive.namelist())]
+    elif suffix == ".gif":
+        with Image.open(path) as gif:
+            decoded = [np.asarray(frame.convert("RGB")) for frame in ImageSequence.Iterator(gif)]
+    else:
+        decoded = list(iio.imiter(path, plugin="FFMPEG"))
+    assert len(decoded) == len(RUNS)
+    means = [frame[..., :3].reshape(-1, 3).mean(axis=0) for frame in decoded]
+    told = [int(np.argmin([np.abs(mean - colour).sum() for colour in COLOURS])) for mean in means]
+    assert told == RUNS
+    assert max(np.abs(mean - COLOURS[k]).max() for mean, k in zip(means, RUNS, strict=True)) < 12
+
+
+def test_a_repeat_that_is_another_array_is_refused(tmp_path: Path) -> None:
+    writer = open_writer(tmp_path / "out.mp4", 64, 48, 24, repeats=Repeats(1, 0, 3))
+    writer.write(SOLID[0])
+    writer.write(SOLID[0].copy())  # equal pixels, but not the frame the writer sent
+    with pytest.raises(ValueError, match="frame 1 is not the frame that ffmpeg repeats"):
+        writer.close()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_fewer_frames_than_the_repeats_assume_is_an_error(tmp_path: Path) -> None:
+    writer = open_writer(tmp_path / "out.mp4", 64, 48, 24, repeats=Repeats(0, 2, 5))
+    for k in range(3):
+        writer.write(SOLID[k])
+    with pytest.raises(ValueError, match="3 frames written of the 5"):
         writer.close()
     assert list(tmp_path.iterdir()) == []
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.plan import FrameStep, frame_count, frame_plan
+from engine.plan import FrameStep, frame_count, frame_plan, repeated_ends
 from engine.schedule import skew_angles
 from engine.spec import OvertureSpec
 
@@ -85,3 +85,18 @@ def test_out_puts_the_hold_first_and_the_lead_last() -> None:
 def test_no_hold_no_lead() -> None:
     plan = frame_plan(OvertureSpec(frames=2, hold=0))
     assert [(s.kind, s.angle) for s in plan] == [("skew", 90.0), ("skew", 0.0)]
+
+
+@pytest.mark.parametrize(
+    ("spec", "ends"),
+    [
+        (OvertureSpec(frames=7, hold=3, lead=3), (2, 3)),  # movie 2: lead run; 0 degrees + hold
+        (OvertureSpec(frames=7, hold=3), (0, 3)),  # movie 1 starts with the 90-degree frame
+        (OvertureSpec(frames=7, hold=3, lead=2, direction="out"), (3, 1)),
+        (OvertureSpec(frames=7, hold=0), (0, 0)),
+        (OvertureSpec(angles=(0.0, 0.0), hold=2), (3, 0)),  # one still throughout
+        (OvertureSpec(angles=(90.0, 90.0), hold=0), (0, 0)),  # skew frames are each their own
+    ],
+)
+def test_repeated_ends_count_the_frames_that_show_the_same_still(spec, ends) -> None:
+    assert repeated_ends(spec) == ends
