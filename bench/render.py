@@ -8,10 +8,14 @@ What is timed, in the same run, on the same machine:
   fg.png --frames 48 --hold 24 -o out.mp4``): Python start-up, imports, decoding the PNG,
   rendering every frame and streaming it into ffmpeg, until the file is complete.
 - ``in-process``: :func:`engine.pipeline.render_overture` called in this process after a warm-up
-  (no start-up, no numba cache loading): the steady-state cost of rendering while encoding.
+  (no start-up): the steady-state cost of rendering while encoding.
 - ``ffmpeg``: the baseline. The same frames are pre-rendered once to ``frames.raw``; then
   ``ffmpeg -f rawvideo -pix_fmt rgb24 -s WxH -r 24 -i frames.raw <the same encoder arguments>``
   (:func:`engine.media.ffmpeg_command`, so the settings are identical).
+- ``ffmpeg fed`` (ffmpeg formats): overture sends ffmpeg the lead / hold runs at the movie's
+  ends once each and lets ``tpad`` repeat them (:class:`engine.media.Repeats`), and sends mp4
+  frames already converted to yuv420p (:mod:`engine.yuv`); this is ffmpeg alone fed that way,
+  to tell what those save from overture's own costs.
 
 For ``.mp4`` (libx264 veryfast) encoding dominates; for ``.avi`` (rawvideo bgr24) moving the
 bytes does. Target: overture at most 1.1x ffmpeg's time, since rendering overlaps encoding.
@@ -42,7 +46,9 @@ sys.path.insert(0, str(ROOT))
 
 from engine import media  # noqa: E402
 from engine.frames import iter_frames  # noqa: E402
+from engine.kernels import rgb_to_yuv420  # noqa: E402
 from engine.pipeline import render_overture  # noqa: E402
+from engine.plan import repeated_ends  # noqa: E402
 from engine.spec import OvertureSpec  # noqa: E402
 
 
@@ -80,11 +86,22 @@ def cli(foreground: Path, output: Path, frames: int, hold: int) -> list[str]:
             str(frames), "--hold", str(hold), "-o", str(output)]  # fmt: skip
 
 
-def prerender(foreground: Path, spec: OvertureSpec, raw: Path) -> None:
+def repeats_of(spec: OvertureSpec) -> media.Repeats:
+    return media.Repeats(*repeated_ends(spec), spec.total_frames)
+
+
+def prerender(foreground: Path, spec: OvertureSpec, raw: Path, fed_as: str | None = None) -> None:
+    """Every frame to ``raw`` as rgb24; with ``fed_as`` a format, the frames as overture sends
+    them to ffmpeg for it: the repeats left out, converted to yuv420p where the writer does."""
     image = media.load_image(foreground)
+    height, width = image.shape[:2]
+    repeats = repeats_of(spec)
+    yuv = fed_as is not None and media.sends_yuv420(fed_as, width, height)
     with raw.open("wb") as out:
-        for frame in iter_frames(image, None, spec):
-            out.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
+        for k, frame in enumerate(iter_frames(image, None, spec)):
+            if fed_as is None or not repeats.repeated(k):
+                data = rgb_to_yuv420(frame) if yuv else np.ascontiguousarray(frame)
+                out.write(memoryview(data).cast("B"))
 
 
 def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat: int) -> None:
@@ -94,6 +111,12 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
     prerender(foreground, spec, raw)
     baseline = media.ffmpeg_command(fmt, width, height, spec.fps, str(tmp / f"ff{suffix}"),
                                     source=str(raw))  # fmt: skip
+    # Like for like: ffmpeg alone fed what overture feeds it (repeats left out, yuv420p).
+    sent = tmp / "sent.raw"
+    prerender(foreground, spec, sent, fed_as=fmt)
+    pixels = "yuv420p" if media.sends_yuv420(fmt, width, height) else "rgb24"
+    fed = media.ffmpeg_command(fmt, width, height, spec.fps, str(tmp / f"fed{suffix}"),
+                               str(sent), repeats_of(spec), pixels)  # fmt: skip
     command = cli(foreground, tmp / f"cli{suffix}", spec.frames, spec.hold)
     render_overture(foreground, tmp / f"warm{suffix}", spec)  # JIT and caches warm
     (tmp / f"warm{suffix}").unlink()
@@ -108,6 +131,8 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
         "overture": lambda: run(command)[0],
         "in-process": in_process,
     }
+    if fmt != "avi":  # the AVI is written directly, every frame
+        contenders["ffmpeg fed"] = lambda: run(fed)[0]
     times: dict[str, list[float]] = {name: [] for name in contenders}
     order = list(contenders)
     for _ in range(repeat):  # interleaved, so drift on the shared machine hits all three
@@ -118,6 +143,7 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
                 leftover.unlink()
         order = order[1:] + order[:1]  # and nobody always goes first
     raw.unlink()
+    sent.unlink()
     total = spec.total_frames
     ff = statistics.median(times["ffmpeg"])
     print(f"\n{suffix}  {width}x{height}, {spec.frames} skew + {spec.hold} hold = {total} frames, "
@@ -128,7 +154,7 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
         median = statistics.median(values)
         fastest = min(values)
         print(
-            f"  {name:<11} median {median:6.3f} s ({total / median:5.1f} fps) ratio "  # fmt: skip
+            f"  {name:<12} median {median:6.3f} s ({total / median:5.1f} fps) ratio "  # fmt: skip
             f"{median / ff:4.2f}x | min {fastest:6.3f} s ratio {fastest / ff_min:4.2f}x"
         )
     started = time.perf_counter()
@@ -137,6 +163,12 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
         f"  (of which decoding the {foreground.stat().st_size / 1e6:.1f} MB PNG, which the "
         f"baseline does not do: {time.perf_counter() - started:.3f} s)"
     )
+    if fmt != "avi":
+        repeats = repeats_of(spec)
+        print(
+            f"  overture sends ffmpeg {total - repeats.first - repeats.last} of the {total} "
+            f"frames, as {pixels}; tpad repeats the rest. 'ffmpeg fed': ffmpeg alone fed so"
+        )
 
 
 # Runs the real command line in a child Python and reports that process's own peak RSS and

@@ -1,7 +1,8 @@
 """Compiles the skew kernel ahead of time: ``python -m engine.build_kernels [--cpu host]``.
 
 Writes ``engine/_kernels_aot.<platform>.so`` (see :mod:`engine.kernels`) with numba's ``pycc``:
-:func:`engine._kernels.render` for its one signature, plus ``source_digest()``, the digest of
+:func:`engine._kernels.render` and :func:`engine._kernels.rgb_to_yuv420` for their one
+signature each, plus ``source_digest()``, the digest of
 the kernel sources it was built from, so that a build left behind by older sources is not used.
 Nothing is compiled when the module present is already current (``--force`` rebuilds). The
 module is linked in a temporary folder and moved into place, so a process that has the old one
@@ -53,6 +54,7 @@ def build(cpu: str = "host", force: bool = False) -> Path | None:
         cc.target_cpu = cpu
         cc.verbose = False
         cc.export("render", _kernels.RENDER_SIGNATURE)(_kernels.render.py_func)
+        cc.export("rgb_to_yuv420", _kernels.YUV_SIGNATURE)(_kernels.rgb_to_yuv420.py_func)
         cc.export("source_digest", "i8()")(_digest_function(kernels.source_digest()))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -1,67 +1,73 @@
-"""Which compiled skew kernel runs, and its Python entry :func:`skew_into`.
+"""Which build of the compiled kernels runs, and their Python entries.
 
-The kernel is :func:`engine._kernels.render` (numba; :func:`engine.skew.skew_frame_reference`
-is the NumPy reference it is tested against). It runs in one of two builds of the same source:
+:func:`skew_into` runs :func:`engine._kernels.render` (numba; the NumPy reference it is tested
+against is :func:`engine.skew.skew_frame_reference`) and :func:`rgb_to_yuv420` runs
+:func:`engine._kernels.rgb_to_yuv420` (reference: :func:`engine.yuv.rgb_to_yuv420_reference`).
+They run in one of two builds of the same source:
 
 - ``aot``: the module ``engine._kernels_aot``, compiled ahead of time by
   ``python -m engine.build_kernels`` (the set-up runs it). It needs neither numba nor LLVM at
   run time, so a process's first frame costs nothing extra: importing numba and loading its
   cached machine code took about 0.4 s of every command-line render.
 - ``jit``: numba's just-in-time build, used when the ahead-of-time module is missing or was
-  built from other kernel sources than the ones installed (its :func:`source_digest` differs).
+  built from other sources than the ones installed (its :func:`source_digest` differs).
 
 The choice is made once, at the first frame, and :func:`kernel_build` tells which it was.
 """
 
 from __future__ import annotations
 
-import hashlib
 import importlib
+import zlib
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
-__all__ = ["KERNEL_SOURCES", "kernel_build", "skew_into", "source_digest"]
+from engine.yuv import yuv420_bytes
+
+__all__ = ["KERNEL_SOURCES", "kernel_build", "rgb_to_yuv420", "skew_into", "source_digest"]
 
 AOT_MODULE = "engine._kernels_aot"
-KERNEL_SOURCES = ("_kernels.py", "_kernels_vertical.py")
+# The kernels' sources and the modules whose constants they compile in.
+KERNEL_SOURCES = ("_kernels.py", "_kernels_vertical.py", "skew.py", "yuv.py")
 
 
 def source_digest() -> int:
-    """A signed 64-bit digest of the kernel sources: what an ahead-of-time build must match."""
-    digest = hashlib.sha256()
-    for name in KERNEL_SOURCES:
-        digest.update((Path(__file__).parent / name).read_bytes())
-    return int.from_bytes(digest.digest()[:8], "little", signed=True)
+    """A signed 64-bit digest of the kernel sources: what an ahead-of-time build must match
+    (two CRC-32s, of the sources and of their reverse: a stale build is what it guards
+    against, not an adversary)."""
+    data = b"".join((Path(__file__).parent / name).read_bytes() for name in KERNEL_SOURCES)
+    value = (zlib.crc32(data) << 32) | zlib.crc32(data[::-1])
+    return value - (1 << 64) if value >= 1 << 63 else value
 
 
-def load_aot() -> Callable[..., None] | None:
-    """The ahead-of-time ``render`` if it is built and current, else None."""
+def load_aot() -> ModuleType | None:
+    """The ahead-of-time module if it is built and current, else None."""
     try:
         module = importlib.import_module(AOT_MODULE)
     except ImportError:
         return None
-    return module.render if module.source_digest() == source_digest() else None
+    return module if module.source_digest() == source_digest() else None
 
 
-def load_jit() -> Callable[..., None]:
-    """numba's just-in-time ``render`` (imports numba; compiles or loads its cache when called)."""
-    from engine._kernels import render
-
-    return render
+def load_jit() -> ModuleType:
+    """numba's just-in-time kernels (imports numba; each compiles or loads its cache when
+    first called)."""
+    return importlib.import_module("engine._kernels")
 
 
 @cache
-def _render() -> tuple[Callable[..., None], str]:
+def _kernels() -> tuple[ModuleType, str]:
     aot = load_aot()
     return (aot, "aot") if aot is not None else (load_jit(), "jit")
 
 
 def kernel_build() -> str:
     """``'aot'`` or ``'jit'``: the build that renders frames in this process."""
-    return _render()[1]
+    return _kernels()[1]
 
 
 def skew_into(
@@ -87,7 +93,7 @@ def skew_into(
     instead of this process's (tests compare the two). See :func:`engine._kernels.render`.
     """
     tan = float(np.tan(np.deg2rad(np.float64(phi))))
-    (render or _render()[0])(
+    (render or _kernels()[0].render)(
         src.reshape(-1),
         src.shape[2],
         alpha,
@@ -102,3 +108,17 @@ def skew_into(
         taps,
         np.empty(0, dtype=np.uint8) if scratch is None else scratch,
     )
+
+
+def rgb_to_yuv420(
+    frame: np.ndarray, out: np.ndarray | None = None, *, convert: Callable[..., None] | None = None
+) -> np.ndarray:
+    """``(H, W, 3)`` uint8 RGB -> flat ``yuv420p`` bytes, BT.709 limited range, an odd side
+    padded with black (:mod:`engine.yuv`); written into ``out`` (``yuv420_bytes(W, H)``
+    bytes) when given. ``convert``: a kernel build to use instead of this process's."""
+    rows, cols = frame.shape[:2]
+    if out is None:
+        out = np.empty(yuv420_bytes(cols, rows), dtype=np.uint8)
+    src = np.ascontiguousarray(frame).reshape(-1)
+    (convert or _kernels()[0].rgb_to_yuv420)(src, rows, cols, out)
+    return out

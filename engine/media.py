@@ -43,6 +43,8 @@ from PIL import ExifTags, Image, ImageOps
 
 from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
 from engine.fit import Size, placement
+from engine.kernels import rgb_to_yuv420
+from engine.yuv import yuv420_bytes, yuv420_size
 
 # Formats Pillow may open. Restricting the list keeps Pillow's other plugins (EPS, which runs
 # Ghostscript; PSD; ICO; ...) away from untrusted uploads.
@@ -352,7 +354,11 @@ class Repeats(NamedTuple):
 
 
 def ffmpeg_output_args(
-    fmt: str, width: int, height: int, repeats: Repeats | None = None
+    fmt: str,
+    width: int,
+    height: int,
+    repeats: Repeats | None = None,
+    pixels: str = "rgb24",
 ) -> list[str]:
     """The ffmpeg encoder and muxer arguments used for ``fmt`` (after ``-i``).
 
@@ -362,11 +368,19 @@ def ffmpeg_output_args(
     uncompressed ``rawvideo`` bgr24, like the paper's movies. ``gif``: a palette per frame
     (``palettegen=stats_mode=single`` / ``paletteuse=new=1``) so nothing is buffered.
 
+    ``pixels``: what the input frames are, ``rgb24`` (the colour conversion and the even-size
+    padding are ffmpeg's ``pad`` and ``scale`` filters) or ``yuv420p`` (:mod:`engine.yuv`, for
+    ``mp4`` and ``webm``: the frames arrive converted and padded, and no filter is needed).
     ``repeats``: the frames at the ends that are not sent are made by ffmpeg's ``tpad``
-    (``clone``) at the end of the filter chain, after the colour conversion, so each run's
+    (``clone``) at the end of the filter chain, after any colour conversion, so each run's
     frame is converted once; the encoder still receives every frame.
     """
     args = _encoder_args(fmt, width, height)
+    if pixels == "yuv420p":
+        if not sends_yuv420(fmt, width, height):
+            raise OutputFormatError(f"{fmt} is not encoded from yuv420p frames", value=fmt)
+        at = args.index("-vf")
+        args = args[:at] + args[at + 2 :]
     if repeats is None or not (repeats.first or repeats.last):
         return args
     tpad = f"tpad=start_mode=clone:start={repeats.first}:stop_mode=clone:stop={repeats.last}"
@@ -374,6 +388,13 @@ def ffmpeg_output_args(
         return ["-vf", tpad, *args]
     at = args.index("-vf") + 1
     return [*args[:at], f"{args[at]},{tpad}", *args[at + 1 :]]
+
+
+def sends_yuv420(fmt: str, width: int, height: int) -> bool:
+    """The writer sends ffmpeg BT.709 yuv420p frames (:mod:`engine.yuv`): for mp4 (odd sides
+    padded, as it pads them anyway) and for webm of even size (VP9 keeps an odd side odd,
+    and gets rgb24 then)."""
+    return fmt == "mp4" or (fmt == "webm" and yuv420_size(width, height) == (width, height))
 
 
 def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
@@ -451,9 +472,20 @@ def ffmpeg_command(
     output: str,
     source: str = "-",
     repeats: Repeats | None = None,
+    pixels: str = "rgb24",
 ) -> list[str]:
-    """The whole ffmpeg command reading raw rgb24 frames from ``source`` (stdin by default)."""
+    """The whole ffmpeg command reading raw frames from ``source`` (stdin by default):
+    ``rgb24`` of ``width x height``, or ``yuv420p`` planes of the even size, tagged BT.709
+    limited range (see :func:`ffmpeg_output_args`)."""
     rate = Fraction(fps).limit_denominator(1001)
+    if pixels == "yuv420p":
+        width, height = yuv420_size(width, height)
+        tags = ["-color_range", "tv", "-colorspace", "bt709", "-color_primaries", "bt709"]
+        tags += ["-color_trc", "bt709"]
+    elif pixels == "rgb24":
+        tags = []
+    else:
+        raise OutputFormatError(f"ffmpeg is sent rgb24 or yuv420p, not {pixels!r}", value=pixels)
     return [
         ffmpeg_exe(),
         "-hide_banner",
@@ -463,14 +495,15 @@ def ffmpeg_command(
         "-f",
         "rawvideo",
         "-pix_fmt",
-        "rgb24",
+        pixels,
+        *tags,
         "-s",
         f"{width}x{height}",
         "-r",
         f"{rate.numerator}/{rate.denominator}",
         "-i",
         source,
-        *ffmpeg_output_args(fmt, width, height, repeats),
+        *ffmpeg_output_args(fmt, width, height, repeats, pixels),
         output,
     ]
 
@@ -584,8 +617,19 @@ class _FfmpegWriter(FrameWriter):
         self._repeats = repeats
         self._count = 0
         self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
+        # mp4 / webm frames go converted to yuv420p (half the bytes, no conversion in ffmpeg)
+        yuv = sends_yuv420(fmt, width, height)
+        self._yuv = np.empty(yuv420_bytes(width, height), np.uint8) if yuv else None
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as ffmpeg)
-        command = ffmpeg_command(fmt, width, height, fps, str(self._partial), repeats=repeats)
+        command = ffmpeg_command(
+            fmt,
+            width,
+            height,
+            fps,
+            str(self._partial),
+            repeats=repeats,
+            pixels="rgb24" if self._yuv is None else "yuv420p",
+        )
         self._process = subprocess.Popen(
             command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr
         )
@@ -603,8 +647,9 @@ class _FfmpegWriter(FrameWriter):
             return
         _check_frame(frame, self._size)
         assert self._process.stdin is not None
+        data = np.ascontiguousarray(frame) if self._yuv is None else rgb_to_yuv420(frame, self._yuv)
         try:
-            self._process.stdin.write(memoryview(np.ascontiguousarray(frame)).cast("B"))
+            self._process.stdin.write(memoryview(data).cast("B"))
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None

@@ -82,7 +82,7 @@ def test_ahead_of_time_build_equals_numba_jit_byte_for_byte(call) -> None:
     assert aot is not None
     shape = call.pop("out_shape")
     frames = []
-    for render in (aot, jit):
+    for render in (aot.render, jit.render):
         out = np.full(shape, 7, dtype=np.uint8)
         kernels.skew_into(out=out, render=render, **call)
         frames.append(out)
