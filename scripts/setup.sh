@@ -22,5 +22,8 @@ if [ "${1:-}" = "test" ]; then
 else
   "$VENV/bin/python" -m pip install -q -e .
 fi
-# The skew kernel compiled ahead of time (engine/kernels.py); a no-op when it is current.
+# The kernels compiled ahead of time (engine/kernels.py); a no-op when they are current.
 "$VENV/bin/python" -m engine.build_kernels
+# Byte-compiled once here: where PYTHONDONTWRITEBYTECODE is set, every process (each CLI
+# render, each worker) would otherwise compile the project's modules again.
+"$VENV/bin/python" -m compileall -q engine service
