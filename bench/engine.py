@@ -10,7 +10,8 @@ transparent border onto a copy of the background, or a warped mask and ``copyTo`
 ``blendLinear``); Pillow's ``Image.transform(AFFINE)`` with the same inverse matrix; and
 ``np.copyto`` of one frame (the memory floor). The angles sweep the overture's
 schedule (0..90). Each cell is the best of several interleaved repeats, the contenders' order
-rotating between repeats (the machine is shared, so the best is the least disturbed), timed
+rotating between repeats (the machine is shared, so the best is the least disturbed), each
+batch after a few untimed calls (``WARM_CALLS``), timed
 by this thread's CPU time (``--wall`` for the wall clock: on a machine that other jobs load,
 CPU time is what the renderer itself spent).
 ``mean`` is the mean of the per-angle fps and ``sched`` the schedule's rate (frames / total
@@ -45,6 +46,12 @@ def photo_like(rows: int, cols: int, seed: int) -> np.ndarray:
 
 
 CLOCK = {"cpu": time.thread_time, "wall": time.perf_counter}
+# Untimed calls before each timed batch. After another contender (Pillow allocates a frame a
+# call; OpenCV over an image copies one), a memory-bound renderer takes about three frames to
+# be back at the speed it keeps through an overture's frames: with one call, ours at 90
+# degrees measured 2,700-2,800 fps in the table against 3,800 alone; OpenCV, bound by its
+# arithmetic there, moved by 1%. Each timed batch is then what a run of frames costs.
+WARM_CALLS = 3
 
 
 def best_fps(
@@ -61,7 +68,8 @@ def best_fps(
         turn = repeat % len(names)
         for name in names[turn:] + names[:turn]:
             fn = fns[name]
-            fn()  # untimed: the previous contender (Pillow allocates) has evicted the caches
+            for _ in range(WARM_CALLS):  # untimed: back to the steady state of a frame sequence
+                fn()
             start = CLOCK[clock]()
             for _ in range(inner):
                 fn()

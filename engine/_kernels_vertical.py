@@ -12,7 +12,9 @@ smallest of 4, 8, 16 or 32 bytes that holds the frame's longest run (longer runs
 ``memcpy`` each). A move may spill past its run: the row's runs are written left to right, so
 the spill lands on the next run, or on the background, which is written after them. Four rows
 are interleaved when the offset changes by at most one per column (their sources are then
-neighbouring rows of the same cache lines); the background is one ``memcpy`` each side.
+neighbouring rows of the same cache lines); steeper shears (every column its own run, of
+3 bytes) go in bands of rows and blocks of columns, so that a block's source lines stay in
+L1 through the band. The background is one ``memcpy`` each side.
 
 Caching. :func:`engine._kernels.render` calls :func:`vertical_shift`, and numba's on-disk cache
 of ``render`` holds the code compiled from this file without checking this file's date: after
@@ -73,6 +75,10 @@ _move8 = _mover(8)
 _move16 = _mover(16)
 _move32 = _mover(32)
 MOVES = (4, 8, 16, 32)
+# Steep shears go in bands of 16 rows and blocks of 32 columns: measured at 1080p, the moves
+# at 60 degrees took 230 us a frame against 340 us row by row (75 degrees: 95 against 170);
+# bands of 8 or 64 rows, or blocks of 64, were slower.
+BAND, BLOCK = 16, 32
 
 
 @nb.njit(inline="always", **_JIT)
@@ -232,6 +238,26 @@ def _tail_and_background(src, bg, bg_stride, out, ch, width, tab, run_of, start,
     copy_bytes(out, o + e * ch, bg, bo + e * ch, width - e * ch)
 
 
+@nb.njit(inline="always", **_JIT)
+def _steep_band(src, out, width, soff, start, end, lim, p0, p1, block):
+    # Rows p0 .. p1 - 1 of a steep shear (the offset changes by more than one a column, so
+    # each column is a run and a row's neighbouring pixels come from rows far apart): the
+    # columns go in blocks of ``block``, each block through all the band's rows, so that the
+    # source lines a block reads (a few dozen rows of a few cache lines) stay in L1 across the
+    # band instead of one line a pixel coming from L2.
+    lo = start[p0]
+    hi = min(end[p0], lim)
+    for p in range(p0 + 1, p1):
+        lo = min(lo, start[p])
+        hi = max(hi, min(end[p], lim))
+    for n0 in range(lo, hi, block):
+        n1 = min(n0 + block, hi)
+        for p in range(p0, p1):
+            o = U(p * width)
+            for n in range(U(max(start[p], n0)), U(min(min(end[p], lim), n1))):
+                _move4(out, o + U(3) * n, src, o + U(soff[n]))
+
+
 @nb.njit(**_JIT)
 def vertical_shift(src, bg, bg_stride, out, rows, ch, c, start, end):
     """``out[p, n] = src[p - c[n], n]`` for ``start[p] <= n < end[p]``, background elsewhere.
@@ -252,7 +278,18 @@ def vertical_shift(src, bg, bg_stride, out, rows, ch, c, start, end):
     # then neighbouring rows of the same cache lines (measured 10-20% faster at 15-45 degrees
     # than two rows, and two than one); at steeper angles one row at a time was faster.
     first = 0
-    if size != 0 and step <= 1:
+    if size == 4 and step > 1 and ch == 3:
+        soff = np.empty(cols, dtype=np.int64)  # column n reads byte o + soff[n] of row o
+        for n in range(cols):
+            soff[n] = n * ch - c[n] * width
+        while first + BAND <= rows:
+            _steep_band(src, out, width, soff, start, end, lim, first, first + BAND, BLOCK)
+            for p in range(first, first + BAND):
+                _tail_and_background(
+                    src, bg, bg_stride, out, ch, width, tab, run_of, start, end, lim, p
+                )
+            first += BAND
+    elif size != 0 and step <= 1:
         j0 = np.zeros(4, dtype=np.int64)
         j1 = np.zeros(4, dtype=np.int64)
         while first + 4 <= rows:

@@ -244,3 +244,15 @@ def test_long_runs_match_the_numpy_reference(phi, axis, interpolation, channels)
             image, phi, axis=axis, sign=sign, interpolation=interpolation
         )
         assert np.abs(fast.astype(int) - slow).max() <= (0 if interpolation == "nearest" else 1)
+
+
+@pytest.mark.parametrize("phi", [46.0, 60.0, 75.0, 89.0])
+@pytest.mark.parametrize("edge", ["left", "right"])
+@pytest.mark.parametrize("sign", [1, -1])
+def test_steep_vertical_shears_match_the_numpy_reference(phi, edge, sign) -> None:
+    # tall and wide enough for the kernel's bands of rows and blocks of columns, with a
+    # height that is not a whole number of bands
+    image = np.random.default_rng(5).integers(0, 256, (203, 150, 3), dtype=np.uint8)
+    fast, _ = skew_frame(image, phi, axis="vertical", edge=edge, sign=sign)
+    slow, _ = skew_frame_reference(image, phi, axis="vertical", edge=edge, sign=sign)
+    np.testing.assert_array_equal(fast, slow)
