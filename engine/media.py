@@ -13,9 +13,10 @@ Decoding
 Encoding
     :func:`open_writer` picks the format from the output path (see :data:`FORMATS`) and returns
     a :class:`FrameWriter` fed one frame at a time from a bounded queue by a thread, so that
-    rendering the next frame overlaps encoding this one and memory stays flat. ffmpeg encodes;
-    the uncompressed ``.avi`` is written here directly (:class:`AviWriter`), from frames
-    rendered in BGR order.
+    rendering the next frame overlaps encoding this one and memory stays flat. ffmpeg encodes,
+    fed mp4 frames already converted to yuv420p (:mod:`engine.yuv`) and each run of one frame
+    at the movie's ends (its lead and hold, :class:`Repeats`) once; the uncompressed ``.avi``
+    is written here directly (:class:`AviWriter`), from frames rendered in BGR order.
 """
 
 from __future__ import annotations
