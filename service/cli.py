@@ -8,6 +8,7 @@ error or bad input, 1 an unexpected failure.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -24,11 +25,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, *, exit_when_rendered: bool = False) -> int:
+    """Run one command; its exit status. ``exit_when_rendered``: a ``render`` ends the process
+    as soon as its files are written and its output flushed (``os._exit``), skipping the
+    interpreter's teardown of numpy and the rest, 20-30 ms of every command-line render. The
+    installed command sets it; a caller in the same process (a test) does not."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    return int(args.handler(args) or 0)
+    status = int(args.handler(args) or 0)
+    if exit_when_rendered and args.command == "render":
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
+
+
+def entry() -> int:
+    """The ``overture`` console script."""
+    return main(exit_when_rendered=True)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(entry())
