@@ -44,12 +44,9 @@ from PIL import ExifTags, Image, ImageOps
 
 from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
 from engine.fit import Size, placement
+from engine.imagefiles import INPUT_FORMATS, PrefetchedImage
 from engine.kernels import rgb_to_yuv420
 from engine.yuv import yuv420_bytes, yuv420_size
-
-# Formats Pillow may open. Restricting the list keeps Pillow's other plugins (EPS, which runs
-# Ghostscript; PSD; ICO; ...) away from untrusted uploads.
-INPUT_FORMATS: tuple[str, ...] = ("JPEG", "PNG", "WEBP", "BMP", "TIFF", "GIF")
 
 #: Output formats by path suffix; ``frames`` is a folder of PNG files.
 FORMATS: dict[str, str] = {
@@ -124,10 +121,13 @@ def peek_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
             raise ImageDecodeError(f"corrupt {im.format} image: {exc}", value=im.format) from None
 
 
-def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray, ImageInfo]:
+def decode_image(
+    data: bytes, max_pixels: int | None = None, *, decoded: Image.Image | None = None
+) -> tuple[np.ndarray, ImageInfo]:
     """Decode once and return both the pixels (as :func:`load_image`) and the
-    :class:`ImageInfo` (as :func:`probe_image`)."""
-    with _open(data, max_pixels) as im:
+    :class:`ImageInfo` (as :func:`probe_image`). ``decoded``: ``data`` already decoded by
+    Pillow (:meth:`PrefetchedImage.image`); the checks are the same."""
+    with _open(data, max_pixels, decoded=decoded) as im:
         info = _info(im)
         try:
             oriented = ImageOps.exif_transpose(im)
@@ -142,10 +142,16 @@ def decode_image(data: bytes, max_pixels: int | None = None) -> tuple[np.ndarray
     return pixels, info
 
 
-def read_source(source: str | os.PathLike[str] | bytes) -> bytes:
-    """The bytes of an image given as a path or as bytes (:class:`ImageError` if unreadable)."""
+def read_source(source: str | os.PathLike[str] | bytes | PrefetchedImage) -> bytes:
+    """The bytes of an image given as a path, as bytes or prefetched (:class:`ImageError` if
+    unreadable)."""
     if isinstance(source, (bytes, bytearray, memoryview)):
         return bytes(source)
+    if isinstance(source, PrefetchedImage):
+        data = source.data()
+        if data is not None:
+            return data
+        source = source.path  # read again, for the error
     try:
         return Path(source).read_bytes()
     except OSError as exc:
@@ -154,9 +160,13 @@ def read_source(source: str | os.PathLike[str] | bytes) -> bytes:
         ) from None
 
 
-def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Image:
+def _open(
+    data: bytes, max_pixels: int | None, *, load: bool = True, decoded: Image.Image | None = None
+) -> Image.Image:
     if not data:
         raise ImageDecodeError("the image file is empty", value=0)
+    if decoded is not None and decoded.format in INPUT_FORMATS and load:
+        return _checked(decoded, data, max_pixels)
     try:
         im = Image.open(io.BytesIO(data), formats=list(INPUT_FORMATS))
     except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
@@ -173,10 +183,7 @@ def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Im
         raise ImageDecodeError(
             f"not a supported image ({', '.join(INPUT_FORMATS)}): {reason}", value=_head(data)
         ) from None
-    pixels = im.width * im.height
-    if max_pixels is not None and pixels > max_pixels:
-        im.close()
-        raise _too_large(pixels, max_pixels, (im.width, im.height))
+    _checked(im, data, max_pixels, loaded=False)  # the size, before any pixel is decoded
     if not load:
         return im
     try:
@@ -191,7 +198,18 @@ def _open(data: bytes, max_pixels: int | None, *, load: bool = True) -> Image.Im
         raise ImageDecodeError(
             f"corrupt or truncated {im.format} image: {exc}", value=im.format
         ) from None
-    if im.format == "PNG" and _PNG_END not in data:
+    return _checked(im, data, max_pixels)
+
+
+def _checked(
+    im: Image.Image, data: bytes, max_pixels: int | None, *, loaded: bool = True
+) -> Image.Image:
+    """``im`` (opened from ``data``) within ``max_pixels`` and, once loaded, not truncated."""
+    pixels = im.width * im.height
+    if max_pixels is not None and pixels > max_pixels:
+        im.close()
+        raise _too_large(pixels, max_pixels, (im.width, im.height))
+    if loaded and im.format == "PNG" and _PNG_END not in data:
         # Pillow accepts a PNG cut off after its last image data; the file is still truncated.
         im.close()
         raise ImageDecodeError("truncated PNG image: no IEND chunk", value=im.format)

@@ -23,10 +23,12 @@ from pathlib import Path
 from types import ModuleType
 
 import numpy as np
+from PIL import Image
 
 from engine import media
 from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
+from engine.imagefiles import PrefetchedImage
 from engine.plan import frame_count, repeated_ends
 from engine.spec import OvertureSpec
 
@@ -115,7 +117,7 @@ class RenderResult:
 
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)
 StopCallback = Callable[[], bool]
-Source = str | os.PathLike[str] | bytes
+Source = str | os.PathLike[str] | bytes | PrefetchedImage
 
 
 def render_overture(
@@ -133,7 +135,7 @@ def render_overture(
 
     Parameters
     ----------
-    foreground, background : path or bytes
+    foreground, background : path, bytes or :class:`engine.imagefiles.PrefetchedImage`
         Image files (see :func:`engine.media.load_image`). Without a background the uncovered
         region is ``spec.background_color``.
     output : path
@@ -172,8 +174,11 @@ def render_overture(
     sheet: _Thumbnails | None = None
     done = 0
     try:
-        fg = media.decode_image(fg_data, max_image_pixels)[0]
-        bg = None if bg_data is None else media.decode_image(bg_data, max_image_pixels)[0]
+        fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
+        if bg_data is not None:
+            bg = media.decode_image(bg_data, max_image_pixels, decoded=_decoded(background))[0]
+        else:
+            bg = None
         decoded = output_size(_size(fg), None if bg is None else _size(bg), spec)
         if decoded != (width, height):
             # An orientation only found once the pixels were read (a PNG's late eXIf chunk).
@@ -240,6 +245,10 @@ def _to_bgr(
         bg = np.ascontiguousarray(bg[..., ::-1])
     red, green, blue = spec.background_color
     return fg, bg, dataclasses.replace(spec, background_color=(blue, green, red))
+
+
+def _decoded(source: Source | None) -> Image.Image | None:
+    return source.image() if isinstance(source, PrefetchedImage) else None
 
 
 def _size(image: np.ndarray) -> tuple[int, int]:

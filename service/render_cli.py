@@ -10,17 +10,20 @@ unknown colour, ``--frames 1``, an unknown output suffix, ...) is reported as on
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 import time
 from pathlib import Path
 from typing import Any, NoReturn, TextIO
 
 from engine.errors import EngineError
+from engine.imagefiles import PrefetchedImage
 from engine.spec import AXES, COMPOSITES, DIRECTIONS, EASINGS, FITS, INTERPOLATIONS, OvertureSpec
 
 USAGE_ERROR = 2
 FAILURE = 1
+# engine.pipeline.ThumbnailSpec's default (a test holds them equal); not read from there, which
+# would import numpy while the parser is built, before the inputs' decoding can start
+THUMBNAIL_WIDTH = 160
 
 _SPEC_OPTIONS = (
     "axis", "direction", "frames", "hold", "lead", "fps", "interpolation", "composite",
@@ -122,7 +125,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--thumbnail-width",
         type=int,
         metavar="W",
-        help=f"thumbnail width in pixels (default: {_thumbnail_default()})",
+        help=f"thumbnail width in pixels (default: {THUMBNAIL_WIDTH})",
     )
     parser.set_defaults(handler=run)
     return parser
@@ -130,6 +133,10 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 def run(args: argparse.Namespace) -> int:
     """The ``render`` handler: arguments in, exit status out."""
+    # The inputs are decoded in threads while numpy and the engine are imported (all the
+    # imports before this line are numpy-free): 50 ms of a 1080p PNG off every render.
+    foreground = PrefetchedImage(args.foreground)
+    background = None if args.background is None else PrefetchedImage(args.background)
     from engine.pipeline import ThumbnailSpec
 
     fields = {
@@ -139,14 +146,13 @@ def run(args: argparse.Namespace) -> int:
         spec = OvertureSpec.from_mapping(fields)
         thumbnails = None
         if args.thumbnails is not None:
-            given_width = args.thumbnail_width
-            width = _thumbnail_default() if given_width is None else given_width
+            width = THUMBNAIL_WIDTH if args.thumbnail_width is None else args.thumbnail_width
             thumbnails = ThumbnailSpec(folder=args.thumbnails, width=width)
         result = render(
-            args.foreground,
+            foreground,
             args.output,
             spec,
-            background=args.background,
+            background=background,
             thumbnails=thumbnails,
             progress=sys.stderr,
         )
@@ -164,11 +170,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def render(
-    foreground: str | Path,
+    foreground: str | Path | PrefetchedImage,
     output: str | Path,
     spec: OvertureSpec,
     *,
-    background: str | Path | None = None,
+    background: str | Path | PrefetchedImage | None = None,
     thumbnails: Any = None,
     progress: TextIO | None = None,
 ) -> Any:
@@ -217,12 +223,6 @@ def _angles(text: str) -> tuple[float, ...]:
         raise argparse.ArgumentTypeError(
             f"angles must be degrees separated by commas, e.g. 90,60,30,0; got {text!r}"
         ) from None
-
-
-def _thumbnail_default() -> int:
-    from engine.pipeline import ThumbnailSpec
-
-    return next(f.default for f in dataclasses.fields(ThumbnailSpec) if f.name == "width")
 
 
 def _one_line_error(message: str) -> NoReturn:

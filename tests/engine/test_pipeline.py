@@ -15,8 +15,15 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from engine.errors import ImageDecodeError, ImageTooLargeError, OutputFormatError, RenderCanceled
+from engine.errors import (
+    ImageDecodeError,
+    ImageError,
+    ImageTooLargeError,
+    OutputFormatError,
+    RenderCanceled,
+)
 from engine.frames import iter_frames
+from engine.imagefiles import PrefetchedImage
 from engine.media import load_image, shrink
 from engine.pipeline import RenderResult, ThumbnailSpec, render_overture
 from engine.spec import OvertureSpec
@@ -257,3 +264,46 @@ def test_avi_of_odd_width_holds_exactly_the_frames(tmp_path: Path, make_image):
     assert (result.width, result.height) == (33, 25) and len(got) == len(want) == 8
     for k, (a, b) in enumerate(zip(got, want, strict=True)):
         np.testing.assert_array_equal(a, b, err_msg=f"frame {k}")
+
+
+def test_prefetched_inputs_give_the_same_frames(tmp_path: Path, foreground: Path, background):
+    spec = OvertureSpec(frames=5, hold=2, composite="paper-xor")
+    result = render_overture(
+        PrefetchedImage(foreground),
+        tmp_path / "out.avi",
+        spec,
+        background=PrefetchedImage(background),
+    )
+    got = read_frames(result.output, result.format)
+    want = expected_frames(foreground, spec, background)
+    assert len(got) == len(want) == 7
+    for k, (a, b) in enumerate(zip(got, want, strict=True)):
+        np.testing.assert_array_equal(a, b, err_msg=f"frame {k}")
+
+
+@pytest.mark.parametrize(
+    ("content", "error", "message"),
+    [
+        (None, ImageError, "cannot read"),  # no such file
+        (b"<html>not a picture</html>", ImageDecodeError, "not a supported image"),
+        ("truncated", ImageDecodeError, "no IEND chunk"),
+        ("eps", ImageDecodeError, "not a supported image"),
+    ],
+)
+def test_a_prefetch_that_failed_is_reported_as_the_file_would_be(
+    tmp_path: Path, foreground: Path, content, error, message
+) -> None:
+    path = tmp_path / "input.png"
+    out = tmp_path / "out"
+    out.mkdir()
+    if content == "truncated":
+        data = foreground.read_bytes()
+        path.write_bytes(data[: data.index(b"IEND") - 4])  # all image data, no IEND chunk
+    elif content == "eps":  # a format the engine refuses, though Pillow has a plugin for it
+        path.write_bytes(b"%!PS-Adobe-3.0 EPSF-3.0\n%%BoundingBox: 0 0 8 8\nshowpage\n")
+    elif content is not None:
+        path.write_bytes(content)
+    for source in (path, PrefetchedImage(path)):
+        with pytest.raises(error, match=message):
+            render_overture(source, out / "out.mp4", SPEC)
+    assert list(out.iterdir()) == []  # and nothing written

@@ -15,7 +15,7 @@ from PIL import Image
 
 from engine.spec import OvertureSpec
 from service.cli import main
-from service.render_cli import render
+from service.render_cli import THUMBNAIL_WIDTH, render
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -138,3 +138,24 @@ def test_render_loads_none_of_the_service(tmp_path: Path, foreground: Path):
     assert run.returncode == 0, run.stderr
     assert run.stdout.splitlines()[-1] == "[]"
     assert len(list(iio.imiter(out, plugin="FFMPEG"))) == 2
+
+
+def test_the_help_states_the_thumbnail_width_the_engine_uses():
+    from engine.pipeline import ThumbnailSpec
+
+    assert ThumbnailSpec(folder=Path("t")).width == THUMBNAIL_WIDTH
+
+
+def test_building_the_parser_imports_no_numpy():
+    # The command line decodes its inputs in threads while numpy loads: the parser and the
+    # prefetch must come before it.
+    script = (
+        "import sys; from service.cli import build_parser; build_parser(); "
+        "from engine.imagefiles import PrefetchedImage; print('numpy' in sys.modules)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    run = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=ROOT
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "False"
