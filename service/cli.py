@@ -12,6 +12,13 @@ import os
 import sys
 from collections.abc import Sequence
 
+if __name__ == "__main__" and not __package__:
+    # Run as a file, ``python .../service/cli.py``: how huey's consumer re-executes itself on
+    # SIGHUP when it was started as ``python -m service.cli worker``. Python then puts
+    # service/ first on sys.path, where queue.py would shadow the standard library's queue;
+    # the project's folder is what belongs there.
+    sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
 
 def build_parser() -> argparse.ArgumentParser:
     from service import render_cli, serve_cli
