@@ -235,3 +235,14 @@ async def thumbnails_vtt(job: JobDep) -> Response:
     frames = _thumbnail_count(output) or int(output["frames"])
     text = webvtt(job.id, frames, float(output["fps"]), sprite_info)
     return Response(text, media_type="text/vtt; charset=utf-8")
+
+
+# HEAD on the files, answered by FileResponse with the GET's headers and no body (a player
+# probing the size, a download manager checking the validators). Left out of the OpenAPI
+# document: HTTP gives every GET resource its HEAD.
+for _path, _endpoint in (
+    ("/{job_id}/video", video),
+    ("/{job_id}/thumbnails/{k}", thumbnail),
+    ("/{job_id}/sprite.jpg", sprite),
+):
+    router.add_api_route(_path, _endpoint, methods=["HEAD"], include_in_schema=False)

@@ -85,6 +85,21 @@ def test_video_is_the_mp4_with_its_frames(finished: Finished) -> None:
     assert frames.shape[1:3] == (out["height"], out["width"])
 
 
+@pytest.mark.parametrize("path", ["/video", "/thumbnails/3", "/sprite.jpg"])
+def test_head_gives_the_get_headers_without_the_body(finished: Finished, path: str) -> None:
+    got = finished.client.get(finished.base + path)
+    head = finished.client.head(finished.base + path)
+    assert head.status_code == 200 and head.content == b""
+    for name in ("content-type", "content-length", "etag", "last-modified", "accept-ranges"):
+        assert head.headers[name] == got.headers[name], name
+    assert int(head.headers["content-length"]) == len(got.content)
+
+
+def test_head_of_a_missing_thumbnail_or_job_is_404(finished: Finished) -> None:
+    assert finished.client.head(finished.base + "/thumbnails/99").status_code == 404
+    assert finished.client.head(f"/v1/jobs/{'0' * 32}/video").status_code == 404
+
+
 def test_video_inline(finished: Finished) -> None:
     response = finished.client.get(finished.base + "/video?inline=1")
     assert response.headers["content-disposition"].startswith("inline;")
