@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import urllib.parse
+import uuid
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -95,10 +99,28 @@ def _server_url(kind: str) -> str:
         url = f"postgresql://{user}@127.0.0.1:5432/test"
         try:
             psycopg.connect(url, connect_timeout=3).close()
-            return url.replace("postgresql://", "postgresql+psycopg://")
+            return url
         except psycopg.Error:
             continue
+    if os.environ.get("CI"):
+        pytest.fail("no PostgreSQL role can connect to the test database")
     pytest.skip("no PostgreSQL role can connect to the test database")
+
+
+@contextlib.contextmanager
+def _private_schema(url: str) -> Iterator[str]:
+    """A schema of the test's own in the shared database (dropped after), as the URL to use."""
+    import psycopg
+
+    name = f"overture_queue_{uuid.uuid4().hex[:12]}"
+    with psycopg.connect(url, autocommit=True) as conn:
+        conn.execute(f'CREATE SCHEMA "{name}"')
+    try:
+        options = urllib.parse.quote(f"-csearch_path={name}")
+        yield url.replace("postgresql://", "postgresql+psycopg://", 1) + f"?options={options}"
+    finally:
+        with psycopg.connect(url, autocommit=True) as conn:
+            conn.execute(f'DROP SCHEMA "{name}" CASCADE')
 
 
 @pytest.mark.scale
@@ -106,11 +128,15 @@ def _server_url(kind: str) -> str:
 def test_scaled_out_queues_carry_job_ids_between_instances(
     tmp_path: Path, kind: str, huey_class: str
 ) -> None:
-    import uuid
+    with contextlib.ExitStack() as stack:
+        url = _server_url(kind)
+        if kind == "pg":  # huey's tables in a schema of this test's, not in public
+            url = stack.enter_context(_private_schema(url))
+        _carry_job_ids(Settings(data_dir=tmp_path, queue_url=url,
+                                queue_name=f"t{uuid.uuid4().hex[:12]}"), huey_class)  # fmt: skip
 
-    settings = Settings(
-        data_dir=tmp_path, queue_url=_server_url(kind), queue_name=f"t{uuid.uuid4().hex[:12]}"
-    )
+
+def _carry_job_ids(settings: Settings, huey_class: str) -> None:
     api_side = JobQueue(settings)
     seen: list[str] = []
     worker_side = JobQueue(settings, handler=seen.append)
