@@ -184,11 +184,13 @@ def _time(seconds: float | None) -> datetime | None:
 
 
 def eta_seconds(record: JobRecord, now: float) -> float | None:
-    """Seconds left at the rate so far: frames_done over the time since the start, measured
-    to the last progress report (``updated_at``) and less the time since that report."""
-    if record.status != "running" or record.started_at is None or record.frames_done <= 0:
+    """Seconds left at the rate so far: frames_done over the time since the current attempt
+    started, measured to the last progress report (``updated_at``) and less the time since
+    that report."""
+    started = record.attempt_started_at or record.started_at
+    if record.status != "running" or started is None or record.frames_done <= 0:
         return None
-    elapsed = record.updated_at - record.started_at
+    elapsed = record.updated_at - started
     if elapsed <= 0:
         return None
     remaining = max(record.frames_total - record.frames_done, 0)

@@ -57,6 +57,7 @@ jobs = sa.Table(
     sa.Column("started_at", sa.Float, nullable=True),
     sa.Column("finished_at", sa.Float, nullable=True),
     sa.Column("render_seconds", sa.Float, nullable=True),
+    sa.Column("attempt_started_at", sa.Float, nullable=True),  # migration 0002
 )
 
 
@@ -83,6 +84,7 @@ class JobRecord:
     started_at: float | None
     finished_at: float | None
     render_seconds: float | None
+    attempt_started_at: float | None = None  # the current attempt's claim (started_at: the first)
 
     @property
     def is_final(self) -> bool:
@@ -344,6 +346,7 @@ class JobStore:
             lease_owner=worker,
             lease_expires_at=now + lease_seconds,
             started_at=sa.func.coalesce(jobs.c.started_at, now),
+            attempt_started_at=now,
             frames_done=0,
             updated_at=now,
         )

@@ -211,6 +211,25 @@ def test_running_job_shows_progress_and_an_eta_from_the_rate(client) -> None:
     store.close()
 
 
+def test_a_retried_job_estimates_from_its_current_attempt(client) -> None:
+    job_id = submit(client, {"frames": 8, "hold": 2}).json()["id"]  # 10 frames
+    now = time.time()
+    # The first attempt began 100 s ago and its worker died (its 5 s lease ran out); the
+    # second began 10 s ago and has done 5 of 10 frames: 10 s more, not 100.
+    first = JobStore(worker_store(client).engine, clock=lambda: now - 100)
+    assert first.claim(job_id, "w1", 5) is not None
+    second = JobStore(first.engine, clock=lambda: now - 10)
+    assert second.claim(job_id, "w2", 60) is not None
+    second = JobStore(first.engine, clock=lambda: now)
+    assert second.heartbeat(job_id, "w2", 60, frames_done=5, frames_total=10)
+    job = client.get(f"/v1/jobs/{job_id}").json()
+    assert job["attempts"] == 2
+    assert 9.0 <= job["progress"]["eta_seconds"] <= 10.0
+    assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 100, abs=1e-3)
+    first.close()
+    second.close()
+
+
 def test_failed_job_carries_its_error(client) -> None:
     job_id = submit(client).json()["id"]
     store = worker_store(client)
