@@ -176,9 +176,20 @@ def _worker_started() -> None:
         # A job would meet the same problem and fail with its reason; nothing to stop for.
         logger.exception("engine warm-up failed")
     else:
+        from engine.kernels import kernel_build
+
+        build = kernel_build()
         logger.info(
-            "worker %d ready (engine warmed up in %.1fs)", os.getpid(), time.monotonic() - started
+            "worker %d ready (engine warmed up in %.1fs, %s kernels)",
+            os.getpid(),
+            time.monotonic() - started,
+            build,
         )
+        if build != "aot":
+            logger.warning(
+                "the kernels' ahead-of-time build is missing or older than their sources, so "
+                "numba's JIT runs them: run `python -m engine.build_kernels` (the set-up does)"
+            )
 
 
 class _SweepingConsumer(Consumer):

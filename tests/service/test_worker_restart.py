@@ -33,6 +33,7 @@ def test_sighup_restarts_a_worker_started_with_python_m(tmp_path: Path) -> None:
         wait_for(lambda: log.read_text().count(ready) == 2, timeout=60, what="the restart")
         text = log.read_text()
         assert "Consumer will restart" in text
+        assert text.count("aot kernels") == 2, "workers run the ahead-of-time kernels"
         assert "Traceback" not in text, text
         assert worker.poll() is None
     finally:
