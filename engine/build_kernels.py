@@ -41,7 +41,8 @@ def build(cpu: str = "host", force: bool = False) -> Path | None:
     if not force and is_current():
         return None
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # pycc's pending-deprecation notice
+        # pycc has been "pending deprecation" since numba 0.57, its replacement not out yet
+        warnings.simplefilter("ignore")
         from numba.pycc import CC
 
         from engine import _kernels
@@ -70,7 +71,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cpu", default="host", help="LLVM target CPU (default: host)")
     parser.add_argument("--force", action="store_true", help="rebuild even when current")
     args = parser.parse_args(argv)
-    written = build(args.cpu, args.force)
+    try:
+        written = build(args.cpu, args.force)
+    except ImportError as exc:  # a numba without pycc: the JIT build still runs everything
+        print(f"kernels: no ahead-of-time build ({exc}); numba's JIT will be used", file=sys.stderr)
+        return 0
     print(f"kernels: built {written}" if written else "kernels: ahead-of-time build is current")
     return 0
 
