@@ -122,6 +122,25 @@ def test_single_range_is_206_with_those_bytes(finished: Finished, header, start,
     )
 
 
+def test_two_ranges_are_one_multipart_byteranges_206(finished: Finished) -> None:
+    full = finished.client.get(finished.base + "/video").content
+    response = finished.client.get(finished.base + "/video", headers={"Range": "bytes=0-9,100-149"})
+    assert response.status_code == 206
+    kind, _, boundary = response.headers["content-type"].partition("; boundary=")
+    assert kind == "multipart/byteranges" and boundary
+    # RFC 9110 14.6: each part has its Content-Type and Content-Range, then its bytes.
+    parts = response.content.split(b"--" + boundary.encode())
+    assert parts[-1].strip() == b"--"  # the closing delimiter
+    bodies = []
+    for part in parts[1:-1]:
+        head, _, body = part.partition(b"\r\n\r\n")
+        assert b"Content-Type: video/mp4" in head
+        bodies.append((head, body.removesuffix(b"\r\n")))
+    assert [body for _, body in bodies] == [full[0:10], full[100:150]]
+    assert b"Content-Range: bytes 0-9/%d" % len(full) in bodies[0][0]
+    assert b"Content-Range: bytes 100-149/%d" % len(full) in bodies[1][0]
+
+
 def test_range_past_the_end_is_416_problem(finished: Finished) -> None:
     size = finished.job["output"]["bytes"]
     response = finished.client.get(finished.base + "/video", headers={"Range": f"bytes={size}-"})
