@@ -6,9 +6,10 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Callable
 
 from service.api.sse import job_events
-from service.store import JobStore
+from service.store import JobRecord, JobStore
 
 
 class Client:
@@ -23,20 +24,30 @@ class Client:
         return self.gone
 
 
-def test_the_stream_stops_when_the_client_goes_away(store: JobStore) -> None:
-    job, _ = store.create({"frames": 4}, {"foreground": "fg.png"}, frames_total=4, max_attempts=3)
-    client = Client()
+def stream(store: JobStore, client: Client, on_event: Callable[[int, str], None]) -> list[str]:
+    """Follow a new job's stream to its end; ``on_event(n, chunk)`` after the n-th event."""
+    job: JobRecord = store.create(
+        {"frames": 4}, {"foreground": "fg.png"}, frames_total=4, max_attempts=3
+    )[0]
 
     async def follow() -> list[str]:
         sent = []
-        events = job_events(client, store, job, poll_seconds=0.01, keepalive_seconds=60)
-        async for chunk in events:
+        async for chunk in job_events(client, store, job, poll_seconds=0.01, keepalive_seconds=60):
             sent.append(chunk)
-            if chunk.startswith("event: status"):
-                client.gone = True  # the browser tab closes after the first event
+            if chunk.startswith("event: "):
+                on_event(sum(c.startswith("event: ") for c in sent), chunk)
         return sent
 
-    sent = asyncio.run(asyncio.wait_for(follow(), timeout=10))
+    return asyncio.run(asyncio.wait_for(follow(), timeout=10))
+
+
+def test_the_stream_stops_when_the_client_goes_away(store: JobStore) -> None:
+    client = Client()
+
+    def leave(n: int, chunk: str) -> None:
+        client.gone = True  # the browser tab closes after the first event
+
+    sent = stream(store, client, leave)
     assert sent[0].startswith("retry: ")
     assert len(sent) == 2 and sent[1].startswith("event: status")
     data = json.loads(sent[1].split("data: ", 1)[1])
@@ -45,22 +56,15 @@ def test_the_stream_stops_when_the_client_goes_away(store: JobStore) -> None:
 
 
 def test_the_stream_sends_progress_then_ends_at_a_final_status(store: JobStore) -> None:
-    job, _ = store.create({"frames": 4}, {"foreground": "fg.png"}, frames_total=4, max_attempts=3)
-    client = Client()
+    def work(n: int, chunk: str) -> None:
+        job_id = json.loads(chunk.split("data: ", 1)[1])["id"]
+        if n == 1:
+            store.claim(job_id, "w1", 60)
+        elif n == 2:
+            store.heartbeat(job_id, "w1", 60, frames_done=2, frames_total=4)
+        elif n == 3:
+            store.fail(job_id, "w1", {"type": "internal-error", "detail": "test"})
 
-    async def follow() -> list[str]:
-        names = []
-        events = job_events(client, store, job, poll_seconds=0.01, keepalive_seconds=60)
-        async for chunk in events:
-            if chunk.startswith("event: "):
-                names.append(chunk.split("\n", 1)[0].removeprefix("event: "))
-                if len(names) == 1:
-                    store.claim(job.id, "w1", 60)
-                elif len(names) == 2:
-                    store.heartbeat(job.id, "w1", 60, frames_done=2, frames_total=4)
-                elif len(names) == 3:
-                    store.fail(job.id, "w1", {"type": "internal-error", "detail": "test"})
-        return names
-
-    names = asyncio.run(asyncio.wait_for(follow(), timeout=10))
+    sent = stream(store, Client(), work)
+    names = [c.split("\n", 1)[0].removeprefix("event: ") for c in sent if c.startswith("event: ")]
     assert names == ["status", "status", "progress", "status"]  # queued, running, 2/4, failed
