@@ -2,8 +2,8 @@
 
 Writes ``engine/_kernels_aot.<platform>.so`` (see :mod:`engine.kernels`) with numba's ``pycc``:
 :func:`engine._kernels.render` and :func:`engine._kernels.rgb_to_yuv420` for their one
-signature each, plus ``source_digest()``, the digest of
-the kernel sources it was built from, so that a build left behind by older sources is not used.
+signature each, plus ``source_digest()``, the digest of the kernel sources it was built from,
+so that a build left behind by older sources is not used.
 Nothing is compiled when the module present is already current (``--force`` rebuilds). The
 module is linked in a temporary folder and moved into place, so a process that has the old one
 loaded is not disturbed and an interrupted build leaves nothing half-written.

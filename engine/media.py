@@ -416,18 +416,14 @@ def sends_yuv420(fmt: str, width: int, height: int) -> bool:
     return fmt == "mp4" or (fmt == "webm" and yuv420_size(width, height) == (width, height))
 
 
+# The colour tags of BT.709 limited range: of the encoded stream, and of yuv420p input frames.
+_BT709_TAGS = ("-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709",
+               "-color_range", "tv")  # fmt: skip
+
+
 def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
     bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
-    tags = [
-        "-colorspace",
-        "bt709",
-        "-color_primaries",
-        "bt709",
-        "-color_trc",
-        "bt709",
-        "-color_range",
-        "tv",
-    ]
+    tags = list(_BT709_TAGS)
     if fmt == "mp4":
         pad = "pad=ceil(iw/2)*2:ceil(ih/2)*2," if width % 2 or height % 2 else ""
         return [
@@ -499,8 +495,7 @@ def ffmpeg_command(
     rate = Fraction(fps).limit_denominator(1001)
     if pixels == "yuv420p":
         width, height = yuv420_size(width, height)
-        tags = ["-color_range", "tv", "-colorspace", "bt709", "-color_primaries", "bt709"]
-        tags += ["-color_trc", "bt709"]
+        tags = list(_BT709_TAGS)
     elif pixels == "rgb24":
         tags = []
     else:
