@@ -7,11 +7,13 @@ Every field is read from an environment variable with the ``OVERTURE_`` prefix
 
 from __future__ import annotations
 
+import json
 import os
 from pathlib import Path
+from typing import Annotated, Any
 
-from pydantic import Field
-from pydantic_settings import BaseSettings, SettingsConfigDict
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 
 class Settings(BaseSettings):
@@ -46,6 +48,43 @@ class Settings(BaseSettings):
     max_frames: int = Field(default=2_000, ge=2)
     max_output_pixels: int = Field(default=3840 * 2160, ge=1)
     max_queued_jobs: int = Field(default=200, ge=1)
+    idempotency_key_seconds: float = Field(
+        default=24 * 3600.0,
+        gt=0,
+        description="How long an Idempotency-Key is remembered (IETF httpapi draft).",
+    )
+
+    # Resources: a worker, the disk, a shutdown.
+    worker_memory_bytes: int | None = Field(
+        default=None,
+        ge=64 * 1024 * 1024,
+        description="Address-space limit (RLIMIT_AS) each worker process applies to itself; "
+        "unset: no limit beyond the documented bound of an accepted job.",
+    )
+    min_free_bytes: int = Field(
+        default=256 * 1024 * 1024,
+        ge=0,
+        description="Under this much free space on the files folder, /readyz answers 503 and "
+        "uploads 507 storage-full.",
+    )
+    shutdown_seconds: float = Field(
+        default=30.0,
+        gt=0,
+        description="SIGTERM to serve / api / worker: graceful this long, then renders are "
+        "killed and their jobs released.",
+    )
+
+    # Who may talk to the service from a browser, and under which Host names.
+    allowed_origins: Annotated[list[str] | None, NoDecode] = Field(
+        default=None,
+        description="Origins allowed to send unsafe (POST, DELETE) cross-origin requests; "
+        "default the service's own origin. JSON list or comma-separated.",
+    )
+    allowed_hosts: Annotated[list[str] | None, NoDecode] = Field(
+        default=None,
+        description="Host header values accepted (DNS-rebinding guard); default the loopback "
+        "names when bound to loopback, any host otherwise. '*' accepts any.",
+    )
 
     # The job table's delivery guarantee.
     lease_seconds: float = Field(default=20.0, gt=0)
@@ -55,6 +94,17 @@ class Settings(BaseSettings):
     requeue_after_seconds: float = Field(
         default=30.0, gt=0, description="Re-enqueue a job queued but not picked up this long."
     )
+
+    @field_validator("allowed_origins", "allowed_hosts", mode="before")
+    @classmethod
+    def _names(cls, value: Any) -> Any:
+        """A JSON list, or names separated by commas (``a.example,b.example``)."""
+        if isinstance(value, str):
+            text = value.strip()
+            if text.startswith("["):
+                return json.loads(text)
+            return [name.strip() for name in text.split(",") if name.strip()]
+        return value
 
     @property
     def files_path(self) -> Path:
