@@ -9,13 +9,16 @@ Every error answer is ``application/problem+json`` (RFC 9457) with a stable ``ty
     ├── JobNotDone                    job-not-done (409): an output of a job that has not succeeded
     ├── UnsupportedMediaType          unsupported-media-type (415): POST not multipart/form-data
     ├── RangeNotSatisfiable           range-not-satisfiable (416): a Range past the end of a file
+    ├── Forbidden                     forbidden (403): a cross-origin request or Host not allowed
     ├── ValidationFailed              validation-error (422): ``errors`` and, for one, ``field``
     │   ├── InvalidImage              invalid-image (422): an upload that is not a usable image
-    │   └── UnknownSpecField          unknown-spec-field (422): a spec key nobody knows
+    │   ├── UnknownSpecField          unknown-spec-field (422): a spec key nobody knows
+    │   └── IdempotencyKeyReused      idempotency-key-reused (422): a key sent with another request
     ├── LimitExceeded                 limit-exceeded (422): ``limit`` and ``limit_value``
     │   ├── PayloadTooLarge           payload-too-large (413): the request body
     │   └── QueueFull                 queue-full (429): too many queued jobs, with Retry-After
-    └── ServiceUnavailable            service-unavailable (503): database or queue down
+    ├── ServiceUnavailable            service-unavailable (503): database or queue down
+    └── StorageFull                   storage-full (507): no room for the files
 
 :func:`problem_response` also maps the engine's :class:`~engine.errors.EngineError` tree,
 FastAPI's ``RequestValidationError``, Starlette's ``HTTPException`` (unknown routes, 405),
@@ -74,6 +77,10 @@ class NotFound(ServiceError):
     slug, status, title = "not-found", 404, "Not found"
 
 
+class Forbidden(ServiceError):
+    slug, status, title = "forbidden", 403, "Forbidden"
+
+
 class JobNotDone(ServiceError):
     slug, status, title = "job-not-done", 409, "The job has not succeeded"
 
@@ -119,6 +126,10 @@ class UnknownSpecField(ValidationFailed):
     slug, title = "unknown-spec-field", "Unknown spec field"
 
 
+class IdempotencyKeyReused(ValidationFailed):
+    slug, title = "idempotency-key-reused", "Idempotency-Key reused with another request"
+
+
 class LimitExceeded(ServiceError):
     """A configured limit was passed: ``limit`` names the setting, ``limit_value`` its value."""
 
@@ -159,6 +170,13 @@ class QueueFull(LimitExceeded):
 
 class ServiceUnavailable(ServiceError):
     slug, status, title = "service-unavailable", 503, "Service unavailable"
+
+    def __init__(self, detail: str, **extensions: Any) -> None:
+        super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
+
+
+class StorageFull(ServiceError):
+    slug, status, title = "storage-full", 507, "Insufficient storage"
 
     def __init__(self, detail: str, **extensions: Any) -> None:
         super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
