@@ -58,6 +58,9 @@ jobs = sa.Table(
     sa.Column("finished_at", sa.Float, nullable=True),
     sa.Column("render_seconds", sa.Float, nullable=True),
     sa.Column("attempt_started_at", sa.Float, nullable=True),  # migration 0002
+    # migration 0003: what the keyed request was (sha256 hex) and when its key is forgotten.
+    sa.Column("idempotency_fingerprint", sa.String(64), nullable=True),
+    sa.Column("idempotency_expires_at", sa.Float, nullable=True),
 )
 
 
@@ -85,10 +88,58 @@ class JobRecord:
     finished_at: float | None
     render_seconds: float | None
     attempt_started_at: float | None = None  # the current attempt's claim (started_at: the first)
+    idempotency_fingerprint: str | None = None
+    idempotency_expires_at: float | None = None
 
     @property
     def is_final(self) -> bool:
         return self.status in FINAL_STATUSES
+
+
+@dataclass(frozen=True)
+class Quota:
+    """A cap on how many jobs may be in ``statuses`` when a new one is admitted.
+
+    :meth:`JobStore.create` counts and inserts in one transaction serialised across every
+    process sharing the table, so a quota holds under any concurrency. ``where`` narrows the
+    count to some rows (column name, value), so that a later per-client quota is
+    ``Quota("max_client_jobs", n, where=(("client", client_id),))`` once the table has the
+    column; the queue limit counts every queued job.
+    """
+
+    name: str  # the setting it comes from, reported to the client as the problem's ``limit``
+    limit: int
+    statuses: tuple[str, ...] = ("queued",)
+    where: tuple[tuple[str, Any], ...] = ()
+
+
+class QuotaExceeded(Exception):
+    """:meth:`JobStore.create` refused a job: ``quota`` already counts ``count`` jobs."""
+
+    def __init__(self, quota: Quota, count: int) -> None:
+        super().__init__(f"{quota.name}: {count} of {quota.limit}")
+        self.quota = quota
+        self.count = count
+
+
+@dataclass(frozen=True)
+class Idempotency:
+    """A request's ``Idempotency-Key`` with its fingerprint (a sha256 hex digest of what was
+    asked) and how long the key is remembered."""
+
+    key: str
+    fingerprint: str
+    seconds: float
+
+
+class IdempotencyConflict(Exception):
+    """The key is remembered for another request (another fingerprint): IETF httpapi
+    Idempotency-Key draft, 422."""
+
+    def __init__(self, key: str, job: JobRecord) -> None:
+        super().__init__(f"idempotency key {key!r} belongs to job {job.id}")
+        self.key = key
+        self.job = job
 
 
 _GET_BY_ID = sa.select(jobs).where(jobs.c.id == sa.bindparam("job_id"))
@@ -105,6 +156,10 @@ def _decode_mapping(data: dict[str, Any]) -> JobRecord:
     for name in ("error", "output"):
         data[name] = json.loads(data[name]) if data[name] is not None else None
     return JobRecord(**data)
+
+
+def _expired(job: JobRecord, now: float) -> bool:
+    return job.idempotency_expires_at is not None and job.idempotency_expires_at <= now
 
 
 def _encode_cursor(created_at: float, job_id: str) -> str:
@@ -177,15 +232,22 @@ class JobStore:
         *,
         frames_total: int,
         max_attempts: int,
-        idempotency_key: str | None = None,
+        idempotency: Idempotency | None = None,
+        quotas: tuple[Quota, ...] = (),
         job_id: str | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Insert a queued job. Returns ``(job, created)``; with an ``idempotency_key`` that
-        was used before, the first job comes back with ``created=False``."""
-        if idempotency_key is not None:
-            existing = self.get_by_idempotency_key(idempotency_key)
-            if existing is not None:
-                return existing, False
+        """Insert a queued job. Returns ``(job, created)``.
+
+        In one transaction that every process's ``create`` waits its turn for (see
+        :meth:`_admission`): a remembered ``idempotency`` key with the same fingerprint gives
+        its first job back with ``created=False`` (before the quotas, so that a retry is
+        answered even when the queue is full), another fingerprint raises
+        :class:`IdempotencyConflict`; an expired key is taken from its old job; then each
+        quota is counted and :class:`QuotaExceeded` raised when one is full; then the row is
+        inserted. Counting and inserting under one lock is what makes the limits hold with
+        any number of API processes (count-then-insert in two transactions let 13 of 30
+        concurrent submits through a limit of 3).
+        """
         now = self._clock()
         row = {
             "id": job_id or uuid.uuid4().hex,
@@ -196,24 +258,84 @@ class JobStore:
             "max_attempts": max_attempts,
             "frames_done": 0,
             "frames_total": frames_total,
-            "idempotency_key": idempotency_key,
             "created_at": now,
             "updated_at": now,
             "enqueued_at": now,
         }
-        try:
-            with self._begin() as conn:
-                conn.execute(jobs.insert().values(**row))
-        except sa.exc.IntegrityError:
-            if idempotency_key is None:
-                raise
-            existing = self.get_by_idempotency_key(idempotency_key)
-            if existing is None:
-                raise
-            return existing, False
-        job = self.get(row["id"])
-        assert job is not None
-        return job, True
+        if idempotency is not None:
+            row["idempotency_key"] = idempotency.key
+            row["idempotency_fingerprint"] = idempotency.fingerprint
+            row["idempotency_expires_at"] = now + idempotency.seconds
+        with self._admission() as conn:
+            if idempotency is not None:
+                existing = self._remembered(conn, idempotency, now)
+                if existing is not None:
+                    return existing, False
+            for quota in quotas:
+                count = self._count(conn, quota)
+                if count >= quota.limit:
+                    raise QuotaExceeded(quota, count)
+            conn.execute(jobs.insert().values(**row))
+            created = conn.execute(_GET_BY_ID, {"job_id": row["id"]}).one()
+        return _decode(created), True
+
+    @contextmanager
+    def _admission(self) -> Iterator[Connection]:
+        """A transaction that holds the table's admission lock from its first statement: one
+        ``create`` at a time across every process, so that what it counts stays true until
+        it commits. PostgreSQL: a transaction-scoped advisory lock, one per schema (tests and
+        deployments sharing a database do not wait for each other). SQLite: ``BEGIN
+        IMMEDIATE`` takes the write lock before the first read (WAL readers go on)."""
+        if self.engine.dialect.name == "sqlite":
+            with self.engine.connect() as conn:
+                # pysqlite would open its own transaction only at the INSERT, after the count:
+                # the explicit BEGIN IMMEDIATE puts the count under the write lock too.
+                conn.exec_driver_sql("BEGIN IMMEDIATE")
+                try:
+                    yield conn
+                except BaseException:
+                    conn.rollback()
+                    raise
+                conn.commit()
+            return
+        with self._begin() as conn:
+            if self.engine.dialect.name == "postgresql":
+                conn.execute(
+                    sa.text("SELECT pg_advisory_xact_lock(hashtext(current_schema() || :name))"),
+                    {"name": ".jobs.admission"},
+                )
+            yield conn
+
+    def _remembered(
+        self, conn: Connection, idempotency: Idempotency, now: float
+    ) -> JobRecord | None:
+        """The job a live key names (same fingerprint), None when the key is free; an expired
+        key is released from its old job so that the unique index lets the new one have it."""
+        row = conn.execute(sa.select(jobs).where(jobs.c.idempotency_key == idempotency.key)).first()
+        if row is None:
+            return None
+        job = _decode(row)
+        if _expired(job, now):
+            conn.execute(
+                jobs.update()
+                .where(jobs.c.id == job.id)
+                .values(
+                    idempotency_key=None,
+                    idempotency_fingerprint=None,
+                    idempotency_expires_at=None,
+                )
+            )
+            return None
+        if job.idempotency_fingerprint not in (None, idempotency.fingerprint):
+            raise IdempotencyConflict(idempotency.key, job)
+        return job
+
+    @staticmethod
+    def _count(conn: Connection, quota: Quota) -> int:
+        query = sa.select(sa.func.count()).where(jobs.c.status.in_(quota.statuses))
+        for column, value in quota.where:
+            query = query.where(jobs.c[column] == value)
+        return int(conn.execute(query).scalar_one())
 
     def get(self, job_id: str) -> JobRecord | None:
         # GET /v1/jobs/{id} runs this on every request. The select is compiled once for the
@@ -246,10 +368,22 @@ class JobStore:
             compiled = self._get_compiled = (str(statement), bool(statement.positional))
         return compiled
 
-    def get_by_idempotency_key(self, key: str) -> JobRecord | None:
+    def get_by_idempotency_key(self, idempotency: Idempotency) -> JobRecord | None:
+        """The job a live key was first used for, when this request is the same one (a cheap
+        read before the upload is stored); None for a key not (or no longer) remembered;
+        :class:`IdempotencyConflict` for a key remembered with another fingerprint. A job
+        stored before migration 0003 has no fingerprint and matches any request."""
+        query = sa.select(jobs).where(jobs.c.idempotency_key == idempotency.key)
         with self.engine.connect() as conn:
-            row = conn.execute(sa.select(jobs).where(jobs.c.idempotency_key == key)).first()
-        return _decode(row) if row is not None else None
+            row = conn.execute(query).first()
+        if row is None:
+            return None
+        job = _decode(row)
+        if _expired(job, self._clock()):
+            return None
+        if job.idempotency_fingerprint not in (None, idempotency.fingerprint):
+            raise IdempotencyConflict(idempotency.key, job)
+        return job
 
     def list(
         self, *, status: str | None = None, limit: int = 20, cursor: str | None = None

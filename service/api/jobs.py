@@ -85,7 +85,10 @@ def _job_response(
     response_model=Job,
     responses={
         202: {"description": "Queued: the new job; Location names it."},
-        200: {"model": Job, "description": "Idempotency-Key seen before: the first job."},
+        200: {
+            "model": Job,
+            "description": "Idempotency-Key seen before with the same request: the first job.",
+        },
         **problems(400, 413, 415, 422, 429, 503),
     },
     openapi_extra=_CREATE_BODY,
@@ -102,24 +105,31 @@ async def create_job(
             alias="Idempotency-Key",
             min_length=1,
             max_length=256,
-            description="A retried POST with the same key returns the first job (200).",
+            description="A retried POST with the same key and the same request (spec and "
+            "files) returns the first job (200); the key with another request is 422 "
+            "idempotency-key-reused. Keys are remembered for idempotency_key_seconds (24 h).",
         ),
     ] = None,
 ) -> Response:
     """Upload the images and the spec; the job is queued and answered with 202 and Location.
-    Every check (size, images, spec, limits, queue) happens before anything is stored."""
-    if idempotency_key is not None:
-        existing = await run_in_threadpool(store.get_by_idempotency_key, idempotency_key)
-        if existing is not None:
-            return _job_response(existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
+    Every check (size, images, spec, limits, queue) happens before anything is stored.
+
+    With an ``Idempotency-Key`` (IETF httpapi draft) the request's fingerprint (the
+    normalised spec and the files' sha256) is remembered with the key for
+    ``idempotency_key_seconds``: the same request again gets the first job (200) before the
+    limits are checked, another request 422 ``idempotency-key-reused``."""
     form = await read_job_form(
         request, max_bytes=settings.max_upload_bytes, max_pixels=settings.max_image_pixels
     )
     job_request = submit.parse_spec(form.spec_text)
+    idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings)
+    existing = await run_in_threadpool(submit.remembered_job, store, idempotency)
+    if existing is not None:
+        return _job_response(existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
     submit.check_limits(job_request, form, settings)
     await run_in_threadpool(submit.check_queue, store, settings)
     record, created = await run_in_threadpool(
-        submit.store_job, store, settings, job_request, form, idempotency_key=idempotency_key
+        submit.store_job, store, settings, job_request, form, idempotency=idempotency
     )
     location = {"Location": f"/v1/jobs/{record.id}"}
     if not created:

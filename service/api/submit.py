@@ -7,6 +7,7 @@ unknown ones, and checks the configured limits, each reported with its name and 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
 import uuid
@@ -16,7 +17,13 @@ from typing import Any
 from engine.errors import EngineError
 from engine.fit import output_size
 from engine.spec import OvertureSpec
-from service.errors import LimitExceeded, QueueFull, UnknownSpecField, ValidationFailed
+from service.errors import (
+    IdempotencyKeyReused,
+    LimitExceeded,
+    QueueFull,
+    UnknownSpecField,
+    ValidationFailed,
+)
 from service.files import VIDEO_EXTENSIONS, JobFiles
 from service.schemas import (
     DEFAULT_FORMAT,
@@ -26,7 +33,14 @@ from service.schemas import (
     THUMBNAIL_WIDTH_RANGE,
 )
 from service.settings import Settings
-from service.store import JobRecord, JobStore
+from service.store import (
+    Idempotency,
+    IdempotencyConflict,
+    JobRecord,
+    JobStore,
+    Quota,
+    QuotaExceeded,
+)
 from service.uploads import ImageUpload, JobForm
 
 log = logging.getLogger(__name__)
@@ -132,15 +146,77 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
         )
 
 
+def fingerprint(request: JobRequest, form: JobForm) -> str:
+    """The request's fingerprint for its Idempotency-Key (IETF httpapi draft): sha256 of the
+    normalised spec mapping (every default filled in, so ``{}`` and the defaults spelt out
+    are one request) and of each uploaded file's sha256. File names and part order do not
+    count: the same pictures with the same spec are the same job."""
+
+    def digest(upload: ImageUpload | None) -> str | None:
+        return hashlib.sha256(upload.data).hexdigest() if upload is not None else None
+
+    canonical = json.dumps(
+        {
+            "spec": request.to_mapping(),
+            "foreground": digest(form.foreground),
+            "background": digest(form.background),
+        },
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def idempotency_of(
+    key: str | None, request: JobRequest, form: JobForm, settings: Settings
+) -> Idempotency | None:
+    """The key with this request's fingerprint and the configured lifetime (None: no key)."""
+    if key is None:
+        return None
+    return Idempotency(
+        key=key, fingerprint=fingerprint(request, form), seconds=settings.idempotency_key_seconds
+    )
+
+
+def remembered_job(store: JobStore, idempotency: Idempotency | None) -> JobRecord | None:
+    """The first job of a live key sent with the same request (blocking); 422
+    ``idempotency-key-reused`` when the key was used for another request."""
+    if idempotency is None:
+        return None
+    try:
+        return store.get_by_idempotency_key(idempotency)
+    except IdempotencyConflict as exc:
+        raise _key_reused(exc) from None
+
+
+def _key_reused(exc: IdempotencyConflict) -> IdempotencyKeyReused:
+    return IdempotencyKeyReused(
+        f"the Idempotency-Key {exc.key!r} was used for another request (other images or "
+        "spec); send this request with a new key",
+        field="Idempotency-Key",
+    )
+
+
+def queue_quota(settings: Settings) -> Quota:
+    """The queue limit as the store enforces it (atomically with the insert)."""
+    return Quota(name="max_queued_jobs", limit=settings.max_queued_jobs)
+
+
 def check_queue(store: JobStore, settings: Settings) -> None:
-    """429 ``queue-full`` when as many jobs are queued as the limit allows."""
+    """429 ``queue-full`` early, when as many jobs are queued as the limit allows, before the
+    upload is written. Only a shortcut: two requests can both pass it, and the store's
+    atomic check in :func:`store_job` is what holds the limit."""
     queued = store.count_queued()
     if queued >= settings.max_queued_jobs:
-        raise QueueFull(
-            f"{queued} jobs are queued, the limit is {settings.max_queued_jobs}; retry later",
-            limit="max_queued_jobs",
-            limit_value=settings.max_queued_jobs,
-        )
+        raise _queue_full(queued, settings)
+
+
+def _queue_full(queued: int, settings: Settings) -> QueueFull:
+    return QueueFull(
+        f"{queued} jobs are queued, the limit is {settings.max_queued_jobs}; retry later",
+        limit="max_queued_jobs",
+        limit_value=settings.max_queued_jobs,
+    )
 
 
 def store_job(
@@ -149,11 +225,13 @@ def store_job(
     request: JobRequest,
     form: JobForm,
     *,
-    idempotency_key: str | None,
+    idempotency: Idempotency | None,
 ) -> tuple[JobRecord, bool]:
     """Write the inputs under a new job's folder, then insert its row (blocking; run it in a
     thread). Returns ``(job, created)``; a concurrent request with the same idempotency key
-    that won the race gives its job and ``created=False``, and this one's files are removed."""
+    and request that won the race gives its job and ``created=False``, and this one's files
+    are removed. The queue limit is checked with the insert, atomically (429
+    ``queue-full``); a key that meanwhile went to another request is 422."""
     job_id = uuid.uuid4().hex
     files = JobFiles(settings.files_path, job_id)
     inputs: dict[str, str | None] = {"foreground": None, "background": None}
@@ -166,9 +244,16 @@ def store_job(
             inputs,
             frames_total=request.spec.total_frames,
             max_attempts=settings.max_attempts,
-            idempotency_key=idempotency_key,
+            idempotency=idempotency,
+            quotas=(queue_quota(settings),),
             job_id=job_id,
         )
+    except QuotaExceeded as exc:
+        files.remove()
+        raise _queue_full(exc.count, settings) from None
+    except IdempotencyConflict as exc:
+        files.remove()
+        raise _key_reused(exc) from None
     except BaseException:
         files.remove()
         raise

@@ -144,6 +144,64 @@ def test_retry_with_its_key_gets_the_job_even_when_the_queue_is_full(client_with
     assert again.status_code == 200 and again.json()["id"] == first.json()["id"]
 
 
+def test_a_key_reused_with_another_image_or_spec_is_refused_and_creates_nothing(client) -> None:
+    first = submit(client, {"frames": 4}, headers={"Idempotency-Key": "order-1"})
+    assert first.status_code == 202
+    other_image = submit(
+        client,
+        {"frames": 4},
+        foreground=image_bytes(seed=1),
+        headers={"Idempotency-Key": "order-1"},
+    )
+    body = assert_problem(other_image, 422, "idempotency-key-reused")
+    assert body["field"] == "Idempotency-Key"
+    other_spec = submit(client, {"frames": 5}, headers={"Idempotency-Key": "order-1"})
+    assert_problem(other_spec, 422, "idempotency-key-reused")
+    with_background = submit(
+        client,
+        {"frames": 4},
+        background=image_bytes(seed=2),
+        headers={"Idempotency-Key": "order-1"},
+    )
+    assert_problem(with_background, 422, "idempotency-key-reused")
+    assert [j["id"] for j in client.get("/v1/jobs").json()["items"]] == [first.json()["id"]]
+    # Nothing of the refused requests was left in the files folder.
+    inputs = [p.parent.name for p in client.settings.files_path.rglob("inputs")]
+    assert inputs == [first.json()["id"]]
+
+
+def test_the_same_request_spelt_with_its_defaults_is_the_same_request(client) -> None:
+    first = submit(client, {}, headers={"Idempotency-Key": "k"})
+    spelt_out = {"frames": OvertureSpec().frames, "format": "mp4", "thumbnail_width": 160}
+    again = submit(client, spelt_out, filename="another-name.png", headers={"Idempotency-Key": "k"})
+    assert again.status_code == 200, again.text
+    assert again.json()["id"] == first.json()["id"]
+
+
+def test_a_key_expires_then_names_a_new_job(client_with, wait_for) -> None:
+    c = client_with(idempotency_key_seconds=0.5)
+    first = submit(c, {"frames": 4}, headers={"Idempotency-Key": "k"})
+    assert first.status_code == 202
+
+    # Within its lifetime another request with the key is refused; once it has passed,
+    # the key is free (polled: the time passing is what is waited for).
+    def new_job() -> object:
+        response = submit(c, {"frames": 5}, headers={"Idempotency-Key": "k"})
+        if response.status_code == 422:
+            assert_problem(response, 422, "idempotency-key-reused")
+            return None
+        return response
+
+    second = wait_for(new_job, timeout=10, interval=0.1, what="the key to expire")
+    assert second.status_code == 202, second.text
+    assert second.json()["id"] != first.json()["id"]
+    # The key now names the second job: its request again gets it back.
+    again = submit(c, {"frames": 5}, headers={"Idempotency-Key": "k"})
+    assert again.status_code == 200 and again.json()["id"] == second.json()["id"]
+    # The first job lives on, without the key.
+    assert c.get(f"/v1/jobs/{first.json()['id']}").status_code == 200
+
+
 def test_concurrent_posts_with_one_key_make_one_job(client) -> None:
     responses = []
 
