@@ -199,6 +199,8 @@ class _SweepingConsumer(Consumer):
     def __init__(self, huey: Huey, *, sweeper: Sweeper, **options: object) -> None:
         super().__init__(huey, **options)
         self.sweeper = sweeper
+        # The sweeper refills an empty queue with as many queued jobs as there are workers.
+        sweeper.workers = int(self.workers)
 
     def loop(self, health_check_ts: float | None = None) -> float | None:
         self.sweeper.tick()

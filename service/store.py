@@ -176,14 +176,17 @@ def decode_cursor(cursor: str) -> tuple[float, str]:
         raise ValueError(f"malformed cursor {cursor!r}") from exc
 
 
-def create_db_engine(url: str) -> Engine:
-    """An SQLAlchemy engine tuned for the job table's short transactions."""
+def create_db_engine(url: str, *, sqlite_busy_seconds: float = 30.0) -> Engine:
+    """An SQLAlchemy engine tuned for the job table's short transactions. On SQLite a
+    statement waits up to ``sqlite_busy_seconds`` for another connection's write lock before
+    it raises ``database is locked`` (OperationalError)."""
     if url.startswith("sqlite"):
+        busy_ms = int(sqlite_busy_seconds * 1000)
         engine = sa.create_engine(
             # No pool_pre_ping: a SQLite file has no server to drop the connection, and the
             # extra SELECT 1 on every checkout is a tenth of GET /v1/jobs/{id}'s cost.
             url,
-            connect_args={"check_same_thread": False, "timeout": 30},
+            connect_args={"check_same_thread": False, "timeout": sqlite_busy_seconds},
         )
 
         @sa.event.listens_for(engine, "connect")
@@ -192,7 +195,7 @@ def create_db_engine(url: str) -> Engine:
             cursor = dbapi_connection.cursor()
             cursor.execute("PRAGMA journal_mode=WAL")
             cursor.execute("PRAGMA synchronous=NORMAL")
-            cursor.execute("PRAGMA busy_timeout=30000")
+            cursor.execute(f"PRAGMA busy_timeout={busy_ms}")
             cursor.close()
 
         return engine
@@ -639,8 +642,11 @@ class JobStore:
                 to_enqueue.extend(stale)
         return to_enqueue, failed
 
-    def queued_ids(self) -> list[str]:
-        """Every queued job, oldest first (re-enqueued when a service starts)."""
+    def queued_ids(self, limit: int | None = None) -> list[str]:
+        """Every queued job (or the ``limit`` oldest), oldest first (re-enqueued when a
+        service starts, or when the queue is found empty)."""
         query = sa.select(jobs.c.id).where(jobs.c.status == "queued").order_by(jobs.c.created_at)
+        if limit is not None:
+            query = query.limit(limit)
         with self.engine.connect() as conn:
             return list(conn.execute(query).scalars())

@@ -27,8 +27,11 @@ import socket
 import threading
 import time
 import uuid
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+import sqlalchemy as sa
 
 from engine.errors import (
     EngineError,
@@ -52,6 +55,18 @@ STOP_CHECK_SECONDS = 0.05
 # Progress is written at least this often while it changes (the lease at heartbeat_seconds).
 PROGRESS_SECONDS = 0.5
 THUMBNAIL_FORMAT = "jpeg"
+# The final state change (succeed / fail) is retried when the database does not answer, with
+# a pause doubling from the first to the longest, for as long as the lease lasts: a render
+# that finished during a database blip must not be thrown away (or, worse, failed).
+FINAL_RETRY_FIRST_SECONDS = 0.05
+FINAL_RETRY_MAX_SECONDS = 1.0
+# What "the database does not answer" raises: unreachable, dropped connection, a lock held
+# too long, a pool with no connection to give. Other errors are bugs and are not retried.
+TRANSIENT_DB_ERRORS: tuple[type[Exception], ...] = (
+    sa.exc.OperationalError,
+    sa.exc.InterfaceError,
+    sa.exc.TimeoutError,
+)
 
 
 def worker_name() -> str:
@@ -121,6 +136,13 @@ class Heartbeat(threading.Thread):
         self.frames_total: int | None = None
         self.lost = threading.Event()
         self._stopped = threading.Event()
+        # When the lease was last renewed (the claim just made it): it holds until then +
+        # lease_seconds, the time the final state change may take retrying.
+        self.renewed = time.monotonic()
+
+    def lease_left(self) -> float:
+        """Seconds until the lease expires, as far as this worker knows."""
+        return self.renewed + self.lease_seconds - time.monotonic()
 
     def progress(self, frames_done: int, frames_total: int) -> None:
         # Two attribute stores: the thread reads them as a pair at its next beat.
@@ -148,7 +170,9 @@ class Heartbeat(threading.Thread):
                 logger.exception("heartbeat of job %s failed", self.job_id)
                 continue
             written, last = snapshot, time.monotonic()
-            if not held:
+            if held:
+                self.renewed = last
+            else:
                 self.lost.set()
                 return
 
@@ -202,7 +226,9 @@ class JobRunner:
 
     def run(self, job_id: str) -> str:
         """Run one job; returns what happened: ``succeeded``, ``failed``, ``canceled``,
-        ``lost`` (another worker took over) or ``skipped`` (not claimable here)."""
+        ``lost`` (another worker took over), ``skipped`` (not claimable here) or
+        ``unrecorded`` (the database did not answer the final state change within the lease:
+        the sweeper gives the job another attempt)."""
         owner = worker_name()
         store = self.store
         self.running[job_id] = owner
@@ -231,6 +257,7 @@ class JobRunner:
         heartbeat = Heartbeat(self.store, job.id, owner, self.settings)
         stop = _StopCheck(self.store, job.id, owner, heartbeat)
         started = time.monotonic()
+        published = False
         heartbeat.start()
         try:
             # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
@@ -253,24 +280,80 @@ class JobRunner:
                 max_image_pixels=self.settings.max_image_pixels,
             )
             output = self._publish(files, attempt, result, fmt, thumbnail_width)
+            published = True
             render_seconds = time.monotonic() - started
-            if self.store.succeed(job.id, owner, output, render_seconds=render_seconds):
+            done = self._record(
+                job.id,
+                heartbeat,
+                "success",
+                lambda: self.store.succeed(job.id, owner, output, render_seconds=render_seconds),
+            )
+            if done is None:
+                return "unrecorded"
+            if done:
                 logger.info("job %s succeeded in %.2fs", job.id, render_seconds)
                 return "succeeded"
             return self._stopped(job.id, files, published=True)
         except RenderCanceled:
             return self._stopped(job.id, files, published=False)
         except Exception as exc:
+            if published:
+                # The outputs are in place: such a job is never marked failed. Whatever went
+                # wrong after publishing (the database away for the whole lease) leaves it to
+                # the lease: the sweeper gives it another attempt.
+                logger.exception("job %s: rendered, but its state could not be read", job.id)
+                return "unrecorded"
             if isinstance(exc, EngineError):
                 logger.info("job %s failed: %s", job.id, exc)
             else:
                 logger.exception("job %s failed unexpectedly", job.id)
-            self.store.fail(job.id, owner, error_of(exc))
-            return "failed"
+            error = error_of(exc)
+            done = self._record(
+                job.id, heartbeat, "failure", lambda: self.store.fail(job.id, owner, error)
+            )
+            return "unrecorded" if done is None else "failed"
         finally:
             heartbeat.stop()
             shutil.rmtree(attempt, ignore_errors=True)
             _remove_if_empty(files.work_dir)
+
+    def _record(
+        self, job_id: str, heartbeat: Heartbeat, what: str, write: Callable[[], bool]
+    ) -> bool | None:
+        """Run the final state change ``write`` (the store's succeed or fail), retrying with
+        backoff while the database does not answer and the lease lasts (the heartbeat goes on
+        renewing it meanwhile when it can). Returns what ``write`` returned (False: the job is
+        no longer ours), or None when the lease ran out first: the job stays running under it
+        and the sweeper takes it back when it expires."""
+        pause = FINAL_RETRY_FIRST_SECONDS
+        tries = 0
+        while True:
+            tries += 1
+            try:
+                done = write()
+            except TRANSIENT_DB_ERRORS as exc:
+                if heartbeat.lease_left() <= pause:
+                    logger.error(
+                        "job %s: could not record its %s within the lease (%d tries): %s",
+                        job_id,
+                        what,
+                        tries,
+                        exc,
+                    )
+                    return None
+                logger.warning(
+                    "job %s: could not record its %s (%s); retrying in %.2fs",
+                    job_id,
+                    what,
+                    type(exc).__name__,
+                    pause,
+                )
+                time.sleep(pause)  # a back-off between tries, not a synchronisation
+                pause = min(pause * 2, FINAL_RETRY_MAX_SECONDS)
+                continue
+            if tries > 1:
+                logger.info("job %s: %s recorded after %d tries", job_id, what, tries)
+            return done
 
     def _publish(
         self, files: JobFiles, attempt: Path, result: Any, fmt: str, thumbnail_width: int
