@@ -154,3 +154,32 @@ def test_sweeper_ticks_sweep_at_once_then_every_sweep_seconds(
     assert result.requeued == [job.id]
     assert store.get(job.id).status == "queued"
     assert _queued_ids(job_queue) == [job.id]
+
+
+def test_an_empty_queue_is_refilled_with_the_oldest_queued_jobs_up_to_the_workers(
+    store: JobStore,
+    job_queue: JobQueue,
+    settings: Settings,
+    make_job: Any,
+    make_image: Any,
+    wait_for: Any,
+) -> None:
+    # Queued jobs without a task (make_job enqueues none): what a Redis flush leaves.
+    image = make_image("fg.png", 32, 24)
+    jobs = [make_job(image, {"frames": 2, "hold": 0}).id for _ in range(3)]
+    slow = settings.model_copy(update={"sweep_seconds": 60, "requeue_after_seconds": 60})
+    clock = [0.0]
+    sweeper = Sweeper(slow, store=store, queue=job_queue, workers=2, clock=lambda: clock[0])
+    sweeper.tick()  # the first sweep (nothing is stale yet)
+    assert job_queue.depth() == 0
+    clock[0] += 1.0  # a refill is due every REFILL_SECONDS
+    assert sweeper.tick() is None
+    # As many tasks as workers, oldest first; the queue is not empty any more, so the next
+    # refill adds nothing until those are taken.
+    assert job_queue.depth() == 2
+    clock[0] += 1.0
+    sweeper.tick()
+    assert _queued_ids(job_queue) == jobs[:2]
+    clock[0] += 1.0
+    sweeper.tick()
+    assert _queued_ids(job_queue) == jobs[:2]  # still queued in the table: a claim decides
