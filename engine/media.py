@@ -34,6 +34,7 @@ import subprocess
 import tempfile
 import threading
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -42,7 +43,13 @@ from typing import NamedTuple
 import numpy as np
 from PIL import ExifTags, Image, ImageOps
 
-from engine.errors import ImageDecodeError, ImageError, ImageTooLargeError, OutputFormatError
+from engine.errors import (
+    ImageDecodeError,
+    ImageError,
+    ImageTooLargeError,
+    OutputFormatError,
+    RenderCanceled,
+)
 from engine.fit import Size, placement
 from engine.imagefiles import INPUT_FORMATS, PrefetchedImage
 from engine.kernels import rgb_to_yuv420
@@ -130,7 +137,12 @@ def decode_image(
     with _open(data, max_pixels, decoded=decoded) as im:
         info = _info(im)
         try:
-            oriented = ImageOps.exif_transpose(im)
+            # In place when the image is this call's own: a copy of every pixel fewer.
+            if decoded is None:
+                ImageOps.exif_transpose(im, in_place=True)
+                oriented = im
+            else:
+                oriented = ImageOps.exif_transpose(im)
             pixels = _to_array(oriented)
         except (ImageError, MemoryError):
             # Running out of memory says nothing about the file: never report it as bad input.
@@ -261,7 +273,8 @@ def _to_array(im: Image.Image) -> np.ndarray:
             grey = ((wide * 255 + 32767) // 65535).astype(np.uint8)
         return np.repeat(grey[:, :, None], 3, axis=2)
     target = "RGBA" if im.has_transparency_data else "RGB"
-    return np.asarray(im.convert(target))
+    # convert() to the image's own mode would only copy it: peak memory, not pixels.
+    return np.asarray(im if im.mode == target else im.convert(target))
 
 
 # -- resampling --------------------------------------------------------------------------------
@@ -303,7 +316,7 @@ THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}  # format ->
 
 
 def shrink(frame: np.ndarray, width: int) -> np.ndarray:
-    """A copy of ``frame`` ``width`` pixels wide, aspect ratio kept (see :func:`thumbnail_size`)."""
+    """A copy of ``frame`` of its :func:`thumbnail_size` for ``width`` (aspect ratio kept)."""
     size = thumbnail_size((frame.shape[1], frame.shape[0]), width)
     small = Image.fromarray(frame).resize(size, Image.Resampling.BILINEAR, reducing_gap=2.0)
     return np.asarray(small)
@@ -315,16 +328,39 @@ def encode_still(image: np.ndarray, format: str = "jpeg", quality: int = 80) -> 
         raise OutputFormatError(
             f"thumbnail format must be jpeg or webp, got {format!r}", field="format", value=format
         )
+    return encode_image(Image.fromarray(image), format, quality)
+
+
+def encode_image(image: Image.Image, format: str = "jpeg", quality: int = 80) -> bytes:
+    """Encode a Pillow RGB image as one ``jpeg`` or ``webp`` image (as :func:`encode_still`)."""
+    if format not in THUMBNAIL_FORMATS:
+        raise OutputFormatError(
+            f"thumbnail format must be jpeg or webp, got {format!r}", field="format", value=format
+        )
     out = io.BytesIO()
-    Image.fromarray(image).save(out, format=format.upper(), quality=quality)
+    image.save(out, format=format.upper(), quality=quality)
     return out.getvalue()
 
 
+#: A thumbnail fits in a box ``width x THUMBNAIL_MAX_ASPECT * width``: a frame taller than
+#: that gets a thumbnail of the box's height and a narrower width, so that no thumbnail (and
+#: no sprite tile) is larger than ``4 * width**2`` pixels, whatever the frame's aspect ratio.
+THUMBNAIL_MAX_ASPECT = 4
+
+
 def thumbnail_size(frame_size: Size, width: int) -> Size:
-    """``(width, round(width * H / W))``, at least one pixel high."""
+    """``(width, round(width * H / W))``, at least one pixel high, for a frame ``(W, H)`` up to
+    :data:`THUMBNAIL_MAX_ASPECT` times taller than wide; a taller frame's thumbnail is
+    ``(round(box * W / H), box)`` with ``box = THUMBNAIL_MAX_ASPECT * width`` (at least one
+    pixel wide)."""
     if isinstance(width, bool) or not isinstance(width, int) or width < 1:
         raise ValueError(f"thumbnail width must be a positive integer, got {width!r}")
-    return (width, max(1, round(width * frame_size[1] / frame_size[0])))
+    frame_w, frame_h = frame_size
+    height = max(1, round(width * frame_h / frame_w))
+    box = THUMBNAIL_MAX_ASPECT * width
+    if height <= box:
+        return (width, height)
+    return (max(1, round(box * frame_w / frame_h)), box)
 
 
 # -- encoding ----------------------------------------------------------------------------------
@@ -558,7 +594,10 @@ class FrameWriter:
     def write(self, frame: np.ndarray) -> None:
         raise NotImplementedError
 
-    def close(self) -> Path:
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
+        """Finish the output and move it into place. ``should_stop``: polled while an encoder
+        still works after the last frame (ffmpeg repeating a long hold); true aborts and
+        raises :class:`RenderCanceled`."""
         raise NotImplementedError
 
     def abort(self) -> None:
@@ -619,6 +658,7 @@ def _partial(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
 
 
+_STOP_POLL_SECONDS = 0.05
 _OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|out of memory", re.I)
 
 
@@ -668,7 +708,7 @@ class _FfmpegWriter(FrameWriter):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None
 
-    def close(self) -> Path:
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         assert self._process.stdin is not None
         self._sent = None
         if self._repeats is not None and self._count != self._repeats.total:
@@ -677,13 +717,27 @@ class _FfmpegWriter(FrameWriter):
             raise ValueError(f"{self._count} frames written of the {total} the repeats assume")
         with contextlib.suppress(BrokenPipeError):
             self._process.stdin.close()
-        if self._process.wait() != 0:
+        if self._wait(should_stop) != 0:
             error = self._failure()
             self.abort()
             raise error
         self._stderr.close()
         os.replace(self._partial, self.path)
         return self.path
+
+    def _wait(self, should_stop: Callable[[], bool] | None) -> int:
+        """ffmpeg's exit status; while it runs, ``should_stop`` is asked every
+        :data:`_STOP_POLL_SECONDS` (its tail can be a thousand repeated frames to encode)."""
+        while True:
+            try:
+                return self._process.wait(timeout=_STOP_POLL_SECONDS)
+            except subprocess.TimeoutExpired:
+                if should_stop is not None and should_stop():
+                    self.abort()
+                    raise RenderCanceled(
+                        f"render canceled while ffmpeg encoded the last of {self._count} frames",
+                        value=self._count,
+                    ) from None
 
     def interrupt(self) -> None:
         self._process.kill()
@@ -864,7 +918,7 @@ class AviWriter(FrameWriter):
             view = view[os.write(self._fd, view) :]
         self._pos += len(data)
 
-    def close(self) -> Path:
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         try:
             self._close_riff()
             # The header again, now with the counts and the super index; the sizes of the
@@ -939,7 +993,7 @@ class _PngWriter(FrameWriter):
             target.write_bytes(data)
             self._written.append(target)
 
-    def close(self) -> Path:
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         self._last = None
         if self._zip is not None and self._partial is not None:
             self._zip.close()
@@ -984,13 +1038,13 @@ class _ThreadedWriter(FrameWriter):
             raise self._error
         self._queue.put(frame)
 
-    def close(self) -> Path:
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         self._queue.put(self._DONE)
         self._thread.join()
         if self._error is not None:
             self.inner.abort()
             raise self._error
-        return self.inner.close()
+        return self.inner.close(should_stop)
 
     def abort(self) -> None:
         self._stopping = True

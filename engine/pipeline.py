@@ -30,10 +30,13 @@ from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
 from engine.imagefiles import PrefetchedImage
 from engine.plan import frame_count, repeated_ends
-from engine.spec import OvertureSpec
+from engine.spec import OvertureSpec, check_format, check_frame_size
 
 # JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
 _JPEG_MAX_SIDE = 65_500
+#: The largest sprite sheet written, in pixels (4 bytes each while it is built, as Pillow
+#: stores RGB): 2**25, 128 MiB. Over it (or over JPEG's 65500 side) no sprite is written.
+SPRITE_MAX_PIXELS = 1 << 25
 
 
 @dataclass(frozen=True)
@@ -41,8 +44,10 @@ class ThumbnailSpec:
     """Where and how to write one thumbnail per frame (and a sprite sheet of them all).
 
     Thumbnails are ``{folder}/{k:05d}.jpg`` (``.webp`` for ``format="webp"``), ``width``
-    pixels wide with the frame's aspect ratio; the sprite sheet is ``{folder}/sprite.jpg``,
-    tiles row by row, ``sprite_columns`` per row.
+    pixels wide with the frame's aspect ratio, fitted in a box ``width x 4 width``
+    (:func:`engine.media.thumbnail_size`); the sprite sheet is ``{folder}/sprite.jpg``, tiles
+    row by row, ``sprite_columns`` per row, written when it has at most
+    :data:`SPRITE_MAX_PIXELS` pixels and no side over 65500 (:func:`sprite_size`).
     """
 
     folder: Path
@@ -115,6 +120,21 @@ class RenderResult:
         return self.frames / self.fps
 
 
+def sprite_size(
+    frame_size: tuple[int, int], total: int, width: int, columns: int = 10
+) -> tuple[int, int] | None:
+    """The sprite sheet's ``(width, height)`` for ``total`` frames of ``frame_size`` with
+    thumbnails ``width`` wide, or None when it is not written (over
+    :data:`SPRITE_MAX_PIXELS` pixels or JPEG's 65500 side)."""
+    tile_w, tile_h = media.thumbnail_size(frame_size, width)
+    cols = max(1, min(columns, total))
+    rows = max(1, -(-total // cols))
+    size = (cols * tile_w, rows * tile_h)
+    if max(size) > _JPEG_MAX_SIDE or size[0] * size[1] > SPRITE_MAX_PIXELS:
+        return None
+    return size
+
+
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)
 StopCallback = Callable[[], bool]
 Source = str | os.PathLike[str] | bytes | PrefetchedImage
@@ -149,13 +169,20 @@ def render_overture(
     on_progress : callable(frames_done, frames_total), optional
         Called after each frame is handed to the encoder.
     should_stop : callable() -> bool, optional
-        Polled before each frame; true raises :class:`RenderCanceled`.
+        Polled before each frame, and while the encoder finishes after the last one; true
+        raises :class:`RenderCanceled`.
     max_image_pixels : int, optional
         Decompression-bomb limit for each input (:class:`engine.errors.ImageTooLargeError`).
 
     Returns
     -------
     RenderResult
+
+    Raises
+    ------
+    SpecError
+        A frame side over :data:`engine.spec.MAX_SIDE`, or an fps the format cannot play
+        (:func:`engine.spec.check_format`), before anything is written.
     """
     output = Path(output)
     fmt = media.output_format(output)  # refuse an unknown suffix before reading anything
@@ -167,6 +194,8 @@ def render_overture(
     bg_info = None if bg_data is None else media.peek_image(bg_data, max_image_pixels)
     bg_size = None if bg_info is None else (bg_info.width, bg_info.height)
     width, height = output_size((fg_info.width, fg_info.height), bg_size, spec)
+    check_frame_size((width, height))
+    check_format(spec, fmt)
     # The lead and hold frames at the ends go to ffmpeg once each; it repeats them.
     repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
 
@@ -174,21 +203,22 @@ def render_overture(
     sheet: _Thumbnails | None = None
     done = 0
     try:
-        fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
+        # One input decoded at a time, each fitted to the frame before the next is decoded: the
+        # peak holds one input's full-size pixels, not both (see docs/design.md, "Bounds").
+        bg = None
         if bg_data is not None:
+            # The background (when there is one) decides the frame size: it goes first.
             bg = media.decode_image(bg_data, max_image_pixels, decoded=_decoded(background))[0]
-        else:
-            bg = None
-        decoded = output_size(_size(fg), None if bg is None else _size(bg), spec)
-        if decoded != (width, height):
-            # An orientation only found once the pixels were read (a PNG's late eXIf chunk).
-            writer.abort()
-            width, height = decoded
-            writer = media.open_writer(output, width, height, spec.fps, repeats=repeats)
+            bg_data = None
+            bg_size = _size(bg)
+            width, height, writer = _resized(
+                writer, (width, height), fg_info, bg_size, spec, output
+            )
+            bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
+        fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
+        fg_data = None
+        width, height, writer = _resized(writer, (width, height), _size(fg), bg_size, spec, output)
         fg = media.fit_image(fg, (width, height), spec.fit)
-        if bg is not None:
-            bg = media.fit_image(bg, (width, height), "cover")
-            bg = media.flatten(bg, spec.background_color)
         bgr = writer.channels == "bgr"
         if bgr:
             # Every step is per channel, so swapping the inputs' channels once gives frames
@@ -197,7 +227,7 @@ def render_overture(
         frames_module = core.result()
         total = repeats.total
         frames = frames_module.iter_frames(fg, bg, spec)
-        del fg, bg, fg_data, bg_data  # the renderer keeps what it needs
+        del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
             sheet = _Thumbnails(thumbnails, (width, height), total, bgr=bgr)
         while True:
@@ -213,7 +243,7 @@ def render_overture(
             done += 1
             if on_progress is not None:
                 on_progress(done, total)
-        path = writer.close()
+        path = writer.close(should_stop)
         sprite = sheet.finish() if sheet is not None else None
     except BaseException:
         writer.abort()
@@ -233,6 +263,26 @@ def render_overture(
         frame_width=width,
         frame_height=height,
     )
+
+
+def _resized(
+    writer: media.FrameWriter,
+    size: tuple[int, int],
+    fg: media.ImageInfo | tuple[int, int],
+    bg_size: tuple[int, int] | None,
+    spec: OvertureSpec,
+    output: Path,
+) -> tuple[int, int, media.FrameWriter]:
+    """The frame size from the decoded sizes, and the writer for it: a new one when an
+    orientation only found once the pixels were read (a PNG's late eXIf chunk) changed it."""
+    fg_size = (fg.width, fg.height) if isinstance(fg, media.ImageInfo) else fg
+    decoded = output_size(fg_size, bg_size, spec)
+    if decoded == size:
+        return (*size, writer)
+    check_frame_size(decoded)
+    writer.abort()
+    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
+    return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats))
 
 
 def _to_bgr(
@@ -293,12 +343,10 @@ class _Thumbnails:
         self._made_folder = not self.folder.exists()
         self.folder.mkdir(parents=True, exist_ok=True)
         self._last: tuple[np.ndarray, np.ndarray, bytes] | None = None
-        fits = max(self.rows * self.tile_h, self.columns * self.tile_w) <= _JPEG_MAX_SIDE
-        self._sprite = (
-            np.zeros((self.rows * self.tile_h, self.columns * self.tile_w, 3), np.uint8)
-            if spec.sprite and fits
-            else None
-        )
+        size = sprite_size(frame_size, total, spec.width, spec.sprite_columns)
+        # Built as a Pillow image (black, like the numpy zeros it replaces): the JPEG encoder
+        # reads it as it is, where an array would be copied into one first.
+        self._sprite = Image.new("RGB", size) if spec.sprite and size is not None else None
         self._sprite_path = self.folder / "sprite.jpg"
 
     def add(self, k: int, frame: np.ndarray) -> None:
@@ -316,13 +364,13 @@ class _Thumbnails:
         self.paths.append(path)
         if self._sprite is not None:
             y, x = (k // self.columns) * self.tile_h, (k % self.columns) * self.tile_w
-            self._sprite[y : y + self.tile_h, x : x + self.tile_w] = small
+            self._sprite.paste(Image.fromarray(small), (x, y))
 
     def finish(self) -> SpriteSheet | None:
         self._last = None
         if self._sprite is None:
             return None
-        self._sprite_path.write_bytes(media.encode_still(self._sprite, "jpeg", quality=75))
+        self._sprite_path.write_bytes(media.encode_image(self._sprite, "jpeg", quality=75))
         self._sprite = None
         return SpriteSheet(self._sprite_path, self.columns, self.rows, self.tile_w, self.tile_h)
 

@@ -32,6 +32,18 @@ INTERPOLATIONS: tuple[str, ...] = ("nearest", "bilinear", "bicubic")
 COMPOSITES: tuple[str, ...] = ("mask", "paper-xor")
 FITS: tuple[str, ...] = ("contain", "cover", "stretch")
 EASINGS: tuple[str, ...] = ("linear", "ease-in", "ease-out", "ease-in-out")
+#: Frames per second: from one frame every 100 s to 240 a second. The floor keeps ffmpeg's
+#: rational frame rate (``Fraction(fps).limit_denominator(1001)``) and a GIF's 16-bit
+#: centisecond delay (at most 655.35 s) exact enough; below it a rate rounds to nothing.
+FPS_RANGE: tuple[float, float] = (0.01, 240.0)
+#: Per output format, the highest rate it plays as asked. A GIF frame's delay is a whole number
+#: of centiseconds and players (browsers) treat delays under 2 cs as 10 cs: over 50 fps a GIF
+#: would play slower than its fps says.
+MAX_FPS_BY_FORMAT: dict[str, float] = {"gif": 50.0}
+#: The longest side of an output frame, in pixels, whatever the format: H.264 (libx264) refuses
+#: a side over 16384, and every size a job derives (encoder padding, thumbnails) stays bounded
+#: by the frame's pixels only when no side is extreme.
+MAX_SIDE = 16384
 EDGES_BY_AXIS: dict[str, tuple[str, str]] = {
     # The first edge of each pair is the paper's: the line at index 0 stays fixed.
     "vertical": ("left", "right"),  # columns shift along m; column n = 0 or N-1 stays
@@ -58,7 +70,8 @@ class OvertureSpec:
         Frames of the background alone, before the skew frames for ``in``, after them for
         ``out`` (the paper's movie 2 uses 3).
     fps : float
-        Frames per second of the video (24, as the paper says).
+        Frames per second of the video (24, as the paper says), within :data:`FPS_RANGE`
+        (and :data:`MAX_FPS_BY_FORMAT` for the output format: :func:`check_format`).
     interpolation : {'nearest', 'bilinear', 'bicubic'}
         ``nearest`` is the paper's; the others anti-alias the sheared edge by coverage.
     composite : {'mask', 'paper-xor'}
@@ -69,7 +82,8 @@ class OvertureSpec:
     fit : {'contain', 'cover', 'stretch'}
         How a foreground of another size is fitted to the output frame.
     width, height : int or None
-        Output size; by default the background image's size, else the foreground's.
+        Output size, each 1..:data:`MAX_SIDE`; by default the background image's size, else
+        the foreground's.
     edge : {'left', 'right'} for vertical, {'top', 'bottom'} for horizontal, or None
         The line of the image that stays fixed; None means the paper's (left / top).
     sign : {1, -1}
@@ -111,7 +125,7 @@ class OvertureSpec:
         for name in ("width", "height"):
             value = getattr(self, name)
             if value is not None:
-                _integer(name, value, minimum=1)
+                _integer(name, value, minimum=1, maximum=MAX_SIDE)
         if (self.width is None) != (self.height is None):
             raise SpecError(
                 "width and height must be given together",
@@ -121,10 +135,13 @@ class OvertureSpec:
         if (
             isinstance(self.fps, bool)
             or not isinstance(self.fps, (int, float))
-            or not (math.isfinite(self.fps) and 0 < self.fps <= 240)
+            or not (math.isfinite(self.fps) and FPS_RANGE[0] <= self.fps <= FPS_RANGE[1])
         ):
+            low, high = FPS_RANGE
             raise SpecError(
-                f"fps must be a number in (0, 240], got {self.fps!r}", field="fps", value=self.fps
+                f"fps must be a number from {low:g} to {high:g}, got {self.fps!r}",
+                field="fps",
+                value=self.fps,
             )
         if self.sign not in (1, -1) or isinstance(self.sign, bool):
             raise SpecError(
@@ -219,8 +236,37 @@ def _choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
         )
 
 
-def _integer(name: str, value: object, *, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+def check_format(spec: OvertureSpec, fmt: str) -> None:
+    """Refuse what ``spec`` asks that the output format ``fmt`` cannot play as asked (a GIF over
+    :data:`MAX_FPS_BY_FORMAT`'s 50 fps); :class:`SpecError` on ``fps``."""
+    high = MAX_FPS_BY_FORMAT.get(fmt)
+    if high is not None and spec.fps > high:
         raise SpecError(
-            f"{name} must be an integer >= {minimum}, got {value!r}", field=name, value=value
+            f"fps must be at most {high:g} for {fmt} (its frame delays are whole centiseconds, "
+            f"and players stretch delays under 2 cs), got {spec.fps:g}",
+            field="fps",
+            value=spec.fps,
+        )
+
+
+def check_frame_size(size: tuple[int, int], *, field: str = "width") -> None:
+    """Refuse an output frame ``(width, height)`` with a side over :data:`MAX_SIDE`."""
+    if max(size) > MAX_SIDE:
+        raise SpecError(
+            f"the output frame of {size[0]}x{size[1]} has a side over {MAX_SIDE} pixels",
+            field=field,
+            value=list(size),
+        )
+
+
+def _integer(name: str, value: object, *, minimum: int, maximum: int | None = None) -> None:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, int)
+        or value < minimum
+        or (maximum is not None and value > maximum)
+    ):
+        bound = f">= {minimum}" if maximum is None else f"{minimum}..{maximum}"
+        raise SpecError(
+            f"{name} must be an integer {bound}, got {value!r}", field=name, value=value
         )
