@@ -22,6 +22,7 @@ Encoding
 from __future__ import annotations
 
 import contextlib
+import errno
 import fcntl
 import functools
 import io
@@ -659,6 +660,7 @@ def _partial(path: Path) -> Path:
 
 
 _STOP_POLL_SECONDS = 0.05
+_NO_SPACE = re.compile(r"No space left on device", re.I)
 _OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|out of memory", re.I)
 
 
@@ -751,15 +753,19 @@ class _FfmpegWriter(FrameWriter):
         self._stderr.close()
         self._partial.unlink(missing_ok=True)
 
-    def _failure(self) -> RuntimeError | MemoryError:
+    def _failure(self) -> RuntimeError | MemoryError | OSError:
         """ffmpeg's error: its last line, or the allocation that failed when it ran out of
-        memory (its first line then; the last only says that nothing was written)."""
+        memory (its first line then; the last only says that nothing was written), or an
+        ``OSError`` ENOSPC when it found the disk full."""
         self._process.wait()
         self._stderr.seek(0)
         lines = self._stderr.read().decode(errors="replace").strip().splitlines()
         short = [line for line in lines if _OUT_OF_MEMORY.search(line)]
         if short:
             return MemoryError(f"ffmpeg ran out of memory writing {self.format}: {short[0]}")
+        full = [line for line in lines if _NO_SPACE.search(line)]
+        if full:
+            return OSError(errno.ENOSPC, f"ffmpeg could not write {self.format}: {full[0]}")
         detail = lines[-1] if lines else f"exit status {self._process.returncode}"
         return RuntimeError(f"ffmpeg could not write {self.format}: {detail}")
 

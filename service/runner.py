@@ -166,9 +166,19 @@ def _forked_by_huey() -> None:
 
 
 def _worker_started() -> None:
-    from service.worker import warm_up
+    from service.settings import get_settings
+    from service.worker import limit_memory, warm_up
 
     set_process_name(WORKER_PROCESS_NAME)
+    # Before the warm-up, which so proves that a small render fits in the limit. The setting
+    # is read from this process's environment (OVERTURE_WORKER_MEMORY_BYTES), like the rest.
+    try:
+        limit = limit_memory(get_settings().worker_memory_bytes)
+    except (OSError, ValueError):
+        logger.exception("could not apply the worker memory limit")
+    else:
+        if limit is not None:
+            logger.info("worker %d: address space limited to %d bytes", os.getpid(), limit)
     started = time.monotonic()
     try:
         warm_up()

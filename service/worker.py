@@ -20,8 +20,11 @@ again at once; a worker killed outright is recovered by the sweeper when its lea
 from __future__ import annotations
 
 import contextlib
+import ctypes
+import errno
 import logging
 import os
+import resource
 import shutil
 import socket
 import threading
@@ -32,6 +35,7 @@ from typing import Any
 
 from engine.errors import (
     EngineError,
+    ImageDecodeError,
     ImageError,
     ImageTooLargeError,
     OutputFormatError,
@@ -69,21 +73,96 @@ def split_spec(stored: dict[str, Any]) -> tuple[dict[str, Any], str, int]:
 
 
 def error_of(exc: BaseException) -> dict[str, str]:
-    """The ``{"type", "detail"}`` a failed job carries, with the API's problem slugs."""
+    """The ``{"type", "detail"}`` a failed job carries: a stable slug (the API's problem slugs
+    where one fits) and a sentence for the user. What went wrong inside (the exception's class,
+    its message, ffmpeg's own text, file paths) goes to the worker's log, never here.
+
+    ======================  ========================  ==========================================
+    exception               type                      detail
+    ======================  ========================  ==========================================
+    ImageTooLargeError      ``limit-exceeded``        the pixels and the limit
+    other ImageError        ``invalid-image``         the image could not be read / decoded
+    SpecError, OutputFor..  ``validation-error``      the engine's own sentence about the field
+    other EngineError       ``render-failed``         the engine's own sentence
+    MemoryError             ``resources-exhausted``   more memory than a worker may use
+    OSError ENOSPC          ``storage-full``          the service's storage is full
+    anything else           ``internal-error``        an internal error, logged
+    ======================  ========================  ==========================================
+    """
     if isinstance(exc, ImageTooLargeError):
-        slug = "limit-exceeded"
-    elif isinstance(exc, ImageError):
-        slug = "invalid-image"
-    elif isinstance(exc, (SpecError, OutputFormatError)):
-        slug = "validation-error"
-    elif isinstance(exc, EngineError):
-        slug = "render-failed"
-    else:
-        return {"type": "internal-error", "detail": f"{type(exc).__name__}: {exc}"}
-    detail = exc.message if isinstance(exc, EngineError) else str(exc)
-    if isinstance(exc, EngineError) and exc.field and exc.field not in detail:
-        detail = f"{exc.field}: {detail}"
+        return _error(
+            "limit-exceeded",
+            f"An input image has {exc.pixels} pixels, more than the limit of {exc.limit}.",
+        )
+    if isinstance(exc, ImageDecodeError):
+        return _error(
+            "invalid-image",
+            "An input image could not be decoded: it is corrupt, truncated or not in a "
+            "supported format.",
+        )
+    if isinstance(exc, ImageError):
+        return _error("invalid-image", "An input image of the job could not be read.")
+    if isinstance(exc, (SpecError, OutputFormatError)):
+        return _error("validation-error", f"The spec cannot be rendered: {_sentence(exc)}")
+    if isinstance(exc, EngineError):
+        return _error("render-failed", f"The render failed: {_sentence(exc)}")
+    if isinstance(exc, MemoryError):
+        return _error(
+            "resources-exhausted",
+            "The render needed more memory than a worker may use; a smaller image or output "
+            "size needs less.",
+        )
+    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+        return _error(
+            "storage-full",
+            "The render stopped because the service's storage is full; submit the job again later.",
+        )
+    return _error(
+        "internal-error",
+        "The render failed because of an internal error; the service's log has the details.",
+    )
+
+
+def _error(slug: str, detail: str) -> dict[str, str]:
     return {"type": slug, "detail": detail}
+
+
+def _sentence(exc: EngineError) -> str:
+    """The engine's message (written for users: it names the field and the value) as the end
+    of a sentence."""
+    text = exc.message.strip().rstrip(".")
+    if exc.field and exc.field not in text:
+        text = f"{exc.field}: {text}"
+    return text + "."
+
+
+# glibc's mallopt(M_ARENA_MAX, n): each thread's malloc arena reserves 64 MiB of address
+# space; under an address-space limit two arenas leave the limit to the data.
+_M_ARENA_MAX = -8
+
+
+def limit_memory(limit: int | None) -> int | None:
+    """Cap this process's address space at ``limit`` bytes (``RLIMIT_AS``, soft limit; the hard
+    limit is left as it is) and return the soft limit now in force. None: no change.
+
+    Called by each worker process as it starts (:func:`service.runner._worker_started`, with
+    ``Settings.worker_memory_bytes``). The limit passes to every ffmpeg the worker starts
+    (resource limits are inherited through fork and exec), each of which gets the same cap on
+    its own address space. A render that would pass it fails with ``MemoryError`` (Python's,
+    or ffmpeg's "Cannot allocate memory", :func:`error_of`): that job fails, the worker and
+    the host go on.
+    """
+    if limit is None:
+        return None
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    if hard != resource.RLIM_INFINITY:
+        limit = min(limit, hard)
+    with contextlib.suppress(OSError, AttributeError):  # not glibc: arenas as they are
+        ctypes.CDLL(None).mallopt(_M_ARENA_MAX, 2)
+    # The same for ffmpeg (x264's threads): it reads the variable at start.
+    os.environ.setdefault("MALLOC_ARENA_MAX", "2")
+    resource.setrlimit(resource.RLIMIT_AS, (limit, hard))
+    return resource.getrlimit(resource.RLIMIT_AS)[0]
 
 
 def warm_up() -> None:

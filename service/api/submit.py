@@ -15,7 +15,7 @@ from typing import Any
 
 from engine.errors import EngineError
 from engine.fit import output_size
-from engine.spec import OvertureSpec
+from engine.spec import MAX_SIDE, OvertureSpec, check_format
 from service.errors import LimitExceeded, QueueFull, UnknownSpecField, ValidationFailed
 from service.files import VIDEO_EXTENSIONS, JobFiles
 from service.schemas import (
@@ -108,7 +108,21 @@ def _jsonable(value: object) -> Any:
 
 
 def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None:
-    """Frames and output pixels against the settings; 422 ``limit-exceeded`` naming the limit."""
+    """Frames, the output frame's pixels and sides against the limits (422 ``limit-exceeded``
+    naming the limit), and the fps against the format (422 ``validation-error``).
+
+    Every size a worker derives follows from what is checked here (docs/design.md, "Bounds"):
+    the inputs (``max_image_pixels``, checked by the upload), the frame (``max_output_pixels``,
+    sides up to ``max_output_side`` = :data:`engine.spec.MAX_SIDE`), the thumbnails (a box
+    ``thumbnail_width x 4 thumbnail_width``) and the sprite sheet (at most
+    :data:`engine.pipeline.SPRITE_MAX_PIXELS`, else none is written).
+    """
+    try:
+        check_format(request.spec, request.format)
+    except EngineError as exc:
+        raise ValidationFailed(
+            exc.message, field=exc.field or "fps", value=_jsonable(exc.value)
+        ) from None
     total = request.spec.total_frames
     if total > settings.max_frames:
         raise LimitExceeded(
@@ -122,13 +136,24 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
         width, height = output_size(form.foreground.size, background, request.spec)
     except ValueError as exc:
         raise ValidationFailed(str(exc), field="foreground") from None
+    field = "width" if request.spec.width is not None else "foreground"
+    if background is not None and request.spec.width is None:
+        field = "background"
+    if max(width, height) > MAX_SIDE:
+        raise LimitExceeded(
+            f"the output of {width}x{height} has a side over {MAX_SIDE} pixels (the longest "
+            "side a video encoder takes); crop the image or give width and height",
+            limit="max_output_side",
+            limit_value=MAX_SIDE,
+            field=field,
+        )
     if width * height > settings.max_output_pixels:
         raise LimitExceeded(
             f"the output of {width}x{height} = {width * height} pixels is over the limit of "
             f"{settings.max_output_pixels}",
             limit="max_output_pixels",
             limit_value=settings.max_output_pixels,
-            field="width" if request.spec.width is not None else "foreground",
+            field=field,
         )
 
 
