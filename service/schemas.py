@@ -53,7 +53,7 @@ class JobSpec(BaseModel):
     frames: int | None = _spec_field("frames", "N1, the number of skew frames (>= 2).")
     hold: int | None = _spec_field("hold", "N2, repeats of the full image.")
     lead: int | None = _spec_field("lead", "Frames of the background alone.")
-    fps: float | None = _spec_field("fps", "Frames per second, in (0, 240].")
+    fps: float | None = _spec_field("fps", "Frames per second, 0.01..240 (gif: up to 50).")
     interpolation: Interpolation | None = _spec_field("interpolation", "Resampling.")
     composite: Composite | None = _spec_field(
         "composite", "How the skewed foreground meets a background image."
@@ -62,7 +62,7 @@ class JobSpec(BaseModel):
         "background_color", "Fill without a background image: #rrggbb, a CSS name or r,g,b."
     )
     fit: Fit | None = _spec_field("fit", "How a foreground of another size is fitted.")
-    width: int | None = _spec_field("width", "Output width (with height).")
+    width: int | None = _spec_field("width", "Output width (with height), 1..16384.")
     height: int | None = _spec_field("height", "Output height (with width).")
     edge: Edge | None = _spec_field("edge", "The fixed line; null is the paper's (left / top).")
     sign: int | None = _spec_field("sign", "1 (the paper's positive tan) or -1.")
