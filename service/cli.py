@@ -3,6 +3,10 @@
 Subcommands: ``render`` (engine only, see :mod:`service.render_cli`) and ``serve``, ``api``,
 ``worker``, ``migrate`` (the service, see :mod:`service.serve_cli`). Exit status 2 is a usage
 error or bad input, 1 an unexpected failure.
+
+Every mistake in a subcommand's arguments is reported by that subcommand's parser: its usage,
+then one line ``overture <command>: error: ...``. No parser takes abbreviations (``--frame``
+for ``--frames``): an option of a later version must not change what an old script meant.
 """
 
 from __future__ import annotations
@@ -24,7 +28,9 @@ def build_parser() -> argparse.ArgumentParser:
     from service import render_cli, serve_cli
 
     parser = argparse.ArgumentParser(
-        prog="overture", description="Skew overture transition videos from still images."
+        prog="overture",
+        description="Skew overture transition videos from still images.",
+        allow_abbrev=False,
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     render_cli.add_parser(commands)
@@ -38,7 +44,11 @@ def main(argv: Sequence[str] | None = None, *, exit_when_rendered: bool = False)
     interpreter's teardown of numpy and the rest, 20-30 ms of every command-line render. The
     installed command sets it; a caller in the same process (a test) does not."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        # argparse hands a subcommand's unknown arguments up to the top-level parser, which
+        # would print its own usage; the subcommand's usage is the one that helps.
+        args.parser.error(f"unrecognized arguments: {' '.join(extra)}")
     status = int(args.handler(args) or 0)
     if exit_when_rendered and args.command == "render":
         sys.stdout.flush()

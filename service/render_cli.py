@@ -2,18 +2,23 @@
 
 The parser only collects arguments; :func:`render` does the work through the library API
 (:func:`engine.pipeline.render_overture`). Defaults are :class:`engine.spec.OvertureSpec`'s:
-an option left out is simply not passed on. Bad input (a missing or undecodable image, an
-unknown colour, ``--frames 1``, an unknown output suffix, ...) is reported as one line,
-``overture: error: ...``, with exit status 2.
+an option left out is simply not passed on. Every mistake (a misspelt or abbreviated option,
+a missing or undecodable image, an unknown colour, ``--frames 1``, an unknown output suffix, an
+output path under a file or in a folder that cannot be made, ...) is reported as argparse
+reports its own: the render command's usage, then one line ``overture render: error: ...``,
+with exit status 2. A failure that is not the caller's mistake (a full disk, ffmpeg crashing)
+is one line ``overture render: error: ...`` with exit status 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
+import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, NoReturn, TextIO
+from typing import Any, TextIO
 
 from engine.errors import EngineError
 from engine.imagefiles import PrefetchedImage
@@ -31,17 +36,25 @@ _SPEC_OPTIONS = (
 )  # fmt: skip
 
 
+# What an OSError while writing the output means when it is the caller's mistake (a path
+# under a file, a folder not allowed, a read-only place): a usage error, not a failure.
+_PATH_MISTAKES = frozenset(
+    {errno.EEXIST, errno.ENOTDIR, errno.EISDIR, errno.EACCES, errno.EPERM, errno.EROFS,
+     errno.ENAMETOOLONG, errno.ENOENT, errno.ELOOP}
+)  # fmt: skip
+
+
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``render`` subcommand to ``subparsers`` (its handler is :func:`run`)."""
     default = OvertureSpec()
     parser = subparsers.add_parser(
         "render",
+        allow_abbrev=False,
         help="render one overture video from image files",
         description="Render a skew overture of FOREGROUND entering over a background colour "
         "or image (Nuruzzaman's algorithm). The output format follows -o's suffix: "
         ".mp4 .webm .avi .gif .zip, or a folder for PNG frames.",
     )
-    parser.error = _one_line_error  # type: ignore[method-assign]
     parser.add_argument("foreground", metavar="FOREGROUND", help="the image that enters")
     parser.add_argument(
         "-o",
@@ -127,12 +140,19 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="W",
         help=f"thumbnail width in pixels (default: {THUMBNAIL_WIDTH})",
     )
-    parser.set_defaults(handler=run)
+    parser.set_defaults(handler=run, parser=parser)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
     """The ``render`` handler: arguments in, exit status out."""
+    parser: argparse.ArgumentParser = args.parser
+    # Before any work: a path the output can never be written to is a mistake to report now,
+    # not after the inputs were decoded (nor as "[Errno 17] File exists").
+    for place, folder in ((args.output, False), (args.thumbnails, True)):
+        problem = None if place is None else output_path_problem(place, folder=folder)
+        if problem is not None:
+            return usage_error(parser, problem)
     # The inputs are decoded in threads while numpy and the engine are imported (all the
     # imports before this line are numpy-free): 50 ms of a 1080p PNG off every render.
     foreground = PrefetchedImage(args.foreground)
@@ -157,11 +177,15 @@ def run(args: argparse.Namespace) -> int:
             progress=sys.stderr,
         )
     except EngineError as exc:
-        return _report(exc.message, USAGE_ERROR)
+        return usage_error(parser, exc.message)
     except KeyboardInterrupt:
-        return _report("interrupted; the partial output was removed", 130)
-    except (RuntimeError, OSError, MemoryError) as exc:
-        return _report(str(exc), FAILURE)
+        return _report(parser, "interrupted; the partial output was removed", 130)
+    except OSError as exc:
+        if exc.errno in _PATH_MISTAKES:
+            return usage_error(parser, _os_error_text(exc))
+        return _report(parser, _os_error_text(exc), FAILURE)
+    except (RuntimeError, MemoryError) as exc:
+        return _report(parser, str(exc), FAILURE)
     print(
         f"wrote {result.output}: {result.frames} frames, {result.width}x{result.height}, "
         f"{result.fps:g} fps, {result.duration:.2f} s"
@@ -225,11 +249,44 @@ def _angles(text: str) -> tuple[float, ...]:
         ) from None
 
 
-def _one_line_error(message: str) -> NoReturn:
-    _report(f"{message} (see overture render --help)", USAGE_ERROR)
-    sys.exit(USAGE_ERROR)
+def output_path_problem(path: str | os.PathLike[str], *, folder: bool = False) -> str | None:
+    """Why ``path`` (a file, or a folder when ``folder`` or it has no suffix) can never be
+    written, or None.
+
+    Looks only, creates nothing: a later mistake (a missing image) must leave no folder
+    behind. A part of the path that is a file, or the nearest existing folder not writable.
+    """
+    target = Path(path)
+    try:
+        # engine.media.output_format: a path without a suffix is a folder of PNG frames.
+        if (folder or not target.suffix) and target.exists() and not target.is_dir():
+            return f"cannot write frames into {target}: it is a file, not a folder"
+        for parent in target.parents:
+            if not parent.exists():
+                continue
+            if not parent.is_dir():
+                return f"cannot write {target}: {parent} is a file, not a folder"
+            if not os.access(parent, os.W_OK | os.X_OK):
+                return f"cannot write {target}: no permission to create files in {parent}"
+            return None
+    except OSError as exc:  # a name too long, a loop of links
+        return _os_error_text(exc)
+    return None
 
 
-def _report(message: str, status: int) -> int:
-    print(f"overture: error: {message}", file=sys.stderr)
+def usage_error(parser: argparse.ArgumentParser, message: str) -> int:
+    """Report a mistake the way argparse reports its own: usage, then one error line."""
+    parser.print_usage(sys.stderr)
+    return _report(parser, message, USAGE_ERROR)
+
+
+def _os_error_text(exc: OSError) -> str:
+    # "[Errno 17] File exists: 'x'" names neither the operation nor the path in plain words.
+    reason = exc.strerror or str(exc)
+    return f"cannot write {exc.filename}: {reason}" if exc.filename else reason
+
+
+def _report(parser: argparse.ArgumentParser, message: str, status: int) -> int:
+    one_line = " ".join(str(message).split())
+    print(f"{parser.prog}: error: {one_line}", file=sys.stderr)
     return status

@@ -65,8 +65,11 @@ def _no_migrate_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """Add ``serve``, ``api``, ``worker`` and ``migrate`` to ``commands`` (no abbreviations;
+    each parser is its namespace's ``parser``, which reports a mistake with its usage)."""
     serve = commands.add_parser(
         "serve",
+        allow_abbrev=False,
         help="run the API and its worker processes (SQLite and local files by default)",
         description="Migrate the job table, then run the HTTP API and huey's consumer with "
         "process workers until SIGTERM or Ctrl-C.",
@@ -74,9 +77,9 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
     _listen_arguments(serve)
     _workers_argument(serve)
     _api_processes_argument(serve)
-    serve.set_defaults(handler=_serve)
+    serve.set_defaults(handler=_serve, parser=serve)
 
-    api = commands.add_parser("api", help="run only the HTTP API (uvicorn)")
+    api = commands.add_parser("api", help="run only the HTTP API (uvicorn)", allow_abbrev=False)
     _listen_arguments(api)
     api.add_argument(
         "--processes",
@@ -86,17 +89,21 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
         help="uvicorn processes serving the API (default 1)",
     )
     _no_migrate_argument(api)
-    api.set_defaults(handler=_api)
+    api.set_defaults(handler=_api, parser=api)
 
     worker = commands.add_parser(
-        "worker", help="run only the workers (huey's consumer), e.g. on another machine"
+        "worker",
+        help="run only the workers (huey's consumer), e.g. on another machine",
+        allow_abbrev=False,
     )
     _workers_argument(worker)
     _no_migrate_argument(worker)
-    worker.set_defaults(handler=_worker)
+    worker.set_defaults(handler=_worker, parser=worker)
 
-    migrate = commands.add_parser("migrate", help="bring the job table's schema up to date")
-    migrate.set_defaults(handler=_migrate)
+    migrate = commands.add_parser(
+        "migrate", help="bring the job table's schema up to date", allow_abbrev=False
+    )
+    migrate.set_defaults(handler=_migrate, parser=migrate)
 
 
 def _serve(args: argparse.Namespace) -> int:

@@ -84,12 +84,94 @@ def test_bad_input_is_one_line_and_status_2(tmp_path: Path, foreground: Path, ca
     names = {"fg": foreground, "missing": tmp_path / "missing.png", "text": text,
              "out": tmp_path / "out"}  # fmt: skip
     status, stdout, stderr = run_cli(capsys, *(a.format(**names) for a in args))
-    assert status == 2
-    lines = stderr.splitlines()
-    assert len(lines) == 1, stderr
-    assert lines[0].startswith("overture: error: ") and needle in lines[0]
+    error = assert_usage_error(status, stderr, "render")
+    assert needle in error
     assert stdout == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["foreground.png", "page.png"]
+
+
+def assert_usage_error(status: int, stderr: str, command: str) -> str:
+    """A mistake as argparse reports one: exit 2, the command's usage, one error line; returns
+    that line."""
+    assert status == 2, stderr
+    lines = stderr.splitlines()
+    assert lines and lines[0].startswith(f"usage: overture {command} "), stderr
+    errors = [line for line in lines if "error:" in line]
+    assert errors == [lines[-1]], stderr
+    assert lines[-1].startswith(f"overture {command}: error: "), stderr
+    # Every line before the error is the usage (wrapped): options, no traceback or text.
+    assert all(line.startswith(("usage:", " ")) for line in lines[:-1]), stderr
+    return lines[-1]
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["{fg}", "--frmes", "3", "-o", "{out}.mp4"], "unrecognized arguments: --frmes 3"),
+        # An abbreviation is a mistake too (allow_abbrev=False): --frame is not --frames.
+        (["{fg}", "--frame", "3", "-o", "{out}.mp4"], "unrecognized arguments: --frame 3"),
+        (["{fg}", "--thumb", "{out}-t", "-o", "{out}.mp4"], "--thumb"),
+        (["{fg}", "--out", "{out}.mp4"], "--out"),
+        (["{fg}", "-o", "{taken}/out.mp4"], "taken.mp4 is a file, not a folder"),
+        (["{fg}", "-o", "{taken}/sub/out.mp4"], "taken.mp4 is a file, not a folder"),
+        (["{fg}", "-o", "{taken}/frames"], "taken.mp4 is a file, not a folder"),
+        # No suffix: a folder of PNG frames, where a file is.
+        (["{fg}", "-o", "{notes}"], "notes: it is a file, not a folder"),
+        (["{fg}", "--thumbnails", "{taken}", "-o", "{out}.mp4"], "it is a file, not a folder"),
+        (["{fg}", "-o", "{long}/out.mp4"], "File name too long"),
+    ],
+)  # fmt: skip
+def test_command_line_mistakes_are_usage_errors(
+    tmp_path: Path, foreground: Path, capsys, args, needle
+):
+    taken = tmp_path / "taken.mp4"
+    taken.write_bytes(b"a file where a folder would go")
+    (tmp_path / "notes").write_text("a file")
+    names = {"fg": foreground, "out": tmp_path / "out", "taken": taken,
+             "notes": tmp_path / "notes", "long": tmp_path / ("x" * 300)}  # fmt: skip
+    argv = [a.format(**names) for a in args]
+    before = sorted(p.name for p in tmp_path.iterdir())
+    status, stdout, stderr = run_cli(capsys, *argv)
+    error = assert_usage_error(status, stderr, "render")
+    assert needle in error and "Errno" not in error
+    assert stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == before, "nothing was written"
+    assert taken.read_bytes() == b"a file where a folder would go"
+
+
+def test_a_folder_that_cannot_be_made_is_a_usage_error(tmp_path: Path, foreground: Path):
+    # Found only when the render creates it (a permission check passes as root): /proc
+    # refuses new folders whoever asks. The installed command, exit status and all.
+    run = subprocess.run(
+        [sys.executable, "-m", "service.cli", "render", str(foreground), "--frames", "2",
+         "-o", "/proc/overture-test/out.mp4"],
+        capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT,
+        timeout=120,
+    )  # fmt: skip
+    error = assert_usage_error(run.returncode, run.stderr, "render")
+    assert "/proc/overture-test" in error and "Errno" not in error, error
+
+
+@pytest.mark.parametrize(
+    ("argv", "command"),
+    [
+        (["serve", "--prot", "8000"], "serve"),
+        (["serve", "--work", "2"], "serve"),  # an abbreviation of --workers
+        (["api", "--port", "0"], "api"),
+        (["api", "--no-mig"], "api"),
+        (["worker", "--workers", "many"], "worker"),
+        (["worker", "--host", "x"], "worker"),
+        (["migrate", "now"], "migrate"),
+    ],
+)
+def test_service_command_mistakes_report_their_own_usage(capsys, argv, command):
+    try:
+        status = main(argv)
+    except SystemExit as exc:
+        status = int(exc.code or 0)
+    out, err = capsys.readouterr()
+    assert_usage_error(status, err, command)
+    assert out == ""
 
 
 def test_progress_bar_only_on_a_terminal(tmp_path: Path, foreground: Path):
