@@ -22,6 +22,7 @@ Encoding
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import fcntl
 import functools
 import io
@@ -29,11 +30,13 @@ import os
 import queue
 import re
 import shutil
+import signal
 import struct
 import subprocess
 import tempfile
 import threading
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -619,6 +622,37 @@ def _partial(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
 
 
+def _libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+
+
+_LIBC = _libc()  # loaded at import: the child must not dlopen between fork and exec
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_this_thread() -> Callable[[], None] | None:
+    """A ``preexec_fn`` asking Linux to SIGKILL the child when the thread that started it
+    ends (its process killed included): an encoder left behind by a killed worker would be
+    re-parented to init and go on eating memory. None where ``prctl`` does not exist.
+
+    Linux ties the signal to the creating *thread*: the writer is opened by the render's own
+    thread, which outlives it (a render ends by closing or aborting its writer)."""
+    if _LIBC is None or not hasattr(_LIBC, "prctl"):
+        return None
+    parent = os.getpid()
+    prctl = _LIBC.prctl
+
+    def setup() -> None:
+        prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before the request was in place
+            os._exit(1)
+
+    return setup
+
+
 _OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|out of memory", re.I)
 
 
@@ -645,7 +679,11 @@ class _FfmpegWriter(FrameWriter):
             pixels="rgb24" if self._yuv is None else "yuv420p",
         )
         self._process = subprocess.Popen(
-            command, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr
+            command,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=self._stderr,
+            preexec_fn=_die_with_this_thread(),
         )
         if hasattr(fcntl, "F_SETPIPE_SZ") and self._process.stdin is not None:
             # A 1 MiB pipe instead of 64 KiB: sixteen times fewer wake-ups per 1080p frame.

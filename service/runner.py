@@ -13,21 +13,37 @@ Shutdown: SIGTERM or Ctrl-C (SIGINT) reaches the supervisor only (its children r
 own process group, so a terminal's Ctrl-C does not hit them unordered); it sends SIGTERM to
 both children and waits. uvicorn closes its listener and finishes open requests; huey's
 consumer treats SIGTERM as "interrupt now": each worker's running job is released and
-enqueued again (huey's SIGNAL_INTERRUPTED), then the workers exit. A child still alive after
-:data:`SHUTDOWN_SECONDS`, or a second signal, gets SIGKILL. If one child dies on its own the
-supervisor stops the other and exits 1, for systemd or the like to restart the whole.
+enqueued again (huey's SIGNAL_INTERRUPTED), then the workers exit. If one child dies on its
+own the supervisor stops the other and exits 1, for systemd or the like to restart the whole.
+
+Bounded: SIGTERM to ``serve``, ``api`` or ``worker`` ends every process it started within
+``OVERTURE_SHUTDOWN_SECONDS`` (:attr:`Settings.shutdown_seconds`), whatever a render does. A
+render stuck in C code, or blocked writing to an encoder that no longer reads, never sees the
+interrupt, so:
+
+- the consumer gives its workers :func:`worker_grace_seconds` (the setting less
+  :data:`KILL_RESERVE_SECONDS`), then SIGKILLs each worker still alive with everything under
+  it (ffmpeg), and releases the jobs those workers held (found by the lease owner,
+  ``host:pid:nonce``): queued again at once, the attempt not counted, enqueued for the next
+  worker, instead of waiting for the lease to expire;
+- the supervisor, at the setting, SIGKILLs whatever of its children's trees is left and
+  releases their jobs the same way;
+- ``overture worker`` and ``overture api`` also arm a watchdog when the signal comes: if the
+  process is still there at the setting (its own main loop stuck), it kills its tree and exits.
 
 Every child dies with its parent (Linux ``PR_SET_PDEATHSIG``): SIGTERM for the supervisor's
-children, SIGKILL for huey's forked workers (a lease then covers the job), so no process
-outlives a killed supervisor or consumer.
+children, SIGKILL for huey's forked workers (a lease then covers the job) and for the ffmpeg a
+render starts (:mod:`engine.media`), so no process outlives a killed supervisor or consumer.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import logging
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -35,7 +51,7 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from huey.consumer import Consumer
 
@@ -48,8 +64,9 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger("overture.runner")
 
-# How long the supervisor waits for its children after SIGTERM before it SIGKILLs them.
-SHUTDOWN_SECONDS = 20.0
+# Of Settings.shutdown_seconds, what the consumer keeps for killing its stuck workers and
+# releasing their jobs (before the supervisor's own deadline): the workers get the rest.
+KILL_RESERVE_SECONDS = 1.5
 # Longest pause of an idle worker between two polls of a SQLite queue (Redis and PostgreSQL
 # block on the server instead): the pick-up latency of a job on an idle service.
 POLL_MAX_SECONDS = 0.5
@@ -93,6 +110,121 @@ def die_with_parent(signum: int) -> None:
         _LIBC.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
     if os.getppid() != parent:  # the parent died before the request was in place
         os._exit(1)
+
+
+def descendants(pid: int) -> list[int]:
+    """Every process under ``pid`` (read from ``/proc``; empty once it is gone)."""
+    found: list[int] = []
+    todo = [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            tasks = list(Path(f"/proc/{parent}/task").iterdir())
+        except OSError:
+            continue
+        for task in tasks:
+            try:
+                children = [int(c) for c in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            found.extend(children)
+            todo.extend(children)
+    return found
+
+
+def kill_tree(pid: int) -> list[int]:
+    """SIGKILL ``pid`` and everything under it; returns the pids signalled.
+
+    The tree is read first, the children killed before the parent, so that none is
+    re-parented to init between the read and the kill."""
+    pids = [*reversed(descendants(pid)), pid]
+    for target in pids:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(target, signal.SIGKILL)
+    return pids
+
+
+def release_jobs_of(
+    settings: Settings, pids: Sequence[int], *, store: object = None, queue: object = None
+) -> list[str]:
+    """Give back the running jobs whose lease owner is one of ``pids`` on this host (they were
+    SIGKILLed mid-render by a shutdown): queued again without counting the attempt, and
+    enqueued, so another worker takes each at once. Returns their ids; never raises (the
+    lease expiry remains the fallback)."""
+    from service.queue import JobQueue
+    from service.store import JobStore
+
+    prefixes = tuple(f"{socket.gethostname()}:{pid}:" for pid in pids)
+    if not prefixes:
+        return []
+    own_store = store is None
+    job_store: JobStore = JobStore.from_url(settings.resolved_database_url) if own_store else store  # type: ignore[assignment]
+    released: list[str] = []
+    try:
+        cursor = None
+        while True:
+            page, cursor = job_store.list(status="running", limit=200, cursor=cursor)
+            for job in page:
+                owner = job.lease_owner
+                if owner and owner.startswith(prefixes) and job_store.release(job.id, owner):
+                    released.append(job.id)
+            if cursor is None:
+                break
+        if released:
+            job_queue: JobQueue = JobQueue(settings) if queue is None else queue  # type: ignore[assignment]
+            try:
+                for job_id in released:
+                    job_queue.enqueue(job_id)
+            finally:
+                if queue is None:
+                    job_queue.close()
+            logger.warning(
+                "released %d job(s) of killed worker(s) %s: %s",
+                len(released),
+                ", ".join(map(str, pids)),
+                ", ".join(released),
+            )
+    except Exception:
+        logger.exception("could not release the jobs of killed workers %s", list(pids))
+    finally:
+        if own_store:
+            job_store.close()
+    return released
+
+
+def arm_watchdog(seconds: float, what: str) -> None:
+    """In ``seconds``, if this process still runs, kill everything under it and exit 1: the
+    bound on a shutdown even when the process's own main loop is stuck. Once per process."""
+    global _WATCHDOG
+    if _WATCHDOG is not None:
+        return
+
+    def fire() -> None:
+        logger.error("%s did not stop within %.1fs: killing it", what, seconds)
+        for child in children_now():
+            kill_tree(child)
+        os._exit(1)
+
+    _WATCHDOG = threading.Timer(seconds, fire)
+    _WATCHDOG.daemon = True
+    _WATCHDOG.start()
+
+
+def children_now() -> list[int]:
+    """This process's direct children."""
+    me = os.getpid()
+    return [pid for pid in descendants(me) if _parent_of(pid) == me]
+
+
+def _parent_of(pid: int) -> int | None:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(stat.rsplit(")", 1)[1].split()[1])
+
+
+_WATCHDOG: threading.Timer | None = None
 
 
 def set_process_name(name: str) -> None:
@@ -146,15 +278,39 @@ def run_api(
         "log_level": "info",
         # One log line per request costs more than the request on a small machine.
         "access_log": False,
-        "timeout_graceful_shutdown": API_GRACEFUL_SECONDS,
+        # Within the shutdown bound, with room for the lifespan's shutdown after it.
+        "timeout_graceful_shutdown": max(
+            1, int(min(API_GRACEFUL_SECONDS, settings.shutdown_seconds / 2))
+        ),
     }
     if processes > 1:
         uvicorn.run(APP_FACTORY, factory=True, workers=processes, **options)  # type: ignore[arg-type]
         return 0
     from service.api.app import create_app
 
-    uvicorn.Server(uvicorn.Config(create_app(settings), **options)).run()  # type: ignore[arg-type]
+    config = uvicorn.Config(create_app(settings), **options)  # type: ignore[arg-type]
+    _bounded_server(config, settings.shutdown_seconds).run()
     return 0
+
+
+def _bounded_server(config: Any, shutdown_seconds: float) -> Any:
+    """A uvicorn server bounded by ``shutdown_seconds`` (uvicorn is imported only here: the
+    consumer and the command line have no use for it)."""
+    import uvicorn
+
+    class BoundedServer(uvicorn.Server):
+        """uvicorn's server, with :func:`arm_watchdog` at the first SIGTERM / SIGINT: an
+        open request or a lifespan hook that never ends cannot hold the shutdown forever."""
+
+        def __init__(self, config: uvicorn.Config, shutdown_seconds: float) -> None:
+            super().__init__(config)
+            self.shutdown_seconds = shutdown_seconds
+
+        def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+            arm_watchdog(self.shutdown_seconds, "the API")
+            super().handle_exit(sig, frame)
+
+    return BoundedServer(config, shutdown_seconds)
 
 
 # -- the consumer ----------------------------------------------------------------------------
@@ -192,17 +348,55 @@ def _worker_started() -> None:
             )
 
 
+def worker_grace_seconds(shutdown_seconds: float) -> float:
+    """How long the consumer lets interrupted workers stop by themselves before it kills
+    them: the shutdown bound less :data:`KILL_RESERVE_SECONDS` (at least half of it)."""
+    return max(shutdown_seconds - KILL_RESERVE_SECONDS, shutdown_seconds / 2)
+
+
 class _SweepingConsumer(Consumer):
     """huey's consumer, ticking the sweeper from its main loop (see :class:`Sweeper` for why
-    not from a thread of its own)."""
+    not from a thread of its own), with a bounded stop: workers that do not exit within
+    :func:`worker_grace_seconds` are SIGKILLed with their children and their jobs released."""
 
-    def __init__(self, huey: Huey, *, sweeper: Sweeper, **options: object) -> None:
+    def __init__(
+        self, huey: Huey, *, sweeper: Sweeper, settings: Settings, **options: object
+    ) -> None:
         super().__init__(huey, **options)
         self.sweeper = sweeper
+        self.settings = settings
 
     def loop(self, health_check_ts: float | None = None) -> float | None:
         self.sweeper.tick()
         return super().loop(health_check_ts)
+
+    def _handle_signal(self, signum: int, frame: FrameType | None) -> None:
+        if signum in (signal.SIGTERM, signal.SIGINT):
+            # Whatever happens to the main loop, the process ends within the bound.
+            arm_watchdog(self.settings.shutdown_seconds, "the consumer")
+        super()._handle_signal(signum, frame)
+
+    def stop(self, graceful: bool = False) -> None:
+        deadline = time.monotonic() + worker_grace_seconds(self.settings.shutdown_seconds)
+        super().stop(graceful=graceful)  # SIGTERM: interrupt now; SIGINT: join, then interrupt
+        self._kill_stragglers(deadline)
+
+    def _kill_stragglers(self, deadline: float) -> None:
+        """Wait for the workers and the scheduler until ``deadline``; SIGKILL the rest with
+        everything under them, and release the jobs the killed workers held."""
+        procs = [proc for _, proc in self.worker_threads] + [self.scheduler]
+        for proc in procs:
+            proc.join(max(deadline - time.monotonic(), 0))
+        stuck = [proc for proc in procs if proc.is_alive()]
+        if not stuck:
+            return
+        killed: list[int] = []
+        for proc in stuck:
+            logger.warning("worker %d did not stop in time (a stuck render): killing it", proc.pid)
+            killed.extend(kill_tree(proc.pid))
+        for proc in stuck:
+            proc.join()
+        release_jobs_of(self.settings, killed, store=self.sweeper.store, queue=self.sweeper.queue)
 
 
 def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool = True) -> int:
@@ -235,6 +429,9 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
     consumer = _SweepingConsumer(
         queue.huey,
         sweeper=sweeper,
+        settings=settings,
+        # SIGINT (huey's graceful stop) lets running jobs finish this long, then interrupts.
+        shutdown_timeout=worker_grace_seconds(settings.shutdown_seconds),
         workers=count,
         worker_type=WORKER_PROCESS,
         periodic=False,
@@ -346,27 +543,38 @@ def serve(
         if signals:
             logger.info("received %s: shutting down", signal.Signals(signals[0]).name)
     finally:
-        _stop_children(list(children.values()), signals)
+        _stop_children(list(children.values()), signals, settings)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     logger.info("overture stopped")
     return status
 
 
-def _stop_children(children: list[subprocess.Popen[bytes]], signals: list[int]) -> None:
-    """SIGTERM every child, wait; SIGKILL after SHUTDOWN_SECONDS or at another Ctrl-C."""
+def _stop_children(
+    children: list[subprocess.Popen[bytes]], signals: list[int], settings: Settings
+) -> None:
+    """SIGTERM every child and wait; at ``settings.shutdown_seconds`` (or at another Ctrl-C)
+    SIGKILL what is left of each child's tree and release the jobs its workers held."""
     seen = signals.count(signal.SIGINT)
     for proc in children:
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + SHUTDOWN_SECONDS
+    deadline = time.monotonic() + settings.shutdown_seconds
     while any(proc.poll() is None for proc in children):
         if time.monotonic() > deadline or signals.count(signal.SIGINT) > seen:
             logger.warning("children did not stop in time: killing them")
+            killed: list[int] = []
             for proc in children:
                 if proc.poll() is None:
-                    proc.kill()
+                    killed.extend(kill_tree(proc.pid))
             for proc in children:
                 proc.wait()
+            release_jobs_of(settings, killed)
             break
         time.sleep(0.05)
+    # A child that exited by itself may have left processes behind (its own killed
+    # workers' encoders are covered by PR_SET_PDEATHSIG; this is for anything else in its
+    # process group, which is the child's pid).
+    for proc in children:
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.killpg(proc.pid, signal.SIGKILL)
