@@ -20,6 +20,7 @@ again at once; a worker killed outright is recovered by the sweeper when its lea
 from __future__ import annotations
 
 import contextlib
+import errno
 import logging
 import os
 import shutil
@@ -84,6 +85,34 @@ def error_of(exc: BaseException) -> dict[str, str]:
     if isinstance(exc, EngineError) and exc.field and exc.field not in detail:
         detail = f"{exc.field}: {detail}"
     return {"type": slug, "detail": detail}
+
+
+# "No space left on device" / "Disk quota exceeded": an OSError's errno, or in ffmpeg's
+# last line when it is the encoder that could not write.
+_DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+_DISK_FULL_TEXT = ("No space left on device", "Disk quota exceeded")
+
+
+def storage_full_error(exc: BaseException) -> dict[str, str] | None:
+    """``{"type": "storage-full", ...}`` when ``exc`` (or what caused it) is a full disk,
+    else None. (error_of may learn the same; this one also reads ffmpeg's message.)"""
+    chain: list[BaseException] = []
+    link: BaseException | None = exc
+    while link is not None and link not in chain:  # a chain can loop back on itself
+        chain.append(link)
+        link = link.__cause__ or link.__context__
+    full = any(
+        (isinstance(e, OSError) and e.errno in _DISK_FULL_ERRNOS)
+        or any(text in str(e) for text in _DISK_FULL_TEXT)
+        for e in chain
+    )
+    if not full:
+        return None
+    return {
+        "type": "storage-full",
+        "detail": "The service ran out of disk space while writing this video. "
+        "Submit the job again later.",
+    }
 
 
 def warm_up() -> None:
@@ -261,11 +290,18 @@ class JobRunner:
         except RenderCanceled:
             return self._stopped(job.id, files, published=False)
         except Exception as exc:
-            if isinstance(exc, EngineError):
+            error = storage_full_error(exc) or error_of(exc)
+            if error["type"] == "storage-full":
+                logger.warning("job %s failed: the disk is full (%s)", job.id, exc)
+            elif isinstance(exc, EngineError):
                 logger.info("job %s failed: %s", job.id, exc)
             else:
                 logger.exception("job %s failed unexpectedly", job.id)
-            self.store.fail(job.id, owner, error_of(exc))
+            # The partial files go before the failure is written: on a full disk they are
+            # the room a job table on the same disk (SQLite) needs to record it. A failure
+            # recorded is final: the job is not retried (a full disk would fail it again).
+            shutil.rmtree(attempt, ignore_errors=True)
+            self.store.fail(job.id, owner, error)
             return "failed"
         finally:
             heartbeat.stop()

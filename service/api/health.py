@@ -1,9 +1,11 @@
 """Liveness, readiness and Prometheus metrics.
 
 ``/healthz`` answers as long as the process serves requests; ``/readyz`` also reaches the
-database and the queue (503 problem naming what failed); ``/metrics`` is the Prometheus text
-exposition format (version 0.0.4), written by hand: three metric families do not need a
-client library.
+database and the queue, and finds at least ``OVERTURE_MIN_FREE_BYTES`` free on the files
+folder (503 problem whose ``checks`` name what failed: ``database``, ``queue``, ``storage``),
+so that a load balancer stops sending uploads to an API whose disk is full; ``/metrics`` is
+the Prometheus text exposition format (version 0.0.4), written by hand: three metric
+families do not need a client library.
 """
 
 from __future__ import annotations
@@ -13,10 +15,12 @@ import logging
 from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
-from service.api.deps import Queue, QueueDep, StoreDep
+from service.api.deps import Queue, QueueDep, SettingsDep, StoreDep
 from service.api.problems import problems
+from service.api.submit import free_bytes
 from service.errors import ServiceUnavailable
 from service.schemas import Health
+from service.settings import Settings
 from service.store import JobStore
 
 log = logging.getLogger(__name__)
@@ -36,9 +40,9 @@ async def healthz() -> Health:
     operation_id="readyz",
     response_model=Health,
     responses=problems(503),
-    summary="Database and queue reachable",
+    summary="Database and queue reachable, room on the files folder",
 )
-async def readyz(store: StoreDep, queue: QueueDep) -> Health:
+async def readyz(store: StoreDep, queue: QueueDep, settings: SettingsDep) -> Health:
     failed: dict[str, str] = {}
     for name, ping in (("database", store.ping), ("queue", queue.ping)):
         try:
@@ -46,9 +50,29 @@ async def readyz(store: StoreDep, queue: QueueDep) -> Health:
         except Exception as exc:
             log.warning("readiness: %s unreachable: %s", name, exc)
             failed[name] = type(exc).__name__
+    problems_seen = [f"{name} unreachable" for name in failed]
+    storage = _storage_problem(settings)
+    if storage is not None:
+        log.warning("readiness: %s", storage)
+        failed["storage"] = storage
+        problems_seen.append("storage full")
     if failed:
-        raise ServiceUnavailable(f"not ready: {', '.join(failed)} unreachable", checks=failed)
+        raise ServiceUnavailable(f"not ready: {', '.join(problems_seen)}", checks=failed)
     return Health(status="ready")
+
+
+def _storage_problem(settings: Settings) -> str | None:
+    """Why the files folder cannot take new jobs, or None (a stat: cheap for a probe)."""
+    try:
+        free = free_bytes(settings)
+    except OSError as exc:  # the folder is gone, or its network mount is
+        return f"the files folder cannot be read: {exc.strerror or exc}"
+    if free < settings.min_free_bytes:
+        return (
+            f"{free} bytes free on the files folder, under OVERTURE_MIN_FREE_BYTES "
+            f"({settings.min_free_bytes})"
+        )
+    return None
 
 
 def _collect(store: JobStore, queue: Queue) -> str:

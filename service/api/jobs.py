@@ -86,7 +86,7 @@ def _job_response(
     responses={
         202: {"description": "Queued: the new job; Location names it."},
         200: {"model": Job, "description": "Idempotency-Key seen before: the first job."},
-        **problems(400, 413, 415, 422, 429, 503),
+        **problems(400, 413, 415, 422, 429, 503, 507),
     },
     openapi_extra=_CREATE_BODY,
     summary="Submit a job",

@@ -19,6 +19,8 @@ _DESCRIPTIONS: dict[int, str] = {
     "limit-exceeded (limit, limit_value).",
     429: "Too many queued jobs (queue-full), with Retry-After.",
     503: "Database or queue unreachable (service-unavailable), with Retry-After.",
+    507: "No room for the files: free space under min_free_bytes, or the disk filled up "
+    "while the upload was written (storage-full), with Retry-After.",
 }
 
 

@@ -7,16 +7,26 @@ unknown ones, and checks the configured limits, each reported with its name and 
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
+import shutil
 import uuid
 from dataclasses import dataclass
 from typing import Any
 
+from sqlalchemy.exc import OperationalError
+
 from engine.errors import EngineError
 from engine.fit import output_size
 from engine.spec import OvertureSpec
-from service.errors import LimitExceeded, QueueFull, UnknownSpecField, ValidationFailed
+from service.errors import (
+    LimitExceeded,
+    QueueFull,
+    StorageFull,
+    UnknownSpecField,
+    ValidationFailed,
+)
 from service.files import VIDEO_EXTENSIONS, JobFiles
 from service.schemas import (
     DEFAULT_FORMAT,
@@ -154,13 +164,14 @@ def store_job(
     """Write the inputs under a new job's folder, then insert its row (blocking; run it in a
     thread). Returns ``(job, created)``; a concurrent request with the same idempotency key
     that won the race gives its job and ``created=False``, and this one's files are removed."""
+    uploads = [u for u in (form.foreground, form.background) if u is not None]
+    check_free_space(settings, need=sum(len(u.data) for u in uploads))
     job_id = uuid.uuid4().hex
     files = JobFiles(settings.files_path, job_id)
     inputs: dict[str, str | None] = {"foreground": None, "background": None}
     try:
-        for upload in (form.foreground, form.background):
-            if upload is not None:
-                inputs[upload.role] = _write_input(files, upload)
+        for upload in uploads:
+            inputs[upload.role] = _write_input(files, upload)
         job, created = store.create(
             request.to_mapping(),
             inputs,
@@ -169,12 +180,48 @@ def store_job(
             idempotency_key=idempotency_key,
             job_id=job_id,
         )
+    except OSError as exc:
+        files.remove()  # a half-written input must not stay, nor count as a job's
+        if exc.errno in DISK_FULL_ERRNOS:
+            raise _storage_full(settings) from None
+        raise
+    except OperationalError as exc:
+        files.remove()
+        # SQLite's SQLITE_FULL: the job table shares the full disk. Not "database down".
+        if "disk is full" in str(exc.orig):
+            raise _storage_full(settings) from None
+        raise
     except BaseException:
         files.remove()
         raise
     if not created:
         files.remove()
     return job, created
+
+
+# "No space left on device" and "disk quota exceeded": no room for the files, whatever the
+# free space the file system reports to everyone else.
+DISK_FULL_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT})
+
+
+def free_bytes(settings: Settings) -> int:
+    """Free space (for an unprivileged writer) on the file system of the files folder."""
+    return shutil.disk_usage(settings.files_path).free
+
+
+def check_free_space(settings: Settings, *, need: int = 0) -> None:
+    """507 ``storage-full`` unless ``need`` bytes fit with ``min_free_bytes`` to spare: the
+    room the service keeps for the videos of jobs already accepted."""
+    if free_bytes(settings) - need < settings.min_free_bytes:
+        raise _storage_full(settings)
+
+
+def _storage_full(settings: Settings) -> StorageFull:
+    return StorageFull(
+        "the service has no room to store new jobs right now; retry later",
+        limit="min_free_bytes",
+        limit_value=settings.min_free_bytes,
+    )
 
 
 def _write_input(files: JobFiles, upload: ImageUpload) -> str:
