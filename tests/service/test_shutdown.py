@@ -181,3 +181,39 @@ def test_the_encoder_dies_with_a_killed_worker(
             os.kill(encoder, signal.SIGKILL)
         worker.send_signal(signal.SIGTERM)
         worker.wait(timeout=30)
+
+
+@pytest.mark.e2e
+def test_sigterm_to_api_with_an_open_event_stream(
+    tmp_path: Path, settings: Settings, store: JobStore, make_job, foreground: Path
+) -> None:
+    # An event stream of a queued job never ends by itself (no worker here): the API must
+    # still be gone within the bound.
+    import httpx
+    from waiting import free_port
+
+    job = make_job(foreground)
+    port = free_port()
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")}
+    env.update(ENV, PYTHONUNBUFFERED="1", OVERTURE_DATA_DIR=str(settings.data_dir))
+    api = subprocess.Popen(
+        [*OVERTURE, "api", "--port", str(port), "--no-migrate"], cwd=REPO, env=env,
+        stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    url = f"http://127.0.0.1:{port}"
+    try:
+        wait_for(lambda: httpx.get(f"{url}/healthz").status_code == 200, timeout=60, what="api")
+        with (
+            httpx.Client(timeout=30) as client,
+            client.stream("GET", f"{url}/v1/jobs/{job.id}/events") as stream,
+        ):
+            lines = stream.iter_lines()
+            assert next(line for line in lines if line.startswith("event:")) == "event: status"
+            elapsed = _stop_and_time(api, _snapshot(api.pid))
+        print(f"api, open event stream: gone {elapsed:.2f}s after SIGTERM")
+        # uvicorn re-raises the signal once it has shut down: killed by SIGTERM, cleanly.
+        assert api.wait(timeout=5) in (0, -signal.SIGTERM)
+    finally:
+        if api.poll() is None:
+            api.kill()
+            api.wait()
