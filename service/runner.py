@@ -60,6 +60,8 @@ from service.settings import Settings
 if TYPE_CHECKING:
     from huey import Huey
 
+    from service.queue import JobQueue
+    from service.store import JobStore
     from service.sweeper import Sweeper
 
 logger = logging.getLogger("overture.runner")
@@ -145,22 +147,29 @@ def kill_tree(pid: int) -> list[int]:
 
 
 def release_jobs_of(
-    settings: Settings, pids: Sequence[int], *, store: object = None, queue: object = None
+    settings: Settings,
+    pids: Sequence[int],
+    *,
+    store: JobStore | None = None,
+    queue: JobQueue | None = None,
 ) -> list[str]:
     """Give back the running jobs whose lease owner is one of ``pids`` on this host (they were
     SIGKILLed mid-render by a shutdown): queued again without counting the attempt, and
-    enqueued, so another worker takes each at once. Returns their ids; never raises (the
-    lease expiry remains the fallback)."""
+    enqueued, so another worker takes each at once. Returns their ids. Never raises: the
+    lease expiry remains the fallback. ``store`` / ``queue``: open ones to use (else made
+    here and closed)."""
     from service.queue import JobQueue
     from service.store import JobStore
 
     prefixes = tuple(f"{socket.gethostname()}:{pid}:" for pid in pids)
-    if not prefixes:
-        return []
-    own_store = store is None
-    job_store: JobStore = JobStore.from_url(settings.resolved_database_url) if own_store else store  # type: ignore[assignment]
     released: list[str] = []
+    if not prefixes:
+        return released
+    job_store = store
+    job_queue = queue
     try:
+        if job_store is None:
+            job_store = JobStore.from_url(settings.resolved_database_url)
         cursor = None
         while True:
             page, cursor = job_store.list(status="running", limit=200, cursor=cursor)
@@ -171,13 +180,10 @@ def release_jobs_of(
             if cursor is None:
                 break
         if released:
-            job_queue: JobQueue = JobQueue(settings) if queue is None else queue  # type: ignore[assignment]
-            try:
-                for job_id in released:
-                    job_queue.enqueue(job_id)
-            finally:
-                if queue is None:
-                    job_queue.close()
+            if job_queue is None:
+                job_queue = JobQueue(settings)
+            for job_id in released:
+                job_queue.enqueue(job_id)  # else the sweeper's requeue timer finds it
             logger.warning(
                 "released %d job(s) of killed worker(s) %s: %s",
                 len(released),
@@ -187,8 +193,10 @@ def release_jobs_of(
     except Exception:
         logger.exception("could not release the jobs of killed workers %s", list(pids))
     finally:
-        if own_store:
+        if store is None and job_store is not None:
             job_store.close()
+        if queue is None and job_queue is not None:
+            job_queue.close()
     return released
 
 
