@@ -6,12 +6,17 @@ A client never chooses a name that reaches the file system: uploads are stored a
 
 from __future__ import annotations
 
+import errno
 import re
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
 _JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+
+# "No space left on device" and "disk quota exceeded": no room for the files, whatever the
+# free space the file system reports to everyone else.
+DISK_FULL_ERRNOS: frozenset[int] = frozenset({errno.ENOSPC, errno.EDQUOT})
 
 VIDEO_EXTENSIONS: dict[str, str] = {
     "mp4": ".mp4",

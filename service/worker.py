@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import errno
 import logging
 import os
 import resource
@@ -45,7 +44,7 @@ from engine.errors import (
     RenderCanceled,
     SpecError,
 )
-from service.files import JobFiles
+from service.files import DISK_FULL_ERRNOS, JobFiles
 from service.queue import JobQueue
 from service.schemas import DEFAULT_FORMAT, DEFAULT_THUMBNAIL_WIDTH
 from service.settings import Settings
@@ -100,7 +99,7 @@ def error_of(exc: BaseException) -> dict[str, str]:
     SpecError, OutputFor..  ``validation-error``      the engine's own sentence about the field
     other EngineError       ``render-failed``         the engine's own sentence
     MemoryError             ``resources-exhausted``   more memory than a worker may use
-    OSError ENOSPC          ``storage-full``          the service's storage is full
+    OSError ENOSPC/EDQUOT   ``storage-full``          the service's storage is full
     anything else           ``internal-error``        an internal error, logged
     ======================  ========================  ==========================================
     """
@@ -127,7 +126,7 @@ def error_of(exc: BaseException) -> dict[str, str]:
             "The render needed more memory than a worker may use; a smaller image or output "
             "size needs less.",
         )
-    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
+    if _disk_full(exc):
         return _error(
             "storage-full",
             "The render stopped because the service's storage is full; submit the job again later.",
@@ -136,6 +135,25 @@ def error_of(exc: BaseException) -> dict[str, str]:
         "internal-error",
         "The render failed because of an internal error; the service's log has the details.",
     )
+
+
+# ffmpeg's last line when it is the encoder that could not write (the engine turns it into an
+# ENOSPC OSError; a message read elsewhere may still carry only the text).
+_DISK_FULL_TEXT = ("No space left on device", "Disk quota exceeded")
+
+
+def _disk_full(exc: BaseException) -> bool:
+    """Whether ``exc``, or anything in its chain of causes, is a full disk or quota."""
+    seen: list[BaseException] = []
+    link: BaseException | None = exc
+    while link is not None and link not in seen:  # a chain can loop back on itself
+        seen.append(link)
+        if isinstance(link, OSError) and link.errno in DISK_FULL_ERRNOS:
+            return True
+        if any(text in str(link) for text in _DISK_FULL_TEXT):
+            return True
+        link = link.__cause__ or link.__context__
+    return False
 
 
 def _error(slug: str, detail: str) -> dict[str, str]:
@@ -382,11 +400,17 @@ class JobRunner:
                 # the lease: the sweeper gives it another attempt.
                 logger.exception("job %s: rendered, but its state could not be read", job.id)
                 return "unrecorded"
-            if isinstance(exc, EngineError):
+            error = error_of(exc)
+            if error["type"] == "storage-full":
+                logger.warning("job %s failed: the disk is full (%s)", job.id, exc)
+            elif isinstance(exc, EngineError):
                 logger.info("job %s failed: %s", job.id, exc)
             else:
                 logger.exception("job %s failed unexpectedly", job.id)
-            error = error_of(exc)
+            # The partial files go before the failure is written: on a full disk they are
+            # the room a job table on the same disk (SQLite) needs to record it. A failure
+            # recorded is final: the job is not retried (a full disk would fail it again).
+            shutil.rmtree(attempt, ignore_errors=True)
             done = self._record(
                 job.id, heartbeat, "failure", lambda: self.store.fail(job.id, owner, error)
             )

@@ -89,7 +89,7 @@ def _job_response(
             "model": Job,
             "description": "Idempotency-Key seen before with the same request: the first job.",
         },
-        **problems(400, 413, 415, 422, 429, 503),
+        **problems(400, 413, 415, 422, 429, 503, 507),
     },
     openapi_extra=_CREATE_BODY,
     summary="Submit a job",

@@ -10,9 +10,12 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import shutil
 import uuid
 from dataclasses import dataclass
 from typing import Any
+
+from sqlalchemy.exc import OperationalError
 
 from engine.errors import EngineError
 from engine.fit import output_size
@@ -21,10 +24,11 @@ from service.errors import (
     IdempotencyKeyReused,
     LimitExceeded,
     QueueFull,
+    StorageFull,
     UnknownSpecField,
     ValidationFailed,
 )
-from service.files import VIDEO_EXTENSIONS, JobFiles
+from service.files import DISK_FULL_ERRNOS, VIDEO_EXTENSIONS, JobFiles
 from service.schemas import (
     DEFAULT_FORMAT,
     DEFAULT_THUMBNAIL_WIDTH,
@@ -257,13 +261,14 @@ def store_job(
     and request that won the race gives its job and ``created=False``, and this one's files
     are removed. The queue limit is checked with the insert, atomically (429
     ``queue-full``); a key that meanwhile went to another request is 422."""
+    uploads = [u for u in (form.foreground, form.background) if u is not None]
+    check_free_space(settings, need=sum(len(u.data) for u in uploads))
     job_id = uuid.uuid4().hex
     files = JobFiles(settings.files_path, job_id)
     inputs: dict[str, str | None] = {"foreground": None, "background": None}
     try:
-        for upload in (form.foreground, form.background):
-            if upload is not None:
-                inputs[upload.role] = _write_input(files, upload)
+        for upload in uploads:
+            inputs[upload.role] = _write_input(files, upload)
         job, created = store.create(
             request.to_mapping(),
             inputs,
@@ -279,12 +284,43 @@ def store_job(
     except IdempotencyConflict as exc:
         files.remove()
         raise _key_reused(exc) from None
+    except OSError as exc:
+        files.remove()  # a half-written input must not stay, nor count as a job's
+        if exc.errno in DISK_FULL_ERRNOS:
+            raise _storage_full(settings) from None
+        raise
+    except OperationalError as exc:
+        files.remove()
+        # SQLite's SQLITE_FULL: the job table shares the full disk. Not "database down".
+        if "disk is full" in str(exc.orig):
+            raise _storage_full(settings) from None
+        raise
     except BaseException:
         files.remove()
         raise
     if not created:
         files.remove()
     return job, created
+
+
+def free_bytes(settings: Settings) -> int:
+    """Free space (for an unprivileged writer) on the file system of the files folder."""
+    return shutil.disk_usage(settings.files_path).free
+
+
+def check_free_space(settings: Settings, *, need: int = 0) -> None:
+    """507 ``storage-full`` unless ``need`` bytes fit with ``min_free_bytes`` to spare: the
+    room the service keeps for the videos of jobs already accepted."""
+    if free_bytes(settings) - need < settings.min_free_bytes:
+        raise _storage_full(settings)
+
+
+def _storage_full(settings: Settings) -> StorageFull:
+    return StorageFull(
+        "the service has no room to store new jobs right now; retry later",
+        limit="min_free_bytes",
+        limit_value=settings.min_free_bytes,
+    )
 
 
 def _write_input(files: JobFiles, upload: ImageUpload) -> str:
