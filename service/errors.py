@@ -29,6 +29,7 @@ exception's text, which may hold paths or SQL).
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -212,7 +213,33 @@ def problem(
     if instance is not None:
         body["instance"] = instance
     body.update(extensions)
-    return JSONResponse(body, status_code=status, headers=headers, media_type=PROBLEM_MEDIA_TYPE)
+    return ProblemResponse(body, status_code=status, headers=headers, media_type=PROBLEM_MEDIA_TYPE)
+
+
+class ProblemResponse(JSONResponse):
+    """A JSON response that cannot fail to render: an error answer quoting a client's value
+    (a lone surrogate, a NaN) must not turn into a second error and a 500."""
+
+    def render(self, content: Any) -> bytes:
+        try:
+            return super().render(content)
+        except (TypeError, ValueError):  # UnicodeEncodeError is a ValueError
+            return super().render(_renderable(content))
+
+
+def _renderable(value: Any) -> Any:
+    """``value`` with what strict JSON in UTF-8 cannot hold replaced by readable text."""
+    if isinstance(value, dict):
+        return {_renderable(str(k)): _renderable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_renderable(v) for v in value]
+    if isinstance(value, str):
+        return value.encode("utf-8", "backslashreplace").decode("utf-8")
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    if value is None or isinstance(value, bool | int | float):
+        return value
+    return _renderable(repr(value))
 
 
 def _allowed_methods(request: Request) -> list[str]:

@@ -11,7 +11,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+# fullmatch, not match with "$": "$" also matches before a final newline.
+_JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 VIDEO_EXTENSIONS: dict[str, str] = {
     "mp4": ".mp4",
@@ -37,7 +38,7 @@ class JobFiles:
     job_id: str
 
     def __post_init__(self) -> None:
-        if not _JOB_ID.match(self.job_id):
+        if not _JOB_ID.fullmatch(self.job_id):
             raise ValueError(f"not a job id: {self.job_id!r}")
 
     @property

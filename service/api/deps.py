@@ -29,7 +29,8 @@ class Queue(Protocol):
     def depth(self) -> int: ...
 
 
-_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+# fullmatch, not match with "$": "$" also matches before a final newline.
+_JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 
 async def get_settings(request: Request) -> Settings:
@@ -54,7 +55,7 @@ async def get_job(
     job_id: Annotated[str, Path(description="The job's id (32 hex digits).")],
 ) -> JobRecord:
     """The job of the path, or a 404 problem (malformed ids too: they name no job)."""
-    if not _JOB_ID.match(job_id):
+    if not _JOB_ID.fullmatch(job_id):
         raise NotFound(f"no job {job_id!r}: a job id is 32 hexadecimal digits")
     # The store straight from the app, not through StoreDep: one dependency less to solve on
     # GET /v1/jobs/{id}, the hottest route.

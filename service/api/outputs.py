@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import MalformedRangeHeader
@@ -33,6 +34,9 @@ _THUMBNAIL_TYPES = {"jpeg": ("jpg", "image/jpeg"), "webp": ("webp", "image/webp"
 # Outputs never change once a job succeeded; a client still revalidates with the ETag, since
 # a deleted job's id could in principle be reused.
 _CACHE_CONTROL = "private, max-age=0, must-revalidate"
+# A thumbnail's index: decimal digits, no sign, space or leading zero (ECMA-262 and Rust regex
+# alike: "$" is the end of the text, not before a final newline).
+THUMBNAIL_INDEX_PATTERN = r"^(0|[1-9][0-9]{0,8})$"
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
@@ -165,14 +169,28 @@ async def thumbnails(job: JobDep) -> Response:
     responses=_file_responses("image/jpeg", "image/webp"),
     summary="The thumbnail of frame k (from 0)",
 )
-async def thumbnail(request: Request, job: JobDep, settings: SettingsDep, k: int) -> Response:
+async def thumbnail(
+    request: Request,
+    job: JobDep,
+    settings: SettingsDep,
+    k: Annotated[
+        str,
+        # Digits only, no leading zero: a bare int would also take " 1", "1\n", "+1", "1_0" and
+        # "1.0" (pydantic's lax parsing), several URLs for one file.
+        PathParam(
+            pattern=THUMBNAIL_INDEX_PATTERN,
+            description="The frame's index, from 0, in decimal without leading zeros.",
+        ),
+    ],
+) -> Response:
     output = _output(job)
     count = _thumbnail_count(output)
-    if not 0 <= k < count:
+    index = int(k)
+    if not 0 <= index < count:
         raise NotFound(f"job {job.id} has {count} thumbnails (0..{count - 1}); no {k}")
     suffix, media_type = _THUMBNAIL_TYPES[output["thumbnails"].get("format", "jpeg")]
     files = JobFiles(settings.files_path, job.id)
-    return await file_response(request, files.thumbnails_dir / f"{k:05d}.{suffix}", media_type)
+    return await file_response(request, files.thumbnails_dir / f"{index:05d}.{suffix}", media_type)
 
 
 def _sprite(job: JobRecord) -> dict[str, Any]:

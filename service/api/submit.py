@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import uuid
 from dataclasses import dataclass
 from typing import Any
@@ -49,15 +50,108 @@ class JobRequest:
         }
 
 
+# The spec is flat but for two lists (angles, background_color); a few more levels leave room
+# and still stop a deeply nested document before the JSON decoder recurses into it.
+MAX_SPEC_DEPTH = 8
+
+
+class _NonFinite:
+    """What NaN, Infinity and numbers past float64's range decode to, so the field is named."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
+def _parse_float(text: str) -> float | _NonFinite:
+    value = float(text)
+    return value if math.isfinite(value) else _NonFinite(text)
+
+
+def _nesting_depth(text: str) -> int:
+    """The deepest nesting of arrays and objects in JSON ``text``, brackets in strings aside.
+
+    A plain scan (the spec part is at most 64 KiB): :func:`json.loads` recurses once per level
+    and fails with RecursionError, not ValueError, thousands of levels down."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for char in text:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif char == "\\":
+                escaped = True
+            elif char == '"':
+                in_string = False
+        elif char == '"':
+            in_string = True
+        elif char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth -= 1
+    return deepest
+
+
+def _is_valid_unicode(text: str) -> bool:
+    # A JSON escape like "\\ud800" decodes to a lone surrogate, which no UTF-8 text can hold.
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        return False
+    return True
+
+
+def _bad_value(value: Any) -> str | None:
+    """Why a decoded JSON value cannot be taken (a non-finite number, invalid Unicode)."""
+    if isinstance(value, _NonFinite):
+        return f"{value.text} is not a finite number"
+    if isinstance(value, str):
+        return None if _is_valid_unicode(value) else "a string is not valid Unicode"
+    if isinstance(value, list):
+        return next((why for why in map(_bad_value, value) if why), None)
+    if isinstance(value, dict):
+        for key, item in value.items():
+            why = _bad_value(key) or _bad_value(item)
+            if why:
+                return why
+    return None
+
+
+def _load_spec_json(text: str) -> Any:
+    """``json.loads`` for the spec, refusing (422) what Python's decoder takes but JSON (RFC
+    8259) or the spec cannot hold: NaN / Infinity / 1e400, lone surrogates, deep nesting."""
+    if _nesting_depth(text) > MAX_SPEC_DEPTH:
+        raise ValidationFailed(
+            f"spec is nested more than {MAX_SPEC_DEPTH} levels deep", field="spec"
+        )
+    try:
+        data = json.loads(text, parse_float=_parse_float, parse_constant=_NonFinite)
+    except RecursionError:  # the scan above should make this unreachable; never a 500
+        raise ValidationFailed("spec is nested too deeply", field="spec") from None
+    except ValueError as exc:
+        # The decoder's message quotes a position, not the text: safe to show.
+        raise ValidationFailed(f"spec is not valid JSON: {exc}", field="spec") from None
+    if isinstance(data, dict):
+        for key in data:
+            if not _is_valid_unicode(key):
+                raise ValidationFailed("a spec field name is not valid Unicode", field="spec")
+        for key, value in data.items():
+            why = _bad_value(value)
+            if why:
+                raise ValidationFailed(f"{key}: {why}", field=key)
+    else:
+        why = _bad_value(data)
+        if why:
+            raise ValidationFailed(f"spec: {why}", field="spec")
+    return data
+
+
 def parse_spec(text: str | None) -> JobRequest:
     """Parse the ``spec`` form field (JSON); an absent or empty one means every default."""
     if text is None or not text.strip():
         data: Any = {}
     else:
-        try:
-            data = json.loads(text)
-        except ValueError as exc:
-            raise ValidationFailed(f"spec is not valid JSON: {exc}", field="spec") from None
+        data = _load_spec_json(text)
     if not isinstance(data, dict):
         raise ValidationFailed(
             f"spec must be a JSON object, got {type(data).__name__}", field="spec"
@@ -100,8 +194,10 @@ def parse_spec(text: str | None) -> JobRequest:
 
 
 def _jsonable(value: object) -> Any:
+    """``value`` if a problem+json body can quote it as it is, else its ``repr``."""
     try:
-        json.dumps(value)
+        # As the response will encode it: no NaN, no lone surrogates (UnicodeEncodeError).
+        json.dumps(value, allow_nan=False, ensure_ascii=False).encode("utf-8")
     except (TypeError, ValueError):
         return repr(value)
     return value

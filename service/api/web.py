@@ -8,6 +8,7 @@ an application needs. The routes stay out of the OpenAPI schema: they are not pa
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from fastapi import APIRouter, HTTPException, Request
@@ -63,11 +64,27 @@ def index(request: Request) -> Response:
     return response
 
 
+@functools.cache
+def static_files() -> dict[str, Path]:
+    """Every file of the front end by its path under ``/static/`` (read once per process).
+
+    A request is looked up in this table, so a client's path never reaches the file system:
+    ``..``, NUL bytes, encoded slashes and over-long names are simply not in it (404)."""
+    return {
+        path.relative_to(STATIC_DIR).as_posix(): path
+        for path in sorted(STATIC_DIR.rglob("*"))
+        if path.is_file() and not path.name.startswith(".")
+    }
+
+
 @router.api_route("/static/{path:path}", methods=["GET", "HEAD"])
 def static_file(request: Request, path: str) -> Response:
     """A file of the front end; 404 for anything outside ``service/static/``."""
-    candidate = (STATIC_DIR / path).resolve()
-    if not candidate.is_relative_to(STATIC_DIR) or not candidate.is_file():
-        # The application's one error handler turns this into problem+json.
-        raise HTTPException(status_code=404, detail=f"no static file {path!r}")
+    candidate = static_files().get(path)
+    # Starlette's route pattern ends in "$", which also matches before a final newline: the
+    # path parameter of "/static/app.js\n" is "app.js". Only the exact path names the file.
+    if candidate is None or request.scope["path"] != f"/static/{path}":
+        # The application's one error handler turns this into problem+json; !r keeps control
+        # characters of the path out of the answer's text.
+        raise HTTPException(status_code=404, detail=f"no static file {path[:200]!r}")
     return _static_response(request, candidate)
