@@ -6,6 +6,10 @@ longer (chunked, or lying about its length) is cut off as soon as it passes the 
 parts are spooled by Starlette's parser (memory up to 1 MB, then a temporary file), so memory
 stays bounded whatever is sent.
 
+A body must also arrive whole before anything of it is used: as many bytes as its
+``Content-Length``, the multipart closing boundary at the end, the client still there. A cut
+off upload is a 400 ``bad-request``, never a job with whatever parts made it through.
+
 An image is accepted only after :func:`engine.media.probe_image` decoded it completely, with
 the pixel limit as Pillow's decompression-bomb guard; its stored extension comes from the
 decoded format, never from the client's file name.
@@ -20,6 +24,7 @@ from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
+from starlette.requests import ClientDisconnect
 
 from engine.errors import ImageDecodeError, ImageTooLargeError
 from engine.media import ImageInfo, probe_image
@@ -66,16 +71,21 @@ class JobForm:
     spec_text: str | None
 
 
-def check_declared_length(request: Request, max_bytes: int) -> None:
-    """Refuse at once a body whose ``Content-Length`` is over the limit."""
+def declared_length(request: Request) -> int | None:
+    """The request's ``Content-Length`` (None for a chunked body); 400 unless it is digits."""
     declared = request.headers.get("content-length")
     if declared is None:
-        return
-    try:
-        length = int(declared)
-    except ValueError:
-        raise BadRequest(f"Content-Length {declared!r} is not a number") from None
-    if length > max_bytes:
+        return None
+    # RFC 9110 8.6: 1*DIGIT. int() would also take "+5", " 5", "5_0" and other scripts' digits.
+    if not (declared.isascii() and declared.isdigit()):
+        raise BadRequest(f"Content-Length {declared[:40]!r} is not a number")
+    return int(declared)
+
+
+def check_declared_length(request: Request, max_bytes: int) -> None:
+    """Refuse at once a body whose ``Content-Length`` is over the limit."""
+    length = declared_length(request)
+    if length is not None and length > max_bytes:
         raise _too_large(max_bytes, f"the request body of {length} bytes")
 
 
@@ -87,17 +97,52 @@ def _too_large(max_bytes: int, what: str) -> PayloadTooLarge:
     )
 
 
-async def _limited(stream: AsyncIterator[bytes], max_bytes: int) -> AsyncIterator[bytes]:
-    total = 0
-    async for chunk in stream:
-        total += len(chunk)
-        if total > max_bytes:
-            raise _too_large(max_bytes, "the request body")
-        yield chunk
+def _incomplete(detail: str) -> BadRequest:
+    return BadRequest(f"the request body did not arrive whole: {detail}; nothing was stored")
+
+
+class _CountedBody:
+    """The request body as it streams in, counted and cut off past the upload limit.
+
+    A client that goes away mid-body ends the stream with Starlette's ``ClientDisconnect``;
+    it becomes a 400 like any other incomplete body (the answer will usually find no one to
+    read it, but it is not logged as a server error)."""
+
+    def __init__(self, request: Request, max_bytes: int) -> None:
+        self.request = request
+        self.max_bytes = max_bytes
+        self.received = 0
+
+    async def stream(self) -> AsyncIterator[bytes]:
+        try:
+            async for chunk in self.request.stream():
+                self.received += len(chunk)
+                if self.received > self.max_bytes:
+                    raise _too_large(self.max_bytes, "the request body")
+                yield chunk
+        except ClientDisconnect:
+            raise _incomplete(
+                f"the connection closed after {self.received} bytes of the body"
+            ) from None
+
+
+class _WholeBodyParser(MultiPartParser):
+    """Starlette's parser, noting whether the closing boundary (``--boundary--``) came.
+
+    Without it a body cut off inside a part still parses: the parts before the cut are kept,
+    the one being read is dropped, and a spec cut off mid-way would mean the default spec."""
+
+    closed = False
+
+    def on_end(self) -> None:  # python-multipart calls it at the closing boundary only
+        self.closed = True
 
 
 async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) -> JobForm:
-    """Parse and check ``POST /v1/jobs``'s body: the images decoded, the spec still text."""
+    """Parse and check ``POST /v1/jobs``'s body: the images decoded, the spec still text.
+
+    A body that did not arrive whole (fewer or more bytes than its ``Content-Length``, no
+    closing boundary, the client gone) is a 400 before any part of it is looked at."""
     content_type = request.headers.get("content-type", "")
     if not content_type.lower().startswith("multipart/form-data"):
         raise UnsupportedMediaType(
@@ -105,9 +150,11 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
             f"{content_type or 'no Content-Type'!r}"
         )
     check_declared_length(request, max_bytes)
-    parser = MultiPartParser(
+    declared = declared_length(request)
+    body = _CountedBody(request, max_bytes)
+    parser = _WholeBodyParser(
         request.headers,
-        _limited(request.stream(), max_bytes),
+        body.stream(),
         # A few more parts than we know, so that an unknown one is named (422), not refused
         # by the parser as malformed; a flood of parts still is.
         max_files=len(FILE_FIELDS) + 4,
@@ -119,6 +166,12 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
     except MultiPartException as exc:
         raise BadRequest(f"malformed multipart body: {exc.message}") from None
     try:
+        # A real server never hands over more than Content-Length, and ends a shorter body
+        # with a disconnect; an ASGI caller (or a proxy re-framing the body) may do either.
+        if declared is not None and body.received != declared:
+            raise _incomplete(f"Content-Length is {declared} bytes but {body.received} arrived")
+        if not parser.closed:
+            raise _incomplete("the multipart body ends before its closing boundary")
         unknown = sorted(set(form.keys()) - set(FILE_FIELDS) - set(TEXT_FIELDS))
         if unknown:
             raise ValidationFailed(
