@@ -140,6 +140,12 @@ def run_api(
     settings.ensure_dirs()
     if migrate:
         migrate_database(settings)
+    if host:
+        # The app's Host guard defaults on Settings.host (loopback names only when bound to
+        # loopback), so it must be the address listened on; the environment carries it to the
+        # factory of processes > 1.
+        settings = settings.model_copy(update={"host": host})
+        os.environ["OVERTURE_HOST"] = host
     options: dict[str, object] = {
         "host": host or settings.host,
         "port": port or settings.port,

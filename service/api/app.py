@@ -14,10 +14,12 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from fastapi.routing import APIRoute
 from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 
 from service.api import health, jobs, outputs, web
+from service.api.guards import RequestGuards
 from service.api.openapi import build_openapi
 from service.errors import install_error_handler
 from service.migrate import upgrade
@@ -51,6 +53,45 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     return store, JobQueue(settings)
 
 
+# GET routes whose answer is a document (JSON or text): each answers HEAD too, with the GET's
+# status and headers and no body (RFC 9110 9.3.2). The files answer HEAD in outputs.py; the
+# event stream does not (its answer never ends for a running job).
+HEAD_OPERATIONS = frozenset(
+    {
+        "list_jobs",
+        "get_job",
+        "list_thumbnails",
+        "get_thumbnails_vtt",
+        "healthz",
+        "readyz",
+        "metrics",
+    }
+)
+
+
+def add_head_routes(app: FastAPI) -> None:
+    """A HEAD route beside each GET of :data:`HEAD_OPERATIONS` (FastAPI adds none by itself;
+    the OpenAPI document lists them, see :mod:`service.api.openapi`)."""
+    # FastAPI keeps an included router's routes on the router it wraps (original_router).
+    pending, found = list(app.routes), []
+    while pending:
+        route = pending.pop()
+        inner = getattr(route, "original_router", None)
+        if inner is not None:
+            pending.extend(inner.routes)
+        elif isinstance(route, APIRoute) and route.operation_id in HEAD_OPERATIONS:
+            found.append(route)
+    for route in sorted(found, key=lambda r: r.path):
+        app.add_api_route(
+            route.path,
+            route.endpoint,
+            methods=["HEAD"],
+            include_in_schema=False,
+            response_class=route.response_class,
+            status_code=route.status_code,
+        )
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The Overture API for ``settings`` (read from the environment when None)."""
     settings = settings if settings is not None else get_settings()
@@ -81,8 +122,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(outputs.router)
     app.include_router(health.router)
     app.include_router(web.router)
+    add_head_routes(app)
     mount_static = getattr(web, "mount_static", None)
     if callable(mount_static):
         mount_static(app)
     app.openapi = lambda: build_openapi(app)  # type: ignore[method-assign]
+    # The guards (Host, Origin, nosniff, Cache-Control) wrap the whole stack, outside even
+    # Starlette's ServerErrorMiddleware, so that a 500 gets their headers too; add_middleware
+    # would put them inside it.
+    build_stack = app.build_middleware_stack
+    app.build_middleware_stack = lambda: RequestGuards(build_stack(), settings)  # type: ignore[method-assign]
     return app

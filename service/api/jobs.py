@@ -186,7 +186,8 @@ async def events(request: Request, store: StoreDep, job: JobDep) -> StreamingRes
     return StreamingResponse(
         job_events(request, store, job),
         media_type="text/event-stream",
-        headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"},
+        # no-store: the job JSON of the events is nobody else's to keep (issue 9, point 13).
+        headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
     )
 
 

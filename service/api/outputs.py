@@ -34,9 +34,10 @@ _THUMBNAIL_TYPES = {"jpeg": ("jpg", "image/jpeg"), "webp": ("webp", "image/webp"
 # Outputs never change once a job succeeded; a client still revalidates with the ETag, since
 # a deleted job's id could in principle be reused.
 _CACHE_CONTROL = "private, max-age=0, must-revalidate"
-# A thumbnail's index: decimal digits, no sign, space or leading zero (ECMA-262 and Rust regex
-# alike: "$" is the end of the text, not before a final newline).
-THUMBNAIL_INDEX_PATTERN = r"^(0|[1-9][0-9]{0,8})$"
+# A thumbnail's index: decimal digits, no "+", space, "_" or leading zero (ECMA-262 and Rust
+# regex alike: "$" is the end of the text, not before a final newline). A negative one is
+# well-formed and names no thumbnail: 404, like one past the end.
+THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
@@ -179,7 +180,8 @@ async def thumbnail(
         # "1.0" (pydantic's lax parsing), several URLs for one file.
         PathParam(
             pattern=THUMBNAIL_INDEX_PATTERN,
-            description="The frame's index, from 0, in decimal without leading zeros.",
+            description="The frame's index, from 0, in decimal without leading zeros; one "
+            "outside 0..count-1 is 404.",
         ),
     ],
 ) -> Response:

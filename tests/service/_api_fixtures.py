@@ -28,6 +28,8 @@ from service.worker import JobRunner
 
 PROBLEM = "application/problem+json"
 PROBLEMS = "https://overture.dev/problems/"
+# Where the in-process clients send their requests (the Host the app sees).
+BASE_URL = "http://localhost"
 
 
 def image_bytes(
@@ -65,7 +67,11 @@ def make_settings(tmp_path: Path, **overrides: Any) -> Settings:
 @contextmanager
 def api_client(settings: Settings) -> Iterator[TestClient]:
     """A client of ``create_app(settings)`` with its lifespan running (store and queue open)."""
-    with TestClient(create_app(settings), raise_server_exceptions=False) as client:
+    # A loopback Host (TestClient's default is "testserver"): the app's guards accept only the
+    # loopback names when Settings.host is a loopback address, as it is by default.
+    with TestClient(
+        create_app(settings), base_url=BASE_URL, raise_server_exceptions=False
+    ) as client:
         client.settings = settings  # type: ignore[attr-defined]
         yield client
 

@@ -81,7 +81,7 @@ def test_declared_length_over_limit_is_refused_before_the_body_is_sent(live_serv
     host, port = live_server
     with socket.create_connection((host, port), timeout=10) as sock:
         sock.sendall(
-            b"POST /v1/jobs HTTP/1.1\r\nHost: x\r\n"
+            b"POST /v1/jobs HTTP/1.1\r\nHost: 127.0.0.1\r\n"
             b"Content-Type: multipart/form-data; boundary=xyz\r\n"
             b"Content-Length: 10000000000\r\n\r\n"
         )
@@ -333,7 +333,10 @@ def test_unknown_route_is_404_problem(client) -> None:
 
 @pytest.mark.parametrize(
     ("method", "path", "allow"),
-    [("PUT", "/v1/jobs", "GET, POST"), ("PATCH", "/v1/jobs/" + "0" * 32, "DELETE, GET")],
+    [
+        ("PUT", "/v1/jobs", "GET, HEAD, POST"),
+        ("PATCH", "/v1/jobs/" + "0" * 32, "DELETE, GET, HEAD"),
+    ],
 )
 def test_wrong_method_is_405_problem(client, method: str, path: str, allow: str) -> None:
     response = client.request(method, path)

@@ -105,7 +105,8 @@ def test_job_id_with_a_trailing_newline_or_control_character_is_404(client, suff
     assert client.get(f"/v1/jobs/{job_id}").status_code == 200
     for path in ("", "/events", "/video", "/thumbnails", "/thumbnails/0", "/sprite.jpg"):
         body = assert_problem(client.get(f"/v1/jobs/{job_id}{suffix}{path}"), 404, "not-found")
-        assert "32 hexadecimal digits" in body["detail"]
+        # A control character is refused by the guards before any route; a space by the id.
+        assert "control character" in body["detail"] or "32 hexadecimal" in body["detail"]
     assert_problem(client.delete(f"/v1/jobs/{job_id}{suffix}"), 404, "not-found")
     assert client.get(f"/v1/jobs/{job_id}").json()["status"] == "queued"
 
@@ -128,9 +129,9 @@ def test_thumbnail_index_must_be_plain_digits(client, succeeded_job: str) -> Non
     base = f"/v1/jobs/{succeeded_job}/thumbnails"
     assert client.get(f"{base}/1").status_code == 200
     # pydantic's lax int would take each of these as 1 (or 0): one file under many URLs.
-    for k in ("1%0A", "%201", "+1", "1_0", "1.0", "01", "-0", "0x1", "%EF%BC%91"):
+    for k in ("%201", "1%20", "+1", "1_0", "1.0", "01", "-0", "0x1", "%EF%BC%91"):
         body = assert_problem(client.get(f"{base}/{k}"), 422, "validation-error")
         assert body["field"] == "k"
-    for k in ("2", "999999999"):
+    for k in ("1%0A", "1%00", "2", "-1", "999999999"):
         assert_problem(client.get(f"{base}/{k}"), 404, "not-found")
     assert_problem(client.get(f"{base}/" + "9" * 40), 422, "validation-error")

@@ -7,7 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from _api_fixtures import make_settings
+from _api_fixtures import BASE_URL, make_settings
 from fastapi.testclient import TestClient
 
 from engine.spec import OvertureSpec
@@ -34,7 +34,7 @@ OPERATIONS = {
 
 def test_committed_openapi_is_what_the_app_serves(tmp_path: Path) -> None:
     committed = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
-    with TestClient(create_app(make_settings(tmp_path))) as client:
+    with TestClient(create_app(make_settings(tmp_path)), base_url=BASE_URL) as client:
         served = client.get("/openapi.json").json()
     assert served == committed, "openapi/openapi.json is stale: run `python -m service.api.openapi`"
 

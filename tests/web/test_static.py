@@ -16,7 +16,10 @@ from service.settings import Settings
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory) -> Iterator[TestClient]:
     data_dir = tmp_path_factory.mktemp("data")
-    with TestClient(create_app(Settings(data_dir=data_dir))) as test_client:
+    # A loopback Host: the app answers only for the loopback names by default.
+    with TestClient(
+        create_app(Settings(data_dir=data_dir)), base_url="http://127.0.0.1:8000"
+    ) as test_client:
         yield test_client
 
 
