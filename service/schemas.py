@@ -29,6 +29,10 @@ THUMBNAIL_WIDTH_RANGE: tuple[int, int] = (16, 1024)
 SERVICE_SPEC_FIELDS: frozenset[str] = frozenset({"format", "thumbnail_width"})
 ENGINE_SPEC_FIELDS: frozenset[str] = frozenset(f.name for f in dataclasses.fields(OvertureSpec))
 assert set(VIDEO_EXTENSIONS) == set(VideoFormat.__args__)  # type: ignore[attr-defined]
+# A list cursor is unpadded base64url (service.store encodes "created_at:job_id"); the API
+# refuses any other text with 422 before decoding, as base64 decoding would skip stray
+# characters. 200 characters leave room over the ~70 a cursor takes.
+CURSOR_PATTERN = r"^[A-Za-z0-9_-]{1,200}$"
 
 
 def _engine_default(name: str) -> str:

@@ -20,7 +20,7 @@ from service.api.problems import problems
 from service.api.sse import job_events
 from service.errors import NotFound, ValidationFailed
 from service.files import JobFiles
-from service.schemas import Job, JobList, JobStatus, job_from_record
+from service.schemas import CURSOR_PATTERN, Job, JobList, JobStatus, job_from_record
 from service.store import JobRecord
 from service.uploads import read_job_form
 
@@ -144,7 +144,10 @@ async def list_jobs(
     store: StoreDep,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
-    cursor: Annotated[str | None, Query(description="next_cursor of the previous page.")] = None,
+    cursor: Annotated[
+        str | None,
+        Query(pattern=CURSOR_PATTERN, description="next_cursor of the previous page."),
+    ] = None,
 ) -> Response:
     try:
         page, next_cursor = await run_in_threadpool(

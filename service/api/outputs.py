@@ -10,6 +10,7 @@ range (Starlette answers those in plain text).
 from __future__ import annotations
 
 import os
+import re
 from email.utils import parsedate_to_datetime
 from pathlib import Path
 from typing import Annotated, Any
@@ -38,6 +39,12 @@ _CACHE_CONTROL = "private, max-age=0, must-revalidate"
 # regex alike: "$" is the end of the text, not before a final newline). A negative one is
 # well-formed and names no thumbnail: 404, like one past the end.
 THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
+# A Range header this API serves (RFC 9110 14.1.2, bytes only): first-last, first- or -suffix,
+# comma-separated; anything else is 400. RANGE_PATTERN is the same for the OpenAPI document.
+_RANGE_SPEC = r"(?:[0-9]{1,18}-[0-9]{0,18}|-[0-9]{1,18})"
+# The unit is case-insensitive (RFC 9110 14.1), spelt out so that ECMA-262 reads it alike.
+RANGE_PATTERN = rf"^[Bb][Yy][Tt][Ee][Ss]={_RANGE_SPEC}(?:, ?{_RANGE_SPEC}){{0,15}}$"
+RANGE_RE = re.compile(RANGE_PATTERN.removeprefix("^").removesuffix("$"))
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
@@ -98,6 +105,10 @@ async def file_response(
         )
     http_range = request.headers.get("range")
     if http_range is not None:
+        # The RFC 9110 14.1.2 syntax first: Starlette's parser skips parts it cannot read, so
+        # "bytes=0-1,junk" would be served as if it were "bytes=0-1".
+        if not RANGE_RE.fullmatch(http_range):
+            raise BadRequest(f"malformed Range header {http_range[:100]!r}: want bytes=first-last")
         # Starlette's own parser, so that this check and the ranges it serves agree.
         try:
             FileResponse._parse_range_header(http_range, stat.st_size)

@@ -135,3 +135,27 @@ def test_thumbnail_index_must_be_plain_digits(client, succeeded_job: str) -> Non
     for k in ("1%0A", "1%00", "2", "-1", "999999999"):
         assert_problem(client.get(f"{base}/{k}"), 404, "not-found")
     assert_problem(client.get(f"{base}/" + "9" * 40), 422, "validation-error")
+
+
+def test_a_cursor_outside_base64url_is_422(client) -> None:
+    for _ in range(3):
+        submit(client)
+    page = client.get("/v1/jobs?limit=1").json()
+    cursor = page["next_cursor"]
+    assert client.get(f"/v1/jobs?limit=1&cursor={cursor}").status_code == 200
+    # base64 decoding skips stray characters: these decoded to the same position before.
+    for bad in (f"{cursor}!", f"!{cursor}", f"{cursor}%0A", f"{cursor}="):
+        body = assert_problem(client.get(f"/v1/jobs?cursor={bad}"), 422, "validation-error")
+        assert body["field"] == "cursor"
+
+
+@pytest.mark.parametrize("header", ["bytes=0-1,junk", "bytes=0-1;x", "items=0-1", "bytes=", "0-1"])
+def test_a_malformed_range_is_400(client, succeeded_job: str, header: str) -> None:
+    response = client.get(f"/v1/jobs/{succeeded_job}/video", headers={"Range": header})
+    assert_problem(response, 400, "bad-request")
+
+
+def test_well_formed_ranges_are_served(client, succeeded_job: str) -> None:
+    for header in ("bytes=0-9", "BYTES=0-0", "bytes=-5", "bytes=0-1, 4-5"):
+        response = client.get(f"/v1/jobs/{succeeded_job}/video", headers={"Range": header})
+        assert response.status_code == 206, (header, response.text)

@@ -13,7 +13,7 @@ from fastapi.testclient import TestClient
 from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
-from service.schemas import JobSpec
+from service.schemas import CURSOR_PATTERN, JobSpec
 
 OPERATIONS = {
     ("post", "/v1/jobs"): "create_job",
@@ -30,6 +30,14 @@ OPERATIONS = {
     ("get", "/readyz"): "readyz",
     ("get", "/metrics"): "metrics",
 }
+# Each GET but the event stream answers HEAD too, documented as "<get id>_head".
+OPERATIONS.update(
+    {
+        ("head", path): f"{operation_id}_head"
+        for (method, path), operation_id in list(OPERATIONS.items())
+        if method == "get" and operation_id != "job_events"
+    }
+)
 
 
 def test_committed_openapi_is_what_the_app_serves(tmp_path: Path) -> None:
@@ -59,7 +67,9 @@ def test_every_error_response_is_a_problem() -> None:
     for path, ops in schema["paths"].items():
         for method, op in ops.items():
             for code, response in op["responses"].items():
-                if int(code) >= 400:
+                if method == "head":  # HEAD answers carry no body
+                    assert "content" not in response, (method, path, code)
+                elif int(code) >= 400:
                     assert response["content"] == {
                         "application/problem+json": {
                             "schema": {"$ref": "#/components/schemas/Problem"}
@@ -82,5 +92,27 @@ def test_create_job_documents_the_multipart_body() -> None:
     body = schema["paths"]["/v1/jobs"]["post"]["requestBody"]["content"]["multipart/form-data"]
     assert body["schema"]["required"] == ["foreground"]
     assert set(body["schema"]["properties"]) == {"foreground", "background", "spec"}
-    spec = body["schema"]["properties"]["spec"]
-    assert spec["contentSchema"] == {"$ref": "#/components/schemas/JobSpec"}
+    assert body["schema"]["additionalProperties"] is False  # other fields are 422
+    assert body["schema"]["properties"]["spec"]["$ref"] == "#/components/schemas/JobSpec"
+    assert body["encoding"]["spec"] == {"contentType": "application/json"}
+    post = schema["paths"]["/v1/jobs"]["post"]
+    assert "invalid-image" in post["responses"]["422"]["description"]
+    assert {"400", "403", "413", "415", "422", "429"} <= set(post["responses"])
+
+
+def test_document_says_what_the_api_enforces() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    paths = schema["paths"]
+    cursor = next(p for p in paths["/v1/jobs"]["get"]["parameters"] if p["name"] == "cursor")
+    assert cursor["schema"]["pattern"] == CURSOR_PATTERN
+    events = paths["/v1/jobs/{job_id}/events"]["get"]["responses"]["200"]["content"]
+    item = events["text/event-stream"]["itemSchema"]
+    assert item["properties"]["event"] == {"enum": ["status", "progress"]}
+    video = paths["/v1/jobs/{job_id}/video"]["get"]
+    assert any(p["name"] == "Range" and p["in"] == "header" for p in video["parameters"])
+    assert "Range" in video["responses"]["400"]["description"]
+    for path, operations in paths.items():
+        for method, operation in operations.items():
+            assert "400" in operation["responses"], (method, path)  # the Host guard
+            if method in ("post", "delete"):
+                assert "403" in operation["responses"], (method, path)  # the Origin guard
