@@ -8,6 +8,7 @@ import pytest
 from _api_fixtures import (  # noqa: F401  (the fixture client)
     assert_problem,
     client_fixture,
+    image_bytes,
     run_worker,
     submit,
 )
@@ -159,3 +160,66 @@ def test_well_formed_ranges_are_served(client, succeeded_job: str) -> None:
     for header in ("bytes=0-9", "BYTES=0-0", "bytes=-5", "bytes=0-1, 4-5"):
         response = client.get(f"/v1/jobs/{succeeded_job}/video", headers={"Range": header})
         assert response.status_code == 206, (header, response.text)
+
+
+# -- the other inputs: part names, file names, boundaries, queries, headers ---------------------
+
+
+def _one_part(disposition: bytes) -> bytes:
+    return (
+        b"--bnd\r\nContent-Disposition: form-data; "
+        + disposition
+        + b"\r\nContent-Type: image/png\r\n\r\n"
+        + image_bytes()
+        + b"\r\n--bnd--\r\n"
+    )
+
+
+@pytest.mark.parametrize(
+    ("disposition", "status"),
+    [
+        (b'name="foreground"; filename="\xff\xfe.png"', 202),  # not UTF-8: the name is unused
+        (b'name="foreground"; filename="\xed\xa0\x80.png"', 202),  # an encoded surrogate
+        (b'name="foreground"; filename="a\x00.png"', 202),
+        (b'name="\xff"; filename="a.png"', 422),
+        (b'name="fore\xed\xa0\x80"; filename="a.png"', 422),
+        (b'filename="a.png"', 400),
+    ],
+)
+def test_odd_part_and_file_names_are_never_a_500(client, disposition: bytes, status: int) -> None:
+    response = client.post(
+        "/v1/jobs",
+        content=_one_part(disposition),
+        headers={"Content-Type": "multipart/form-data; boundary=bnd"},
+    )
+    assert response.status_code == status, response.text
+    if status != 202:
+        assert response.headers["content-type"].startswith("application/problem+json")
+    else:  # the stored input is named by the decoded format, never by the client
+        job = client.get(response.headers["location"]).json()
+        assert job["status"] == "queued"
+
+
+@pytest.mark.parametrize(
+    "content_type",
+    [
+        "multipart/form-data; boundary=\xff",
+        'multipart/form-data; boundary=""',
+        "multipart/form-data; boundary=" + "a" * 5000,
+    ],
+)
+def test_odd_boundaries_are_400(client, content_type: str) -> None:
+    response = client.post(
+        "/v1/jobs",
+        content=_one_part(b'name="foreground"; filename="a.png"'),
+        headers={"Content-Type": content_type.encode("latin-1")},
+    )
+    assert_problem(response, 400, "bad-request")
+
+
+@pytest.mark.parametrize(
+    "query",
+    ["limit=1e400", "limit=" + "9" * 5000, "status=%ed%a0%80", "cursor=%ed%a0%80", "limit=%00"],
+)
+def test_odd_queries_are_422(client, query: str) -> None:
+    assert_problem(client.get(f"/v1/jobs?{query}"), 422, "validation-error")

@@ -38,7 +38,7 @@ from service.api.app import create_app, open_backends
 
 SEED = 20261216
 # Examples per operation and phase; about 60 s in all on the 2-core test machine.
-MAX_EXAMPLES = 200
+MAX_EXAMPLES = 300
 # A queued job's event stream never ends in an app with no worker: this is how long the fuzzer
 # listens to one (every other operation answers at once).
 EVENTS_TIMEOUT_SECONDS = 0.6
