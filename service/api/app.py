@@ -14,13 +14,12 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
-from fastapi.routing import APIRoute
 from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 
 from service.api import health, jobs, outputs, web
 from service.api.guards import RequestGuards
-from service.api.openapi import build_openapi
+from service.api.openapi import api_routes, build_openapi
 from service.errors import install_error_handler
 from service.migrate import upgrade
 from service.queue import JobQueue
@@ -72,16 +71,9 @@ HEAD_OPERATIONS = frozenset(
 def add_head_routes(app: FastAPI) -> None:
     """A HEAD route beside each GET of :data:`HEAD_OPERATIONS` (FastAPI adds none by itself;
     the OpenAPI document lists them, see :mod:`service.api.openapi`)."""
-    # FastAPI keeps an included router's routes on the router it wraps (original_router).
-    pending, found = list(app.routes), []
-    while pending:
-        route = pending.pop()
-        inner = getattr(route, "original_router", None)
-        if inner is not None:
-            pending.extend(inner.routes)
-        elif isinstance(route, APIRoute) and route.operation_id in HEAD_OPERATIONS:
-            found.append(route)
-    for route in sorted(found, key=lambda r: r.path):
+    for route in api_routes(app):
+        if route.operation_id not in HEAD_OPERATIONS:
+            continue
         app.add_api_route(
             route.path,
             route.endpoint,

@@ -165,7 +165,7 @@ def _describe_range(operation: dict[str, Any]) -> None:
 def _add_head_operations(app: FastAPI, paths: dict[str, Any]) -> None:
     """A ``head`` operation beside each GET that also answers HEAD: the GET's parameters and
     status codes, no bodies (operation id ``<get id>_head``)."""
-    for route in _routes(app):
+    for route in api_routes(app):
         if "HEAD" not in route.methods or route.include_in_schema:
             continue
         get = paths.get(route.path, {}).get("get")
@@ -187,7 +187,8 @@ def _add_head_operations(app: FastAPI, paths: dict[str, Any]) -> None:
         paths[route.path] = {**paths[route.path], "head": head}
 
 
-def _routes(app: FastAPI) -> list[APIRoute]:
+def api_routes(app: FastAPI) -> list[APIRoute]:
+    """Every APIRoute of ``app``, those of included routers too, by path and methods."""
     # FastAPI keeps an included router's routes on the router it wraps (original_router).
     pending, found = list(app.routes), []
     while pending:
