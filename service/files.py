@@ -12,7 +12,8 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-_JOB_ID = re.compile(r"^[0-9a-f]{32}$")
+# fullmatch, not match with "$": "$" also matches before a final newline.
+_JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 # "No space left on device" and "disk quota exceeded": no room for the files, whatever the
 # free space the file system reports to everyone else.
@@ -42,7 +43,7 @@ class JobFiles:
     job_id: str
 
     def __post_init__(self) -> None:
-        if not _JOB_ID.match(self.job_id):
+        if not _JOB_ID.fullmatch(self.job_id):
             raise ValueError(f"not a job id: {self.job_id!r}")
 
     @property

@@ -10,11 +10,13 @@ range (Starlette answers those in plain text).
 from __future__ import annotations
 
 import os
+import re
 from email.utils import parsedate_to_datetime
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
+from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 from starlette.responses import MalformedRangeHeader
@@ -33,6 +35,16 @@ _THUMBNAIL_TYPES = {"jpeg": ("jpg", "image/jpeg"), "webp": ("webp", "image/webp"
 # Outputs never change once a job succeeded; a client still revalidates with the ETag, since
 # a deleted job's id could in principle be reused.
 _CACHE_CONTROL = "private, max-age=0, must-revalidate"
+# A thumbnail's index: decimal digits, no "+", space, "_" or leading zero (ECMA-262 and Rust
+# regex alike: "$" is the end of the text, not before a final newline). A negative one is
+# well-formed and names no thumbnail: 404, like one past the end.
+THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
+# A Range header this API serves (RFC 9110 14.1.2, bytes only): first-last, first- or -suffix,
+# comma-separated; anything else is 400. RANGE_PATTERN is the same for the OpenAPI document.
+_RANGE_SPEC = r"(?:[0-9]{1,18}-[0-9]{0,18}|-[0-9]{1,18})"
+# The unit is case-insensitive (RFC 9110 14.1), spelt out so that ECMA-262 reads it alike.
+RANGE_PATTERN = rf"^[Bb][Yy][Tt][Ee][Ss]={_RANGE_SPEC}(?:, ?{_RANGE_SPEC}){{0,15}}$"
+RANGE_RE = re.compile(RANGE_PATTERN.removeprefix("^").removesuffix("$"))
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
@@ -93,6 +105,10 @@ async def file_response(
         )
     http_range = request.headers.get("range")
     if http_range is not None:
+        # The RFC 9110 14.1.2 syntax first: Starlette's parser skips parts it cannot read, so
+        # "bytes=0-1,junk" would be served as if it were "bytes=0-1".
+        if not RANGE_RE.fullmatch(http_range):
+            raise BadRequest(f"malformed Range header {http_range[:100]!r}: want bytes=first-last")
         # Starlette's own parser, so that this check and the ranges it serves agree.
         try:
             FileResponse._parse_range_header(http_range, stat.st_size)
@@ -165,14 +181,29 @@ async def thumbnails(job: JobDep) -> Response:
     responses=_file_responses("image/jpeg", "image/webp"),
     summary="The thumbnail of frame k (from 0)",
 )
-async def thumbnail(request: Request, job: JobDep, settings: SettingsDep, k: int) -> Response:
+async def thumbnail(
+    request: Request,
+    job: JobDep,
+    settings: SettingsDep,
+    k: Annotated[
+        str,
+        # Digits only, no leading zero: a bare int would also take " 1", "1\n", "+1", "1_0" and
+        # "1.0" (pydantic's lax parsing), several URLs for one file.
+        PathParam(
+            pattern=THUMBNAIL_INDEX_PATTERN,
+            description="The frame's index, from 0, in decimal without leading zeros; one "
+            "outside 0..count-1 is 404.",
+        ),
+    ],
+) -> Response:
     output = _output(job)
     count = _thumbnail_count(output)
-    if not 0 <= k < count:
+    index = int(k)
+    if not 0 <= index < count:
         raise NotFound(f"job {job.id} has {count} thumbnails (0..{count - 1}); no {k}")
     suffix, media_type = _THUMBNAIL_TYPES[output["thumbnails"].get("format", "jpeg")]
     files = JobFiles(settings.files_path, job.id)
-    return await file_response(request, files.thumbnails_dir / f"{k:05d}.{suffix}", media_type)
+    return await file_response(request, files.thumbnails_dir / f"{index:05d}.{suffix}", media_type)
 
 
 def _sprite(job: JobRecord) -> dict[str, Any]:
