@@ -105,6 +105,9 @@ async def create_job(
             alias="Idempotency-Key",
             min_length=1,
             max_length=256,
+            # Printable ASCII, as the draft's sf-string: no control characters (which a
+            # database may refuse to store) and no bytes a client could not send again.
+            pattern=r"^[ -~]+$",
             description="A retried POST with the same key and the same request (spec and "
             "files) returns the first job (200); the key with another request is 422 "
             "idempotency-key-reused. Keys are remembered for idempotency_key_seconds (24 h).",

@@ -136,6 +136,14 @@ def test_same_idempotency_key_returns_the_first_job(client) -> None:
     assert client.app.state.queue.depth() == 2  # the retry enqueued nothing
 
 
+@pytest.mark.parametrize("key", ["tab\there", "bell\x07", "del\x7f", "caf\xe9"])
+def test_an_idempotency_key_outside_printable_ascii_is_refused(client, key: str) -> None:
+    response = submit(client, {"frames": 4}, headers={"Idempotency-Key": key.encode("latin-1")})
+    assert_problem(response, 422, "validation-error")
+    assert response.json()["errors"][0]["field"] == "Idempotency-Key"
+    assert client.get("/v1/jobs").json()["items"] == []
+
+
 def test_retry_with_its_key_gets_the_job_even_when_the_queue_is_full(client_with) -> None:
     c = client_with(max_queued_jobs=1)
     first = submit(c, headers={"Idempotency-Key": "k"})
