@@ -17,11 +17,11 @@ from starlette.concurrency import run_in_threadpool
 
 from service.api.deps import Queue, QueueDep, SettingsDep, StoreDep
 from service.api.problems import problems
-from service.api.submit import free_bytes
 from service.errors import ServiceUnavailable
 from service.schemas import Health
 from service.settings import Settings
 from service.store import JobStore
+from service.submit import free_bytes
 
 log = logging.getLogger(__name__)
 

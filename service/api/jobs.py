@@ -14,21 +14,21 @@ from fastapi import APIRouter, Header, Query, Request, Response
 from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from service.api import submit
+from service import submit
 from service.api.deps import JobDep, QueueDep, SettingsDep, StoreDep
 from service.api.problems import problems
 from service.api.sse import job_events
+from service.api.uploads import read_job_form
 from service.errors import NotFound, ValidationFailed
 from service.files import JobFiles
 from service.schemas import CURSOR_PATTERN, Job, JobList, JobStatus, job_from_record
 from service.store import JobRecord
-from service.uploads import read_job_form
 
 log = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 
-# The multipart body is read by service.uploads (streamed, size-limited), not by FastAPI, so
+# The multipart body is read by service.api.uploads (streamed, size-limited), not by FastAPI, so
 # its schema is described here.
 _CREATE_BODY = {
     "requestBody": {

@@ -23,10 +23,10 @@ from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from service.api.submit import parse_spec
 from service.errors import ServiceError
 from service.schemas import JobSpec
 from service.store import JobStore
+from service.submit import parse_spec
 
 
 def assert_nothing_stored(client) -> None:

@@ -3,7 +3,7 @@
 Hypothesis draws specs across (and a little past) the accepted ranges of every field, every
 format and thumbnail width, on small images of random sizes (odd ones and 1-pixel sides
 included), with or without a background image. Each goes through the submit validation
-(:func:`service.api.submit.parse_spec` and :func:`check_limits`, as ``POST /v1/jobs``); each
+(:func:`service.submit.parse_spec` and :func:`check_limits`, as ``POST /v1/jobs``); each
 one accepted is rendered the way the worker renders it and read back by a decoder. The run is
 derandomized and bounded (12 examples per format, a few seconds) so that CI is stable.
 """
@@ -27,11 +27,10 @@ from PIL import Image
 from engine.media import probe_image
 from engine.pipeline import ThumbnailSpec, render_overture
 from engine.spec import AXES, COMPOSITES, DIRECTIONS, EASINGS, EDGES_BY_AXIS, FITS, INTERPOLATIONS
-from service.api.submit import check_limits, parse_spec
 from service.errors import ServiceError
 from service.files import VIDEO_EXTENSIONS
 from service.settings import Settings
-from service.uploads import ImageUpload, JobForm
+from service.submit import ImageUpload, JobForm, check_limits, parse_spec
 from service.worker import THUMBNAIL_FORMAT
 
 SETTINGS = Settings()  # the default limits

@@ -1,5 +1,8 @@
 """From a validated upload to a queued job: the spec, the limits, the files, the row.
 
+No HTTP here: :mod:`service.api.uploads` parses the request into a :class:`JobForm` of
+decoded images, and the router (:mod:`service.api.jobs`) hands it to these functions.
+
 The engine decides what a valid spec is (:meth:`engine.spec.OvertureSpec.from_mapping`); this
 module only splits off the service's own fields (``format``, ``thumbnail_width``), names the
 unknown ones, and checks the configured limits, each reported with its name and value.
@@ -20,6 +23,7 @@ from sqlalchemy.exc import OperationalError
 
 from engine.errors import EngineError
 from engine.fit import output_size
+from engine.media import ImageInfo
 from engine.spec import MAX_SIDE, OvertureSpec, check_format
 from service.errors import (
     IdempotencyKeyReused,
@@ -46,9 +50,37 @@ from service.store import (
     Quota,
     QuotaExceeded,
 )
-from service.uploads import ImageUpload, JobForm
 
 log = logging.getLogger(__name__)
+
+
+# Pillow's format names -> the extension a stored input gets.
+_EXTENSIONS: dict[str, str] = {"JPEG": ".jpg", "TIFF": ".tif", "MPO": ".jpg"}
+
+
+@dataclass(frozen=True)
+class ImageUpload:
+    """One validated image: its bytes, what decoding found, and the extension to store it as."""
+
+    role: str
+    data: bytes
+    info: ImageInfo
+
+    @property
+    def extension(self) -> str:
+        fmt = self.info.format.upper()
+        return _EXTENSIONS.get(fmt, f".{fmt.lower()}" if fmt else ".img")
+
+    @property
+    def size(self) -> tuple[int, int]:
+        return (self.info.width, self.info.height)
+
+
+@dataclass(frozen=True)
+class JobForm:
+    foreground: ImageUpload
+    background: ImageUpload | None
+    spec_text: str | None
 
 
 @dataclass(frozen=True)

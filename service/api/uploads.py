@@ -18,7 +18,6 @@ decoded format, never from the client's file name.
 from __future__ import annotations
 
 from collections.abc import AsyncIterator
-from dataclasses import dataclass
 
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
@@ -27,7 +26,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from starlette.requests import ClientDisconnect
 
 from engine.errors import ImageDecodeError, ImageTooLargeError
-from engine.media import ImageInfo, probe_image
+from engine.media import probe_image
 from service.errors import (
     BadRequest,
     InvalidImage,
@@ -36,39 +35,12 @@ from service.errors import (
     UnsupportedMediaType,
     ValidationFailed,
 )
+from service.submit import ImageUpload, JobForm
 
 FILE_FIELDS: tuple[str, ...] = ("foreground", "background")
 TEXT_FIELDS: tuple[str, ...] = ("spec",)
 # The spec is a few hundred bytes; this only stops a huge text field from filling memory.
 MAX_TEXT_FIELD_BYTES = 64 * 1024
-
-# Pillow's format names -> the extension a stored input gets.
-_EXTENSIONS: dict[str, str] = {"JPEG": ".jpg", "TIFF": ".tif", "MPO": ".jpg"}
-
-
-@dataclass(frozen=True)
-class ImageUpload:
-    """One validated image: its bytes, what decoding found, and the extension to store it as."""
-
-    role: str
-    data: bytes
-    info: ImageInfo
-
-    @property
-    def extension(self) -> str:
-        fmt = self.info.format.upper()
-        return _EXTENSIONS.get(fmt, f".{fmt.lower()}" if fmt else ".img")
-
-    @property
-    def size(self) -> tuple[int, int]:
-        return (self.info.width, self.info.height)
-
-
-@dataclass(frozen=True)
-class JobForm:
-    foreground: ImageUpload
-    background: ImageUpload | None
-    spec_text: str | None
 
 
 def declared_length(request: Request) -> int | None:
