@@ -29,14 +29,18 @@ from engine import media
 from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
 from engine.imagefiles import PrefetchedImage
+from engine.media import SPRITE_MAX_PIXELS, SpriteSheet, sprite_size
 from engine.plan import frame_count, repeated_ends
 from engine.spec import OvertureSpec, check_format, check_frame_size
 
-# JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
-_JPEG_MAX_SIDE = 65_500
-#: The largest sprite sheet written, in pixels (4 bytes each while it is built, as Pillow
-#: stores RGB): 2**25, 128 MiB. Over it (or over JPEG's 65500 side) no sprite is written.
-SPRITE_MAX_PIXELS = 1 << 25
+__all__ = [
+    "SPRITE_MAX_PIXELS",
+    "RenderResult",
+    "SpriteSheet",
+    "ThumbnailSpec",
+    "render_overture",
+    "sprite_size",
+]
 
 
 @dataclass(frozen=True)
@@ -75,27 +79,6 @@ class ThumbnailSpec:
 
 
 @dataclass(frozen=True)
-class SpriteSheet:
-    """A grid of all thumbnails in frame order, row by row: frame ``k`` is the tile at
-    ``x = (k % columns) * tile_width``, ``y = (k // columns) * tile_height``."""
-
-    path: Path
-    columns: int
-    rows: int
-    tile_width: int
-    tile_height: int
-
-    def tile(self, k: int) -> tuple[int, int, int, int]:
-        """``(x, y, w, h)`` of frame ``k``'s tile (a WebVTT ``#xywh=`` fragment)."""
-        return (
-            (k % self.columns) * self.tile_width,
-            (k // self.columns) * self.tile_height,
-            self.tile_width,
-            self.tile_height,
-        )
-
-
-@dataclass(frozen=True)
 class RenderResult:
     """What was written.
 
@@ -118,21 +101,6 @@ class RenderResult:
     @property
     def duration(self) -> float:
         return self.frames / self.fps
-
-
-def sprite_size(
-    frame_size: tuple[int, int], total: int, width: int, columns: int = 10
-) -> tuple[int, int] | None:
-    """The sprite sheet's ``(width, height)`` for ``total`` frames of ``frame_size`` with
-    thumbnails ``width`` wide, or None when it is not written (over
-    :data:`SPRITE_MAX_PIXELS` pixels or JPEG's 65500 side)."""
-    tile_w, tile_h = media.thumbnail_size(frame_size, width)
-    cols = max(1, min(columns, total))
-    rows = max(1, -(-total // cols))
-    size = (cols * tile_w, rows * tile_h)
-    if max(size) > _JPEG_MAX_SIDE or size[0] * size[1] > SPRITE_MAX_PIXELS:
-        return None
-    return size
 
 
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)

@@ -4,6 +4,7 @@ back by independent decoders (Pillow, ffmpeg through imageio, OpenCV, zipfile)."
 from __future__ import annotations
 
 import io
+import os
 import struct
 import subprocess
 import zipfile
@@ -535,3 +536,18 @@ def test_peek_reads_the_header_only_and_probe_everything() -> None:
         probe_image(cut)
     with pytest.raises(ImageTooLargeError):
         peek_image(png_header_only(100_000, 100_000), max_pixels=10**6)
+
+
+def test_bundled_ffmpeg_is_the_binary_imageio_ffmpeg_finds(monkeypatch) -> None:
+    """The adapter over imageio-ffmpeg's package layout finds the binary its own (private)
+    lookup validates, so ffmpeg_exe can skip the ``ffmpeg -version`` check."""
+    import imageio_ffmpeg
+
+    from engine.media import bundled_ffmpeg
+
+    monkeypatch.delenv("IMAGEIO_FFMPEG_EXE", raising=False)
+    found = bundled_ffmpeg()
+    if found is None:
+        pytest.skip("this imageio-ffmpeg ships no binary")
+    assert found.is_file() and os.access(found, os.X_OK)
+    assert Path(imageio_ffmpeg.get_ffmpeg_exe()).resolve() == found.resolve()

@@ -1,0 +1,79 @@
+"""What every frame writer is: :class:`FrameWriter`, the interface each format's writer
+implements (as imageio's plugins implement one API), and the pieces they share."""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from engine.fit import Size
+
+
+class Repeats(NamedTuple):
+    """Runs of one frame at the ends of a movie of ``total`` frames: frames ``1..first`` are
+    frame 0 again, and the last ``last`` frames are the one before them again (an overture's
+    lead and hold). ffmpeg is sent each run's frame once and repeats it itself."""
+
+    first: int = 0
+    last: int = 0
+    total: int = 0
+
+    def repeated(self, k: int) -> bool:
+        """Frame ``k`` is a repeat, not sent."""
+        return 1 <= k <= self.first or k >= self.total - self.last
+
+
+class FrameWriter:
+    """Receives ``(H, W, 3)`` uint8 frames in order and writes them to one output.
+
+    Use as a context manager, or call :meth:`close` after the last frame (which moves the
+    output into place) or :meth:`abort` on failure (which removes everything written).
+    """
+
+    format: str
+    path: Path
+    #: The order of the channels :meth:`write` expects: ``"rgb"``, or ``"bgr"`` for a writer
+    #: that stores BGR as it comes (render the frames in that order: no per-frame conversion).
+    channels: str = "rgb"
+
+    def write(self, frame: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
+        """Finish the output and move it into place. ``should_stop``: polled while an encoder
+        still works after the last frame (ffmpeg repeating a long hold); true aborts and
+        raises :class:`RenderCanceled`."""
+        raise NotImplementedError
+
+    def abort(self) -> None:
+        raise NotImplementedError
+
+    def interrupt(self) -> None:
+        """Unblock a :meth:`write` stuck in another thread (before :meth:`abort`)."""
+
+    def __enter__(self) -> FrameWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def partial_path(path: Path) -> Path:
+    """The temporary name beside ``path`` an output is written under until it is complete."""
+    return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
+
+
+def check_frame(frame: np.ndarray, size: Size) -> None:
+    """Refuse a frame that is not ``(H, W, 3)`` uint8 of ``size`` = ``(W, H)``."""
+    if frame.dtype != np.uint8 or frame.shape != (size[1], size[0], 3):
+        raise ValueError(
+            f"frame must be ({size[1]}, {size[0]}, 3) uint8, got {frame.shape} {frame.dtype}"
+        )

@@ -1,0 +1,353 @@
+"""The ffmpeg writer: the command and its encoder arguments per format, the binary, and
+:class:`FfmpegWriter`, which pipes raw frames (rgb24, or yuv420p from :mod:`engine.yuv`) into
+one ffmpeg process per output."""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import errno
+import fcntl
+import functools
+import importlib.resources
+import os
+import re
+import signal
+import subprocess
+import tempfile
+from collections.abc import Callable
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from engine.errors import OutputFormatError, RenderCanceled
+from engine.kernels import rgb_to_yuv420
+from engine.media.base import FrameWriter, Repeats, check_frame, partial_path
+from engine.yuv import yuv420_bytes, yuv420_size
+
+
+def ffmpeg_output_args(
+    fmt: str,
+    width: int,
+    height: int,
+    repeats: Repeats | None = None,
+    pixels: str = "rgb24",
+) -> list[str]:
+    """The ffmpeg encoder and muxer arguments used for ``fmt`` (after ``-i``).
+
+    ``mp4``: H.264 (libx264, preset veryfast, CRF 20), yuv420p with the BT.709 matrix and tags,
+    ``+faststart`` so browsers start playing before the download ends. ``webm``: VP9 (libvpx,
+    CRF 32, constant quality, ``-deadline good -cpu-used 4 -row-mt 1``), yuv420p. ``avi``:
+    uncompressed ``rawvideo`` bgr24, like the paper's movies. ``gif``: a palette per frame
+    (``palettegen=stats_mode=single`` / ``paletteuse=new=1``) so nothing is buffered.
+
+    ``pixels``: what the input frames are, ``rgb24`` (the colour conversion and the even-size
+    padding are ffmpeg's ``pad`` and ``scale`` filters) or ``yuv420p`` (:mod:`engine.yuv`, for
+    ``mp4`` and ``webm``: the frames arrive converted and padded, and no filter is needed).
+    ``repeats``: the frames at the ends that are not sent are made by ffmpeg's ``tpad``
+    (``clone``) at the end of the filter chain, after any colour conversion, so each run's
+    frame is converted once; the encoder still receives every frame.
+    """
+    args = _encoder_args(fmt, width, height)
+    if pixels == "yuv420p":
+        if not sends_yuv420(fmt, width, height):
+            raise OutputFormatError(f"{fmt} is not encoded from yuv420p frames", value=fmt)
+        at = args.index("-vf")
+        args = args[:at] + args[at + 2 :]
+    if repeats is None or not (repeats.first or repeats.last):
+        return args
+    tpad = f"tpad=start_mode=clone:start={repeats.first}:stop_mode=clone:stop={repeats.last}"
+    if "-vf" not in args:
+        return ["-vf", tpad, *args]
+    at = args.index("-vf") + 1
+    return [*args[:at], f"{args[at]},{tpad}", *args[at + 1 :]]
+
+
+def sends_yuv420(fmt: str, width: int, height: int) -> bool:
+    """The writer sends ffmpeg BT.709 yuv420p frames (:mod:`engine.yuv`): for mp4 (odd sides
+    padded, as it pads them anyway) and for webm of even size (VP9 keeps an odd side odd,
+    and gets rgb24 then)."""
+    return fmt == "mp4" or (fmt == "webm" and yuv420_size(width, height) == (width, height))
+
+
+# The colour tags of BT.709 limited range: of the encoded stream, and of yuv420p input frames.
+_BT709_TAGS = ("-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc", "bt709",
+               "-color_range", "tv")  # fmt: skip
+
+
+def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
+    bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
+    tags = list(_BT709_TAGS)
+    if fmt == "mp4":
+        pad = "pad=ceil(iw/2)*2:ceil(ih/2)*2," if width % 2 or height % 2 else ""
+        return [
+            "-vf",
+            pad + bt709,
+            "-c:v",
+            "libx264",
+            "-preset",
+            "veryfast",
+            "-crf",
+            "20",
+            "-pix_fmt",
+            "yuv420p",
+            *tags,
+            "-movflags",
+            "+faststart",
+            "-f",
+            "mp4",
+        ]
+    if fmt == "webm":
+        return [
+            "-vf",
+            bt709,
+            "-c:v",
+            "libvpx-vp9",
+            "-crf",
+            "32",
+            "-b:v",
+            "0",
+            "-deadline",
+            "good",
+            "-cpu-used",
+            "4",
+            "-row-mt",
+            "1",
+            "-pix_fmt",
+            "yuv420p",
+            *tags,
+            "-f",
+            "webm",
+        ]
+    if fmt == "avi":
+        return ["-c:v", "rawvideo", "-pix_fmt", "bgr24", "-f", "avi"]
+    if fmt == "gif":
+        return [
+            "-vf",
+            "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1",
+            "-loop",
+            "0",
+            "-f",
+            "gif",
+        ]
+    raise OutputFormatError(f"ffmpeg does not write {fmt!r}", value=fmt)
+
+
+def ffmpeg_command(
+    fmt: str,
+    width: int,
+    height: int,
+    fps: float,
+    output: str,
+    source: str = "-",
+    repeats: Repeats | None = None,
+    pixels: str = "rgb24",
+) -> list[str]:
+    """The whole ffmpeg command reading raw frames from ``source`` (stdin by default):
+    ``rgb24`` of ``width x height``, or ``yuv420p`` planes of the even size, tagged BT.709
+    limited range (see :func:`ffmpeg_output_args`)."""
+    rate = Fraction(fps).limit_denominator(1001)
+    if pixels == "yuv420p":
+        width, height = yuv420_size(width, height)
+        tags = list(_BT709_TAGS)
+    elif pixels == "rgb24":
+        tags = []
+    else:
+        raise OutputFormatError(f"ffmpeg is sent rgb24 or yuv420p, not {pixels!r}", value=pixels)
+    return [
+        ffmpeg_exe(),
+        "-hide_banner",
+        "-loglevel",
+        "error",
+        "-y",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        pixels,
+        *tags,
+        "-s",
+        f"{width}x{height}",
+        "-r",
+        f"{rate.numerator}/{rate.denominator}",
+        "-i",
+        source,
+        *ffmpeg_output_args(fmt, width, height, repeats, pixels),
+        output,
+    ]
+
+
+@functools.cache
+def ffmpeg_exe() -> str:
+    """The ffmpeg binary imageio-ffmpeg ships (or the one ``IMAGEIO_FFMPEG_EXE`` names).
+
+    imageio-ffmpeg's own lookup runs ``ffmpeg -version`` to check the binary, 20 ms of every
+    command-line render; its wheel's binary (:func:`bundled_ffmpeg`) is taken as it is when it
+    is there.
+    """
+    import imageio_ffmpeg
+
+    if not os.environ.get("IMAGEIO_FFMPEG_EXE"):
+        bundled = bundled_ffmpeg()
+        if bundled is not None:
+            return str(bundled)
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def bundled_ffmpeg() -> Path | None:
+    """The executable ``ffmpeg-*`` file in imageio-ffmpeg's ``binaries`` package folder (what
+    its wheel ships), found through :mod:`importlib.resources` rather than imageio-ffmpeg's
+    private helpers; None when there is none (an sdist install, another platform's wheel)."""
+    try:
+        folder = importlib.resources.files("imageio_ffmpeg.binaries")
+    except ModuleNotFoundError:
+        return None
+    with importlib.resources.as_file(folder) as path:
+        found = sorted(p for p in Path(path).glob("ffmpeg-*") if p.is_file())
+    return next((p for p in found if os.access(p, os.X_OK)), None)
+
+
+def _libc() -> ctypes.CDLL | None:
+    try:
+        return ctypes.CDLL(None, use_errno=True)
+    except OSError:
+        return None
+
+
+_LIBC = _libc()  # loaded at import: the child must not dlopen between fork and exec
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_this_thread() -> Callable[[], None] | None:
+    """A ``preexec_fn`` asking Linux to SIGKILL the child when the thread that started it
+    ends (its process killed included): an encoder left behind by a killed worker would be
+    re-parented to init and go on eating memory. None where ``prctl`` does not exist.
+
+    Linux ties the signal to the creating *thread*: the writer is opened by the render's own
+    thread, which outlives it (a render ends by closing or aborting its writer)."""
+    if _LIBC is None or not hasattr(_LIBC, "prctl"):
+        return None
+    parent = os.getpid()
+    prctl = _LIBC.prctl
+
+    def setup() -> None:
+        prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before the request was in place
+            os._exit(1)
+
+    return setup
+
+
+_STOP_POLL_SECONDS = 0.05
+_NO_SPACE = re.compile(r"No space left on device", re.I)
+_OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|out of memory", re.I)
+
+
+class FfmpegWriter(FrameWriter):
+    def __init__(
+        self, path: Path, fmt: str, width: int, height: int, fps: float, repeats: Repeats | None
+    ) -> None:
+        self.path, self.format, self._size = path, fmt, (width, height)
+        self._partial = partial_path(path)
+        self._repeats = repeats
+        self._count = 0
+        self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
+        # mp4 / webm frames go converted to yuv420p (half the bytes, no conversion in ffmpeg)
+        yuv = sends_yuv420(fmt, width, height)
+        self._yuv = np.empty(yuv420_bytes(width, height), np.uint8) if yuv else None
+        self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as ffmpeg)
+        command = ffmpeg_command(
+            fmt,
+            width,
+            height,
+            fps,
+            str(self._partial),
+            repeats=repeats,
+            pixels="rgb24" if self._yuv is None else "yuv420p",
+        )
+        self._process = subprocess.Popen(
+            command,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=self._stderr,
+            preexec_fn=_die_with_this_thread(),
+        )
+        if hasattr(fcntl, "F_SETPIPE_SZ") and self._process.stdin is not None:
+            # A 1 MiB pipe instead of 64 KiB: sixteen times fewer wake-ups per 1080p frame.
+            with contextlib.suppress(OSError):
+                fcntl.fcntl(self._process.stdin.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
+
+    def write(self, frame: np.ndarray) -> None:
+        k = self._count
+        self._count += 1
+        if self._repeats is not None and self._repeats.repeated(k):
+            if frame is not self._sent:
+                raise ValueError(f"frame {k} is not the frame that ffmpeg repeats there")
+            return
+        check_frame(frame, self._size)
+        assert self._process.stdin is not None
+        data = np.ascontiguousarray(frame) if self._yuv is None else rgb_to_yuv420(frame, self._yuv)
+        try:
+            self._process.stdin.write(memoryview(data).cast("B"))
+        except (BrokenPipeError, ValueError):
+            raise self._failure() from None
+        self._sent = frame if self._repeats is not None else None
+
+    def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
+        assert self._process.stdin is not None
+        self._sent = None
+        if self._repeats is not None and self._count != self._repeats.total:
+            total = self._repeats.total
+            self.abort()
+            raise ValueError(f"{self._count} frames written of the {total} the repeats assume")
+        with contextlib.suppress(BrokenPipeError):
+            self._process.stdin.close()
+        if self._wait(should_stop) != 0:
+            error = self._failure()
+            self.abort()
+            raise error
+        self._stderr.close()
+        os.replace(self._partial, self.path)
+        return self.path
+
+    def _wait(self, should_stop: Callable[[], bool] | None) -> int:
+        """ffmpeg's exit status; while it runs, ``should_stop`` is asked every
+        :data:`_STOP_POLL_SECONDS` (its tail can be a thousand repeated frames to encode)."""
+        while True:
+            try:
+                return self._process.wait(timeout=_STOP_POLL_SECONDS)
+            except subprocess.TimeoutExpired:
+                if should_stop is not None and should_stop():
+                    self.abort()
+                    raise RenderCanceled(
+                        f"render canceled while ffmpeg encoded the last of {self._count} frames",
+                        value=self._count,
+                    ) from None
+
+    def interrupt(self) -> None:
+        self._process.kill()
+
+    def abort(self) -> None:
+        self._process.kill()
+        self._process.wait()
+        if self._process.stdin is not None:
+            with contextlib.suppress(BrokenPipeError):
+                self._process.stdin.close()
+        self._stderr.close()
+        self._partial.unlink(missing_ok=True)
+
+    def _failure(self) -> RuntimeError | MemoryError | OSError:
+        """ffmpeg's error: its last line, or the allocation that failed when it ran out of
+        memory (its first line then; the last only says that nothing was written), or an
+        ``OSError`` ENOSPC when it found the disk full."""
+        self._process.wait()
+        self._stderr.seek(0)
+        lines = self._stderr.read().decode(errors="replace").strip().splitlines()
+        short = [line for line in lines if _OUT_OF_MEMORY.search(line)]
+        if short:
+            return MemoryError(f"ffmpeg ran out of memory writing {self.format}: {short[0]}")
+        full = [line for line in lines if _NO_SPACE.search(line)]
+        if full:
+            return OSError(errno.ENOSPC, f"ffmpeg could not write {self.format}: {full[0]}")
+        detail = lines[-1] if lines else f"exit status {self._process.returncode}"
+        return RuntimeError(f"ffmpeg could not write {self.format}: {detail}")

@@ -1,0 +1,105 @@
+"""Thumbnails and the sprite sheet: each frame shrunk and encoded as a still, and a grid of
+them all in frame order (what a player's timeline shows on hover)."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from engine.errors import OutputFormatError
+from engine.fit import Size
+
+THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}  # format -> suffix
+
+
+def shrink(frame: np.ndarray, width: int) -> np.ndarray:
+    """A copy of ``frame`` of its :func:`thumbnail_size` for ``width`` (aspect ratio kept)."""
+    size = thumbnail_size((frame.shape[1], frame.shape[0]), width)
+    small = Image.fromarray(frame).resize(size, Image.Resampling.BILINEAR, reducing_gap=2.0)
+    return np.asarray(small)
+
+
+def encode_still(image: np.ndarray, format: str = "jpeg", quality: int = 80) -> bytes:
+    """Encode an RGB array as one ``jpeg`` or ``webp`` image."""
+    if format not in THUMBNAIL_FORMATS:
+        raise OutputFormatError(
+            f"thumbnail format must be jpeg or webp, got {format!r}", field="format", value=format
+        )
+    return encode_image(Image.fromarray(image), format, quality)
+
+
+def encode_image(image: Image.Image, format: str = "jpeg", quality: int = 80) -> bytes:
+    """Encode a Pillow RGB image as one ``jpeg`` or ``webp`` image (as :func:`encode_still`)."""
+    if format not in THUMBNAIL_FORMATS:
+        raise OutputFormatError(
+            f"thumbnail format must be jpeg or webp, got {format!r}", field="format", value=format
+        )
+    out = io.BytesIO()
+    image.save(out, format=format.upper(), quality=quality)
+    return out.getvalue()
+
+
+#: A thumbnail fits in a box ``width x THUMBNAIL_MAX_ASPECT * width``: a frame taller than
+#: that gets a thumbnail of the box's height and a narrower width, so that no thumbnail (and
+#: no sprite tile) is larger than ``4 * width**2`` pixels, whatever the frame's aspect ratio.
+THUMBNAIL_MAX_ASPECT = 4
+
+
+def thumbnail_size(frame_size: Size, width: int) -> Size:
+    """``(width, round(width * H / W))``, at least one pixel high, for a frame ``(W, H)`` up to
+    :data:`THUMBNAIL_MAX_ASPECT` times taller than wide; a taller frame's thumbnail is
+    ``(round(box * W / H), box)`` with ``box = THUMBNAIL_MAX_ASPECT * width`` (at least one
+    pixel wide)."""
+    if isinstance(width, bool) or not isinstance(width, int) or width < 1:
+        raise ValueError(f"thumbnail width must be a positive integer, got {width!r}")
+    frame_w, frame_h = frame_size
+    height = max(1, round(width * frame_h / frame_w))
+    box = THUMBNAIL_MAX_ASPECT * width
+    if height <= box:
+        return (width, height)
+    return (max(1, round(box * frame_w / frame_h)), box)
+
+
+# JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
+_JPEG_MAX_SIDE = 65_500
+#: The largest sprite sheet written, in pixels (4 bytes each while it is built, as Pillow
+#: stores RGB): 2**25, 128 MiB. Over it (or over JPEG's 65500 side) no sprite is written.
+SPRITE_MAX_PIXELS = 1 << 25
+
+
+@dataclass(frozen=True)
+class SpriteSheet:
+    """A grid of all thumbnails in frame order, row by row: frame ``k`` is the tile at
+    ``x = (k % columns) * tile_width``, ``y = (k // columns) * tile_height``."""
+
+    path: Path
+    columns: int
+    rows: int
+    tile_width: int
+    tile_height: int
+
+    def tile(self, k: int) -> tuple[int, int, int, int]:
+        """``(x, y, w, h)`` of frame ``k``'s tile (a WebVTT ``#xywh=`` fragment)."""
+        return (
+            (k % self.columns) * self.tile_width,
+            (k // self.columns) * self.tile_height,
+            self.tile_width,
+            self.tile_height,
+        )
+
+
+def sprite_size(frame_size: Size, total: int, width: int, columns: int = 10) -> Size | None:
+    """The sprite sheet's ``(width, height)`` for ``total`` frames of ``frame_size`` with
+    thumbnails ``width`` wide, or None when it is not written (over
+    :data:`SPRITE_MAX_PIXELS` pixels or JPEG's 65500 side)."""
+    tile_w, tile_h = thumbnail_size(frame_size, width)
+    cols = max(1, min(columns, total))
+    rows = max(1, -(-total // cols))
+    size = (cols * tile_w, rows * tile_h)
+    if max(size) > _JPEG_MAX_SIDE or size[0] * size[1] > SPRITE_MAX_PIXELS:
+        return None
+    return size
