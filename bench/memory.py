@@ -75,8 +75,9 @@ import numpy as np
 from PIL import Image
 case = json.loads(sys.argv[1])
 folder = Path(sys.argv[2])
-from service.worker import warm_up, THUMBNAIL_FORMAT
-from engine.pipeline import ThumbnailSpec, render_overture
+from service.worker import warm_up
+from engine.output_spec import OutputSpec
+from engine.pipeline import render_overture
 from engine.spec import OvertureSpec
 from service.settings import Settings
 settings = Settings()
@@ -132,8 +133,8 @@ threading.Thread(target=watch, daemon=True).start()
 spec = OvertureSpec.from_mapping(case["spec"])
 out = folder / f"overture.{case['format']}"
 result = render_overture(paths["fg"], out, spec, background=paths.get("bg"),
-    thumbnails=ThumbnailSpec(folder / "thumbnails", width=case["thumbnail_width"],
-                             format=THUMBNAIL_FORMAT),
+    output_spec=OutputSpec(case["format"], thumbnail_width=case["thumbnail_width"]),
+    thumbnails=folder / "thumbnails",
     max_image_pixels=settings.max_image_pixels)
 print(json.dumps({
     "worker_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,

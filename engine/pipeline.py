@@ -13,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import os
-import shutil
 import sys
 import threading
 from collections.abc import Callable
@@ -21,70 +20,42 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 from PIL import Image
 
 from engine import media
-from engine.errors import RenderCanceled, SpecError
+from engine.errors import OutputFormatError, RenderCanceled
 from engine.fit import output_size
 from engine.imagefiles import PrefetchedImage
 from engine.media import SPRITE_MAX_PIXELS, SpriteSheet, sprite_size
-from engine.plan import frame_count, repeated_ends
-from engine.spec import OvertureSpec, check_format, check_frame_size
+from engine.output_spec import OutputSpec, check_format
+from engine.plan import frame_plan, repeated_ends, still_of
+from engine.spec import OvertureSpec, check_frame_size
 
 __all__ = [
     "SPRITE_MAX_PIXELS",
     "RenderResult",
+    "OutputSpec",
     "SpriteSheet",
-    "ThumbnailSpec",
+    "poster_frame",
     "render_overture",
     "sprite_size",
 ]
 
 
 @dataclass(frozen=True)
-class ThumbnailSpec:
-    """Where and how to write one thumbnail per frame (and a sprite sheet of them all).
-
-    Thumbnails are ``{folder}/{k:05d}.jpg`` (``.webp`` for ``format="webp"``), ``width``
-    pixels wide with the frame's aspect ratio, fitted in a box ``width x 4 width``
-    (:func:`engine.media.thumbnail_size`); the sprite sheet is ``{folder}/sprite.jpg``, tiles
-    row by row, ``sprite_columns`` per row, written when it has at most
-    :data:`SPRITE_MAX_PIXELS` pixels and no side over 65500 (:func:`sprite_size`).
-    """
-
-    folder: Path
-    width: int = 160
-    format: str = "jpeg"  # "jpeg" or "webp"
-    sprite: bool = True
-    sprite_columns: int = 10
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "folder", Path(self.folder))
-        for name in ("width", "sprite_columns"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise SpecError(
-                    f"thumbnail {name.replace('_', ' ')} must be a positive integer, got {value!r}",
-                    field=f"thumbnail_{name}",
-                    value=value,
-                )
-        if self.format not in media.THUMBNAIL_FORMATS:
-            raise SpecError(
-                f"thumbnail format must be jpeg or webp, got {self.format!r}",
-                field="thumbnail_format",
-                value=self.format,
-            )
-
-
-@dataclass(frozen=True)
 class RenderResult:
-    """What was written.
+    """What was written: everything a caller stores about the output.
 
     ``width`` and ``height`` are the video's as a decoder reads them back: the frame size,
-    except that ``mp4`` pads an odd side by one black row or column (:func:`media.encoded_size`).
-    ``frame_width`` / ``frame_height`` are the rendered frames' size.
+    except that a format that pads (``mp4``) pads an odd side by one black row or column
+    (:func:`media.encoded_size`). ``frame_width`` / ``frame_height`` are the rendered frames'
+    size. ``thumbnail_width`` / ``thumbnail_height`` are each thumbnail's (and sprite tile's)
+    size and ``thumbnail_format`` their encoding, when thumbnails were written. ``poster`` is
+    the index of the frame that stands for the video: the first that shows the whole image
+    (:func:`poster_frame`).
     """
 
     output: Path
@@ -97,10 +68,65 @@ class RenderResult:
     sprite: SpriteSheet | None = None
     frame_width: int = 0
     frame_height: int = 0
+    thumbnail_width: int = 0
+    thumbnail_height: int = 0
+    thumbnail_format: str | None = None
+    poster: int = 0
 
     @property
     def duration(self) -> float:
         return self.frames / self.fps
+
+    def to_mapping(self, relative_to: Path | None = None) -> dict[str, Any]:
+        """The result as JSON-ready plain values; paths (``video``, ``sprite.path``) are
+        relative to ``relative_to`` when given (the folder the outputs were written in, so
+        that they stay right when that folder's contents move together)."""
+
+        def name(path: Path) -> str:
+            return Path(path).relative_to(relative_to).as_posix() if relative_to else str(path)
+
+        sprite = self.sprite
+        return {
+            "format": self.format,
+            "width": self.width,
+            "height": self.height,
+            "frame_width": self.frame_width,
+            "frame_height": self.frame_height,
+            "frames": self.frames,
+            "fps": self.fps,
+            "duration": self.duration,
+            "poster": self.poster,
+            "video": name(self.output),
+            "thumbnails": None
+            if self.thumbnail_format is None
+            else {
+                "count": len(self.thumbnails),
+                "width": self.thumbnail_width,
+                "height": self.thumbnail_height,
+                "format": self.thumbnail_format,
+            },
+            "sprite": None
+            if sprite is None
+            else {
+                "path": name(sprite.path),
+                "columns": sprite.columns,
+                "rows": sprite.rows,
+                "tile_width": sprite.tile_width,
+                "tile_height": sprite.tile_height,
+            },
+        }
+
+
+def poster_frame(spec: OvertureSpec) -> int:
+    """The frame that stands for the video: the first that shows the whole image (the first
+    hold frame, or the skew frame at 0 degrees), else the skew frame nearest to it (explicit
+    ``angles`` that never reach 0, with no hold)."""
+    plan = frame_plan(spec)
+    full = [step.index for step in plan if still_of(step) == "hold"]
+    if full:
+        return full[0]
+    skews = [step for step in plan if step.angle is not None]
+    return min(skews, key=lambda step: (step.angle, step.index)).index
 
 
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)
@@ -112,9 +138,10 @@ def render_overture(
     foreground: Source,
     output: str | os.PathLike[str],
     spec: OvertureSpec,
+    output_spec: OutputSpec | None = None,
     *,
     background: Source | None = None,
-    thumbnails: ThumbnailSpec | None = None,
+    thumbnails: str | os.PathLike[str] | None = None,
     on_progress: ProgressCallback | None = None,
     should_stop: StopCallback | None = None,
     max_image_pixels: int | None = None,
@@ -132,8 +159,12 @@ def render_overture(
     spec : OvertureSpec
         The overture. The frame size is :func:`engine.fit.output_size`; a foreground of
         another size is fitted by ``spec.fit``, a background by ``cover``.
-    thumbnails : ThumbnailSpec, optional
-        Write a thumbnail per frame and a sprite sheet.
+    output_spec : OutputSpec, optional
+        How it is written: the format (which must be the one ``output``'s suffix names; by
+        default that one), the thumbnails and the sprite sheet.
+    thumbnails : path, optional
+        The folder to write a thumbnail per frame into, ``{k:05d}.jpg`` (or ``.webp``), and
+        the sprite sheet ``sprite.jpg`` (as ``output_spec`` says); None writes none.
     on_progress : callable(frames_done, frames_total), optional
         Called after each frame is handed to the encoder.
     should_stop : callable() -> bool, optional
@@ -150,10 +181,20 @@ def render_overture(
     ------
     SpecError
         A frame side over :data:`engine.spec.MAX_SIDE`, or an fps the format cannot play
-        (:func:`engine.spec.check_format`), before anything is written.
+        (:func:`engine.output_spec.check_format`), before anything is written.
+    OutputFormatError
+        ``output``'s suffix names another format than ``output_spec.format``.
     """
     output = Path(output)
     fmt = media.output_format(output)  # refuse an unknown suffix before reading anything
+    if output_spec is None:
+        output_spec = OutputSpec(format=fmt)
+    elif output_spec.format != fmt:
+        raise OutputFormatError(
+            f"the output {output.name} is not a {output_spec.format} file (its format is {fmt})",
+            field="output",
+            value=str(output),
+        )
     core = _import_core()
     fg_data = media.read_source(foreground)
     bg_data = None if background is None else media.read_source(background)
@@ -165,10 +206,10 @@ def render_overture(
     check_frame_size((width, height))
     check_format(spec, fmt)
     # The lead and hold frames at the ends go to ffmpeg once each; it repeats them.
-    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
+    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
 
-    writer = media.open_writer(output, width, height, spec.fps, repeats=repeats)
-    sheet: _Thumbnails | None = None
+    writer = media.open_writer(output, width, height, spec.fps, repeats=repeats, format=fmt)
+    sheet: media.ThumbnailWriter | None = None
     done = 0
     try:
         # One input decoded at a time, each fitted to the frame before the next is decoded: the
@@ -180,12 +221,14 @@ def render_overture(
             bg_data = None
             bg_size = _size(bg)
             width, height, writer = _resized(
-                writer, (width, height), fg_info, bg_size, spec, output
+                writer, (width, height), fg_info, bg_size, spec, output, fmt
             )
             bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
         fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
-        fg_data = None
-        width, height, writer = _resized(writer, (width, height), _size(fg), bg_size, spec, output)
+        del fg_data  # its pixels are decoded: the bytes can go before the frames are made
+        width, height, writer = _resized(
+            writer, (width, height), _size(fg), bg_size, spec, output, fmt
+        )
         fg = media.fit_image(fg, (width, height), spec.fit)
         bgr = writer.channels == "bgr"
         if bgr:
@@ -197,7 +240,16 @@ def render_overture(
         frames = frames_module.iter_frames(fg, bg, spec)
         del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
-            sheet = _Thumbnails(thumbnails, (width, height), total, bgr=bgr)
+            sheet = media.ThumbnailWriter(
+                Path(thumbnails),
+                (width, height),
+                total,
+                width=output_spec.thumbnail_width,
+                format=output_spec.thumbnail_format,
+                sprite=output_spec.sprite,
+                columns=output_spec.sprite_columns,
+                bgr=bgr,
+            )
         while True:
             # Asked before each frame is computed, so a cancel does not wait for a frame.
             if should_stop is not None and should_stop():
@@ -230,6 +282,10 @@ def render_overture(
         sprite=sprite,
         frame_width=width,
         frame_height=height,
+        thumbnail_width=sheet.tile_w if sheet is not None else 0,
+        thumbnail_height=sheet.tile_h if sheet is not None else 0,
+        thumbnail_format=output_spec.thumbnail_format if sheet is not None else None,
+        poster=poster_frame(spec),
     )
 
 
@@ -240,6 +296,7 @@ def _resized(
     bg_size: tuple[int, int] | None,
     spec: OvertureSpec,
     output: Path,
+    fmt: str,
 ) -> tuple[int, int, media.FrameWriter]:
     """The frame size from the decoded sizes, and the writer for it: a new one when an
     orientation only found once the pixels were read (a PNG's late eXIf chunk) changed it."""
@@ -249,8 +306,8 @@ def _resized(
         return (*size, writer)
     check_frame_size(decoded)
     writer.abort()
-    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
-    return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats))
+    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
+    return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats, format=fmt))
 
 
 def _to_bgr(
@@ -292,59 +349,3 @@ def _import_core() -> Future[ModuleType]:
 
     threading.Thread(target=run, name="overture-import", daemon=True).start()
     return future
-
-
-class _Thumbnails:
-    """Writes each frame's thumbnail as it comes and pastes it into the sprite sheet."""
-
-    def __init__(
-        self, spec: ThumbnailSpec, frame_size: tuple[int, int], total: int, *, bgr: bool = False
-    ) -> None:
-        self.spec = spec
-        self._bgr = bgr  # frames come in BGR order: thumbnails are swapped back to RGB
-        self.folder = Path(spec.folder)
-        self.suffix = media.THUMBNAIL_FORMATS[spec.format]
-        self.tile_w, self.tile_h = media.thumbnail_size(frame_size, spec.width)
-        self.columns = max(1, min(spec.sprite_columns, total))
-        self.rows = max(1, -(-total // self.columns))
-        self.paths: list[Path] = []
-        self._made_folder = not self.folder.exists()
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self._last: tuple[np.ndarray, np.ndarray, bytes] | None = None
-        size = sprite_size(frame_size, total, spec.width, spec.sprite_columns)
-        # Built as a Pillow image (black, like the numpy zeros it replaces): the JPEG encoder
-        # reads it as it is, where an array would be copied into one first.
-        self._sprite = Image.new("RGB", size) if spec.sprite and size is not None else None
-        self._sprite_path = self.folder / "sprite.jpg"
-
-    def add(self, k: int, frame: np.ndarray) -> None:
-        if self._last is not None and self._last[0] is frame:
-            # A hold or lead frame: iter_frames yields the same array again.
-            small, data = self._last[1], self._last[2]
-        else:
-            small = media.shrink(frame, self.spec.width)
-            if self._bgr:
-                small = np.ascontiguousarray(small[..., ::-1])
-            data = media.encode_still(small, self.spec.format)
-            self._last = (frame, small, data)
-        path = self.folder / f"{k:05d}.{self.suffix}"
-        path.write_bytes(data)
-        self.paths.append(path)
-        if self._sprite is not None:
-            y, x = (k // self.columns) * self.tile_h, (k % self.columns) * self.tile_w
-            self._sprite.paste(Image.fromarray(small), (x, y))
-
-    def finish(self) -> SpriteSheet | None:
-        self._last = None
-        if self._sprite is None:
-            return None
-        self._sprite_path.write_bytes(media.encode_image(self._sprite, "jpeg", quality=75))
-        self._sprite = None
-        return SpriteSheet(self._sprite_path, self.columns, self.rows, self.tile_w, self.tile_h)
-
-    def abort(self) -> None:
-        for path in self.paths:
-            path.unlink(missing_ok=True)
-        self._sprite_path.unlink(missing_ok=True)
-        if self._made_folder:
-            shutil.rmtree(self.folder, ignore_errors=True)

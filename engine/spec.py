@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from engine.color import RGB, parse_color
 from engine.errors import SpecError
@@ -36,10 +36,6 @@ EASINGS: tuple[str, ...] = ("linear", "ease-in", "ease-out", "ease-in-out")
 #: rational frame rate (``Fraction(fps).limit_denominator(1001)``) and a GIF's 16-bit
 #: centisecond delay (at most 655.35 s) exact enough; below it a rate rounds to nothing.
 FPS_RANGE: tuple[float, float] = (0.01, 240.0)
-#: Per output format, the highest rate it plays as asked. A GIF frame's delay is a whole number
-#: of centiseconds and players (browsers) treat delays under 2 cs as 10 cs: over 50 fps a GIF
-#: would play slower than its fps says.
-MAX_FPS_BY_FORMAT: dict[str, float] = {"gif": 50.0}
 #: The longest side of an output frame, in pixels, whatever the format: H.264 (libx264) refuses
 #: a side over 16384, and every size a job derives (encoder padding, thumbnails) stays bounded
 #: by the frame's pixels only when no side is extreme.
@@ -71,7 +67,7 @@ class OvertureSpec:
         ``out`` (the paper's movie 2 uses 3).
     fps : float
         Frames per second of the video (24, as the paper says), within :data:`FPS_RANGE`
-        (and :data:`MAX_FPS_BY_FORMAT` for the output format: :func:`check_format`).
+        (and the output format's ``max_fps``: :func:`engine.output_spec.check_format`).
     interpolation : {'nearest', 'bilinear', 'bicubic'}
         ``nearest`` is the paper's; the others anti-alias the sheared edge by coverage.
     composite : {'mask', 'paper-xor'}
@@ -113,19 +109,19 @@ class OvertureSpec:
     easing: Easing = "linear"
 
     def __post_init__(self) -> None:
-        _choice("axis", self.axis, AXES)
-        _choice("direction", self.direction, DIRECTIONS)
-        _choice("interpolation", self.interpolation, INTERPOLATIONS)
-        _choice("composite", self.composite, COMPOSITES)
-        _choice("fit", self.fit, FITS)
-        _choice("easing", self.easing, EASINGS)
-        _integer("frames", self.frames, minimum=2)
-        _integer("hold", self.hold, minimum=0)
-        _integer("lead", self.lead, minimum=0)
+        check_choice("axis", self.axis, AXES)
+        check_choice("direction", self.direction, DIRECTIONS)
+        check_choice("interpolation", self.interpolation, INTERPOLATIONS)
+        check_choice("composite", self.composite, COMPOSITES)
+        check_choice("fit", self.fit, FITS)
+        check_choice("easing", self.easing, EASINGS)
+        check_integer("frames", self.frames, minimum=2)
+        check_integer("hold", self.hold, minimum=0)
+        check_integer("lead", self.lead, minimum=0)
         for name in ("width", "height"):
             value = getattr(self, name)
             if value is not None:
-                _integer(name, value, minimum=1, maximum=MAX_SIDE)
+                check_integer(name, value, minimum=1, maximum=MAX_SIDE)
         if (self.width is None) != (self.height is None):
             raise SpecError(
                 "width and height must be given together",
@@ -191,22 +187,9 @@ class OvertureSpec:
 
     @classmethod
     def from_mapping(cls, data: dict[str, Any]) -> OvertureSpec:
-        """Build a spec from a plain mapping (JSON, CLI); unknown keys raise SpecError."""
-        known = {f.name for f in fields(cls) if not f.name.startswith("_")}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise SpecError(
-                f"unknown spec field(s): {', '.join(unknown)}", field=unknown[0], value=unknown
-            )
-        values = {
-            k: v
-            for k, v in data.items()
-            if v is not None or k in ("width", "height", "edge", "angles")
-        }
-        try:
-            return cls(**values)
-        except TypeError as exc:  # a value of the wrong kind that comparisons choked on
-            raise SpecError(str(exc)) from None
+        """Build a spec from a plain mapping (JSON, CLI); unknown keys raise SpecError, a
+        None value takes the default."""
+        return build_from_mapping(cls, data)
 
     def to_mapping(self) -> dict[str, Any]:
         """The spec as JSON-ready plain values (background_color as ``#rrggbb``)."""
@@ -229,23 +212,29 @@ class OvertureSpec:
         return replace(self, **changes)
 
 
-def _choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
+_Spec = TypeVar("_Spec")
+
+
+def build_from_mapping(cls: type[_Spec], data: dict[str, Any]) -> _Spec:
+    """``cls(**data)`` for a frozen spec dataclass, refusing unknown keys once (a
+    :class:`SpecError` naming the first) and leaving out None values (the default then)."""
+    known = {f.name for f in fields(cls) if not f.name.startswith("_")}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise SpecError(
+            f"unknown spec field(s): {', '.join(unknown)}", field=unknown[0], value=unknown
+        )
+    try:
+        return cls(**{k: v for k, v in data.items() if v is not None})
+    except TypeError as exc:  # a value of the wrong kind that comparisons choked on
+        raise SpecError(str(exc)) from None
+
+
+def check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
+    """Refuse ``value`` unless it is one of ``allowed`` (:class:`SpecError` on ``name``)."""
     if value not in allowed:
         raise SpecError(
             f"{name} must be one of {', '.join(allowed)}; got {value!r}", field=name, value=value
-        )
-
-
-def check_format(spec: OvertureSpec, fmt: str) -> None:
-    """Refuse what ``spec`` asks that the output format ``fmt`` cannot play as asked (a GIF over
-    :data:`MAX_FPS_BY_FORMAT`'s 50 fps); :class:`SpecError` on ``fps``."""
-    high = MAX_FPS_BY_FORMAT.get(fmt)
-    if high is not None and spec.fps > high:
-        raise SpecError(
-            f"fps must be at most {high:g} for {fmt} (its frame delays are whole centiseconds, "
-            f"and players stretch delays under 2 cs), got {spec.fps:g}",
-            field="fps",
-            value=spec.fps,
         )
 
 
@@ -259,7 +248,8 @@ def check_frame_size(size: tuple[int, int], *, field: str = "width") -> None:
         )
 
 
-def _integer(name: str, value: object, *, minimum: int, maximum: int | None = None) -> None:
+def check_integer(name: str, value: object, *, minimum: int, maximum: int | None = None) -> None:
+    """Refuse anything but an int (not a bool) from ``minimum`` to ``maximum``."""
     if (
         isinstance(value, bool)
         or not isinstance(value, int)

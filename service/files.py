@@ -12,27 +12,14 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from engine.media.formats import OUTPUT_FORMATS
+
 # fullmatch, not match with "$": "$" also matches before a final newline.
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 # "No space left on device" and "disk quota exceeded": no room for the files, whatever the
 # free space the file system reports to everyone else.
 DISK_FULL_ERRNOS: frozenset[int] = frozenset({errno.ENOSPC, errno.EDQUOT})
-
-VIDEO_EXTENSIONS: dict[str, str] = {
-    "mp4": ".mp4",
-    "webm": ".webm",
-    "avi": ".avi",
-    "gif": ".gif",
-    "zip": ".zip",
-}
-MEDIA_TYPES: dict[str, str] = {
-    "mp4": "video/mp4",
-    "webm": "video/webm",
-    "avi": "video/x-msvideo",
-    "gif": "image/gif",
-    "zip": "application/zip",
-}
 
 
 @dataclass(frozen=True)
@@ -58,7 +45,8 @@ class JobFiles:
         return self.folder / "inputs" / f"{role}{extension}"
 
     def video_path(self, format: str) -> Path:
-        return self.folder / f"overture{VIDEO_EXTENSIONS[format]}"
+        """The job's output in ``format``: ``overture`` with the format table's suffix."""
+        return self.folder / f"overture{OUTPUT_FORMATS[format].suffix}"
 
     @property
     def thumbnails_dir(self) -> Path:

@@ -18,17 +18,19 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from engine.errors import EngineError
 from engine.imagefiles import PrefetchedImage
+from engine.media.formats import output_format
+from engine.output_spec import OutputSpec
 from engine.spec import AXES, COMPOSITES, DIRECTIONS, EASINGS, FITS, INTERPOLATIONS, OvertureSpec
+
+if TYPE_CHECKING:
+    from engine.pipeline import RenderResult
 
 USAGE_ERROR = 2
 FAILURE = 1
-# engine.pipeline.ThumbnailSpec's default (a test holds them equal); not read from there, which
-# would import numpy while the parser is built, before the inputs' decoding can start
-THUMBNAIL_WIDTH = 160
 
 _SPEC_OPTIONS = (
     "axis", "direction", "frames", "hold", "lead", "fps", "interpolation", "composite",
@@ -138,7 +140,7 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--thumbnail-width",
         type=int,
         metavar="W",
-        help=f"thumbnail width in pixels (default: {THUMBNAIL_WIDTH})",
+        help=f"thumbnail width in pixels (default: {OutputSpec().thumbnail_width})",
     )
     parser.set_defaults(handler=run, parser=parser)
     return parser
@@ -157,23 +159,23 @@ def run(args: argparse.Namespace) -> int:
     # imports before this line are numpy-free): 50 ms of a 1080p PNG off every render.
     foreground = PrefetchedImage(args.foreground)
     background = None if args.background is None else PrefetchedImage(args.background)
-    from engine.pipeline import ThumbnailSpec
-
     fields = {
         name: getattr(args, name) for name in _SPEC_OPTIONS if getattr(args, name) is not None
     }
     try:
         spec = OvertureSpec.from_mapping(fields)
-        thumbnails = None
-        if args.thumbnails is not None:
-            width = THUMBNAIL_WIDTH if args.thumbnail_width is None else args.thumbnail_width
-            thumbnails = ThumbnailSpec(folder=args.thumbnails, width=width)
+        # --thumbnail-width counts only with --thumbnails (as it always has).
+        width = args.thumbnail_width if args.thumbnails is not None else None
+        output = OutputSpec.from_mapping(
+            {"format": output_format(args.output), "thumbnail_width": width}
+        )
         result = render(
             foreground,
             args.output,
             spec,
+            output,
             background=background,
-            thumbnails=thumbnails,
+            thumbnails=args.thumbnails,
             progress=sys.stderr,
         )
     except EngineError as exc:
@@ -197,12 +199,14 @@ def render(
     foreground: str | Path | PrefetchedImage,
     output: str | Path,
     spec: OvertureSpec,
+    output_spec: OutputSpec | None = None,
     *,
     background: str | Path | PrefetchedImage | None = None,
-    thumbnails: Any = None,
+    thumbnails: str | Path | None = None,
     progress: TextIO | None = None,
-) -> Any:
-    """Render with a progress bar on ``progress`` when it is a terminal (silent otherwise).
+) -> RenderResult:
+    """Render with a progress bar on ``progress`` when it is a terminal (silent otherwise);
+    ``thumbnails``: the folder for a thumbnail per frame and the sprite sheet.
 
     Returns the :class:`engine.pipeline.RenderResult`.
     """
@@ -211,7 +215,13 @@ def render(
     bar = _ProgressBar(progress) if progress is not None and progress.isatty() else None
     try:
         return render_overture(
-            foreground, output, spec, background=background, thumbnails=thumbnails, on_progress=bar
+            foreground,
+            output,
+            spec,
+            output_spec,
+            background=background,
+            thumbnails=thumbnails,
+            on_progress=bar,
         )
     finally:
         if bar is not None:

@@ -1,47 +1,43 @@
 """What the HTTP API reads and writes, kept apart from the job table's rows.
 
-:class:`JobSpec` mirrors :class:`engine.spec.OvertureSpec` field for field (plus the service's
-``format`` and ``thumbnail_width``) so that the OpenAPI schema documents them, but it holds no
-rules of its own: requests are validated by ``OvertureSpec.from_mapping`` and the defaults
-quoted in the descriptions are read from the engine's dataclass.
+:class:`JobSpec` is the pydantic view of :class:`service.jobspec.JobRequest` for the
+OpenAPI document: one line per field of :data:`service.jobspec.JOB_SPEC_FIELDS` (the
+engine's :class:`engine.spec.OvertureSpec` and the job fields of
+:class:`engine.output_spec.OutputSpec`; a test holds them equal). It holds no rules of its own:
+requests are validated by ``JobRequest.from_mapping``, the defaults quoted in the descriptions
+are read from the engine's dataclasses and the thumbnail width range from :class:`Settings`.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from datetime import UTC, datetime
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from engine.pipeline import ThumbnailSpec
+from engine.media.formats import FILE_FORMATS, OUTPUT_FORMATS
+from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
-from service.files import VIDEO_EXTENSIONS
+from service.settings import Settings
 from service.store import JobRecord
 
 JobStatus = Literal["queued", "running", "succeeded", "failed", "canceled"]
-VideoFormat = Literal["mp4", "webm", "avi", "gif", "zip"]
-
-# The service's own spec fields, next to the engine's.
-DEFAULT_FORMAT: str = "mp4"
-DEFAULT_THUMBNAIL_WIDTH: int = ThumbnailSpec.__dataclass_fields__["width"].default
-THUMBNAIL_WIDTH_RANGE: tuple[int, int] = (16, 1024)
-SERVICE_SPEC_FIELDS: frozenset[str] = frozenset({"format", "thumbnail_width"})
-ENGINE_SPEC_FIELDS: frozenset[str] = frozenset(f.name for f in dataclasses.fields(OvertureSpec))
-assert set(VIDEO_EXTENSIONS) == set(VideoFormat.__args__)  # type: ignore[attr-defined]
+# The format table's one-file formats, as an enum of the OpenAPI document.
+VideoFormat = Literal[FILE_FORMATS]  # type: ignore[valid-type]
 # A list cursor is unpadded base64url (service.store encodes "created_at:job_id"); the API
 # refuses any other text with 422 before decoding, as base64 decoding would skip stray
 # characters. 200 characters leave room over the ~70 a cursor takes.
 CURSOR_PATTERN = r"^[A-Za-z0-9_-]{1,200}$"
 
 
-def _engine_default(name: str) -> str:
-    field = OvertureSpec.__dataclass_fields__[name]
-    return f"Default {field.default!r}."
+def _spec_field(name: str, description: str, of: type = OvertureSpec) -> Any:
+    """A JSON spec field, None by default, described with the engine's default."""
+    default = of.__dataclass_fields__[name].default  # type: ignore[attr-defined]
+    return Field(default=None, description=f"{description} Default {default!r}.")
 
 
-def _spec_field(name: str, description: str) -> Any:
-    return Field(default=None, description=f"{description} {_engine_default(name)}")
+def _setting(name: str) -> Any:
+    return Settings.model_fields[name].default
 
 
 class JobSpec(BaseModel):
@@ -72,13 +68,12 @@ class JobSpec(BaseModel):
     sign: int | None = _spec_field("sign", "1 (the paper's positive tan) or -1.")
     angles: list[float] | None = _spec_field("angles", "Explicit skew angles, each 0..90.")
     easing: Easing | None = _spec_field("easing", "Spacing of the schedule.")
-    format: VideoFormat | None = Field(
-        default=None, description=f"Output container. Default {DEFAULT_FORMAT!r}."
-    )
-    thumbnail_width: int | None = Field(
-        default=None,
-        description=f"Width of the per-frame thumbnails, {THUMBNAIL_WIDTH_RANGE[0]}.."
-        f"{THUMBNAIL_WIDTH_RANGE[1]}. Default {DEFAULT_THUMBNAIL_WIDTH}.",
+    format: VideoFormat | None = _spec_field("format", "Output container.", OutputSpec)
+    thumbnail_width: int | None = _spec_field(
+        "thumbnail_width",
+        f"Width of the per-frame thumbnails, {_setting('min_thumbnail_width')}.."
+        f"{_setting('max_thumbnail_width')}.",
+        OutputSpec,
     )
 
 
@@ -180,7 +175,7 @@ def job_links(job_id: str) -> JobLinks:
 
 
 def video_filename(job_id: str, format: str) -> str:
-    return f"overture-{job_id}{VIDEO_EXTENSIONS[format]}"
+    return f"overture-{job_id}{OUTPUT_FORMATS[format].suffix}"
 
 
 def _time(seconds: float | None) -> datetime | None:
@@ -225,7 +220,8 @@ def job_from_record(record: JobRecord, now: float) -> Job:
     return Job(
         id=record.id,
         status=record.status,  # type: ignore[arg-type]
-        spec=JobSpec.model_validate(record.spec),
+        # Validated once, at submit (service.jobspec): the stored mapping is taken as it is.
+        spec=JobSpec.model_construct(**record.spec),
         attempts=record.attempts,
         progress=Progress(
             frames_done=record.frames_done,

@@ -47,6 +47,9 @@ class Settings(BaseSettings):
     max_image_pixels: int = Field(default=40_000_000, ge=1)
     max_frames: int = Field(default=2_000, ge=2)
     max_output_pixels: int = Field(default=3840 * 2160, ge=1)
+    # A thumbnail fits in a box width x 4 width: at most 4 x 1024**2 pixels each.
+    min_thumbnail_width: int = Field(default=16, ge=1, description="Narrowest thumbnails.")
+    max_thumbnail_width: int = Field(default=1024, ge=1, description="Widest thumbnails.")
     max_queued_jobs: int = Field(default=200, ge=1)
     idempotency_key_seconds: float = Field(
         default=24 * 3600.0,

@@ -3,9 +3,10 @@
 No HTTP here: :mod:`service.api.uploads` parses the request into a :class:`JobForm` of
 decoded images, and the router (:mod:`service.api.jobs`) hands it to these functions.
 
-The engine decides what a valid spec is (:meth:`engine.spec.OvertureSpec.from_mapping`); this
-module only splits off the service's own fields (``format``, ``thumbnail_width``), names the
-unknown ones, and checks the configured limits, each reported with its name and value.
+The engine decides what a valid spec is (:meth:`service.jobspec.JobRequest.from_mapping`, over
+the engine's :class:`~engine.spec.OvertureSpec` and :class:`~engine.output_spec.OutputSpec`);
+this module only names the unknown fields and checks the configured limits, each reported with
+its name and value.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from sqlalchemy.exc import OperationalError
 from engine.errors import EngineError
 from engine.fit import output_size
 from engine.media import ImageInfo
-from engine.spec import MAX_SIDE, OvertureSpec, check_format
+from engine.output_spec import check_format
+from engine.spec import MAX_SIDE
 from service.errors import (
     IdempotencyKeyReused,
     LimitExceeded,
@@ -33,14 +35,8 @@ from service.errors import (
     UnknownSpecField,
     ValidationFailed,
 )
-from service.files import DISK_FULL_ERRNOS, VIDEO_EXTENSIONS, JobFiles
-from service.schemas import (
-    DEFAULT_FORMAT,
-    DEFAULT_THUMBNAIL_WIDTH,
-    ENGINE_SPEC_FIELDS,
-    SERVICE_SPEC_FIELDS,
-    THUMBNAIL_WIDTH_RANGE,
-)
+from service.files import DISK_FULL_ERRNOS, JobFiles
+from service.jobspec import JOB_SPEC_FIELDS, JobRequest
 from service.settings import Settings
 from service.store import (
     Idempotency,
@@ -81,23 +77,6 @@ class JobForm:
     foreground: ImageUpload
     background: ImageUpload | None
     spec_text: str | None
-
-
-@dataclass(frozen=True)
-class JobRequest:
-    """A spec that passed the engine's validation, with the service's fields."""
-
-    spec: OvertureSpec
-    format: str
-    thumbnail_width: int
-
-    def to_mapping(self) -> dict[str, Any]:
-        """What the job row stores: the engine's mapping plus the service's fields."""
-        return {
-            **self.spec.to_mapping(),
-            "format": self.format,
-            "thumbnail_width": self.thumbnail_width,
-        }
 
 
 # The spec is flat but for two lists (angles, background_color); a few more levels leave room
@@ -206,41 +185,20 @@ def parse_spec(text: str | None) -> JobRequest:
         raise ValidationFailed(
             f"spec must be a JSON object, got {type(data).__name__}", field="spec"
         )
-    unknown = sorted(set(data) - ENGINE_SPEC_FIELDS - SERVICE_SPEC_FIELDS)
+    unknown = sorted(set(data) - set(JOB_SPEC_FIELDS))
     if unknown:
         raise UnknownSpecField(
             f"unknown spec field(s): {', '.join(unknown)}",
             errors=[{"field": name, "message": "unknown spec field"} for name in unknown],
         )
-    engine_fields = {k: v for k, v in data.items() if k in ENGINE_SPEC_FIELDS}
     try:
-        spec = OvertureSpec.from_mapping(engine_fields)
+        return JobRequest.from_mapping(data)
     except EngineError as exc:
         raise ValidationFailed(
             exc.message, field=exc.field or "spec", value=_jsonable(exc.value)
         ) from None
     except (TypeError, ValueError) as exc:  # a value of a kind the engine did not expect
         raise ValidationFailed(f"invalid spec: {exc}", field="spec") from None
-    fmt = data.get("format", DEFAULT_FORMAT)
-    if fmt is None:
-        fmt = DEFAULT_FORMAT
-    if not isinstance(fmt, str) or fmt not in VIDEO_EXTENSIONS:
-        raise ValidationFailed(
-            f"format must be one of {', '.join(VIDEO_EXTENSIONS)}; got {fmt!r}",
-            field="format",
-            value=_jsonable(fmt),
-        )
-    width = data.get("thumbnail_width", DEFAULT_THUMBNAIL_WIDTH)
-    if width is None:
-        width = DEFAULT_THUMBNAIL_WIDTH
-    low, high = THUMBNAIL_WIDTH_RANGE
-    if isinstance(width, bool) or not isinstance(width, int) or not low <= width <= high:
-        raise ValidationFailed(
-            f"thumbnail_width must be an integer {low}..{high}, got {width!r}",
-            field="thumbnail_width",
-            value=_jsonable(width),
-        )
-    return JobRequest(spec=spec, format=fmt, thumbnail_width=width)
 
 
 def _jsonable(value: object) -> Any:
@@ -260,11 +218,12 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
     Every size a worker derives follows from what is checked here (docs/design.md, "Bounds"):
     the inputs (``max_image_pixels``, checked by the upload), the frame (``max_output_pixels``,
     sides up to ``max_output_side`` = :data:`engine.spec.MAX_SIDE`), the thumbnails (a box
-    ``thumbnail_width x 4 thumbnail_width``) and the sprite sheet (at most
+    ``thumbnail_width x 4 thumbnail_width``, the width from ``min_thumbnail_width`` to
+    ``max_thumbnail_width``) and the sprite sheet (at most
     :data:`engine.pipeline.SPRITE_MAX_PIXELS`, else none is written).
     """
     try:
-        check_format(request.spec, request.format)
+        check_format(request.spec, request.output.format)
     except EngineError as exc:
         raise ValidationFailed(
             exc.message, field=exc.field or "fps", value=_jsonable(exc.value)
@@ -277,6 +236,7 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
             limit_value=settings.max_frames,
             field="frames",
         )
+    check_thumbnail_width(request, settings)
     background = form.background.size if form.background is not None else None
     try:
         width, height = output_size(form.foreground.size, background, request.spec)
@@ -300,6 +260,21 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
             limit="max_output_pixels",
             limit_value=settings.max_output_pixels,
             field=field,
+        )
+
+
+def check_thumbnail_width(request: JobRequest, settings: Settings) -> None:
+    """The thumbnail width within ``min_thumbnail_width``..``max_thumbnail_width`` (422
+    ``limit-exceeded`` naming the limit)."""
+    low, high = settings.min_thumbnail_width, settings.max_thumbnail_width
+    width = request.output.thumbnail_width
+    if not low <= width <= high:
+        name, limit = ("min_thumbnail_width", low) if width < low else ("max_thumbnail_width", high)
+        raise LimitExceeded(
+            f"thumbnail_width {width} is outside the limits {low}..{high}",
+            limit=name,
+            limit_value=limit,
+            field="thumbnail_width",
         )
 
 

@@ -31,7 +31,7 @@ import time
 import uuid
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import sqlalchemy as sa
 
@@ -45,10 +45,13 @@ from engine.errors import (
     SpecError,
 )
 from service.files import DISK_FULL_ERRNOS, JobFiles
+from service.jobspec import JobRequest
 from service.queue import JobQueue
-from service.schemas import DEFAULT_FORMAT, DEFAULT_THUMBNAIL_WIDTH
 from service.settings import Settings
 from service.store import JobRecord, JobStore
+
+if TYPE_CHECKING:
+    from engine.pipeline import RenderResult
 
 logger = logging.getLogger("overture.worker")
 
@@ -57,7 +60,6 @@ logger = logging.getLogger("overture.worker")
 STOP_CHECK_SECONDS = 0.05
 # Progress is written at least this often while it changes (the lease at heartbeat_seconds).
 PROGRESS_SECONDS = 0.5
-THUMBNAIL_FORMAT = "jpeg"
 # The final state change (succeed / fail) is retried when the database does not answer, with
 # a pause doubling from the first to the longest, for as long as the lease lasts: a render
 # that finished during a database blip must not be thrown away (or, worse, failed).
@@ -75,15 +77,6 @@ TRANSIENT_DB_ERRORS: tuple[type[Exception], ...] = (
 def worker_name() -> str:
     """A lease owner unique to one attempt: host and pid (to find the process) and a nonce."""
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
-
-
-def split_spec(stored: dict[str, Any]) -> tuple[dict[str, Any], str, int]:
-    """The stored spec mapping is the engine spec's plus ``format`` and ``thumbnail_width``;
-    return ``(engine mapping, format, thumbnail_width)``."""
-    mapping = dict(stored)
-    fmt = mapping.pop("format", None) or DEFAULT_FORMAT
-    width = mapping.pop("thumbnail_width", None) or DEFAULT_THUMBNAIL_WIDTH
-    return mapping, str(fmt), int(width)
 
 
 def error_of(exc: BaseException) -> dict[str, str]:
@@ -346,8 +339,7 @@ class JobRunner:
                 self.running.pop(job_id, None)
 
     def _attempt(self, job: JobRecord, owner: str) -> str:
-        from engine.pipeline import ThumbnailSpec, render_overture
-        from engine.spec import OvertureSpec
+        from engine.pipeline import render_overture
 
         files = JobFiles(self.settings.files_path, job.id)
         attempt = files.work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
@@ -360,23 +352,21 @@ class JobRunner:
             # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
             shutil.rmtree(files.work_dir, ignore_errors=True)
             attempt.mkdir(parents=True)
-            mapping, fmt, thumbnail_width = split_spec(job.spec)
-            spec = OvertureSpec.from_mapping(mapping)
+            request = JobRequest.from_mapping(job.spec)
             background = job.inputs.get("background")
-            video = attempt / files.video_path(fmt).name
+            video = attempt / files.video_path(request.output.format).name
             result = render_overture(
                 files.folder / job.inputs["foreground"],
                 video,
-                spec,
+                request.spec,
+                request.output,
                 background=files.folder / background if background else None,
-                thumbnails=ThumbnailSpec(
-                    folder=attempt / "thumbnails", width=thumbnail_width, format=THUMBNAIL_FORMAT
-                ),
+                thumbnails=attempt / files.thumbnails_dir.name,
                 on_progress=heartbeat.progress,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )
-            output = self._publish(files, attempt, result, fmt, thumbnail_width)
+            output = self._publish(files, attempt, result)
             published = True
             render_seconds = time.monotonic() - started
             done = self._record(
@@ -458,46 +448,17 @@ class JobRunner:
                 logger.info("job %s: %s recorded after %d tries", job_id, what, tries)
             return done
 
-    def _publish(
-        self, files: JobFiles, attempt: Path, result: Any, fmt: str, thumbnail_width: int
-    ) -> dict[str, Any]:
-        """Rename the attempt's outputs into the job folder; return the job's ``output``."""
-        from engine.media import thumbnail_size
-
-        video = files.video_path(fmt)
+    def _publish(self, files: JobFiles, attempt: Path, result: RenderResult) -> dict[str, Any]:
+        """Rename the attempt's outputs into the job folder; return the job's ``output``: the
+        render's :meth:`~engine.pipeline.RenderResult.to_mapping` (its paths relative to the
+        job folder, where they are now) and the video's size in bytes."""
+        output = result.to_mapping(relative_to=attempt)
+        video = files.folder / output["video"]
         os.replace(result.output, video)
         if files.thumbnails_dir.exists():
             shutil.rmtree(files.thumbnails_dir)
-        os.replace(attempt / "thumbnails", files.thumbnails_dir)
-        thumb_w, thumb_h = thumbnail_size(
-            (result.frame_width, result.frame_height), thumbnail_width
-        )
-        sprite = result.sprite
-        return {
-            "format": fmt,
-            "width": result.width,
-            "height": result.height,
-            "frames": result.frames,
-            "fps": result.fps,
-            "duration": result.duration,
-            "bytes": video.stat().st_size,
-            "video": video.name,
-            "thumbnails": {
-                "count": len(result.thumbnails),
-                "width": thumb_w,
-                "height": thumb_h,
-                "format": THUMBNAIL_FORMAT,
-            },
-            "sprite": None
-            if sprite is None
-            else {
-                "path": f"{files.thumbnails_dir.name}/{Path(sprite.path).name}",
-                "columns": sprite.columns,
-                "rows": sprite.rows,
-                "tile_width": sprite.tile_width,
-                "tile_height": sprite.tile_height,
-            },
-        }
+        os.replace(attempt / files.thumbnails_dir.name, files.thumbnails_dir)
+        return {**output, "bytes": video.stat().st_size}
 
     def _stopped(self, job_id: str, files: JobFiles, *, published: bool) -> str:
         """The lease is no longer ours: canceled, or taken over after it expired."""
@@ -505,7 +466,7 @@ class JobRunner:
         if job is not None and job.status == "canceled":
             logger.info("job %s canceled; its partial files are removed", job_id)
             if published:
-                files.video_path(split_spec(job.spec)[1]).unlink(missing_ok=True)
+                files.video_path(JobRequest.from_mapping(job.spec).format).unlink(missing_ok=True)
                 shutil.rmtree(files.thumbnails_dir, ignore_errors=True)
             return "canceled"
         logger.warning("job %s: lease lost to another worker; stopping this attempt", job_id)

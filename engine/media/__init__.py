@@ -28,85 +28,107 @@ The package, one module per concern (as imageio keeps one plugin per file):
 ``ffmpeg``      the ffmpeg command, its encoder arguments and :class:`FfmpegWriter`
 ``avi``         :class:`AviWriter`, the uncompressed AVI / OpenDML muxer
 ``writers``     the PNG / zip and threaded writers, and :func:`open_writer`
+
+The names are loaded on first use (PEP 562), so that the format table
+(:mod:`engine.media.formats`) is read without importing NumPy, Pillow's codecs or ffmpeg's
+helpers: the command line builds its parser and the engine's specs import it cheaply.
 """
 
-from engine.media.avi import AviWriter
-from engine.media.base import FrameWriter, Repeats
-from engine.media.decode import (
-    ImageInfo,
-    decode_image,
-    fit_image,
-    flatten,
-    load_image,
-    peek_image,
-    probe_image,
-    read_source,
-)
-from engine.media.ffmpeg import (
-    FfmpegWriter,
-    bundled_ffmpeg,
-    ffmpeg_command,
-    ffmpeg_exe,
-    ffmpeg_output_args,
-    sends_yuv420,
-)
-from engine.media.formats import (
-    FILE_FORMATS,
-    FORMATS,
-    OUTPUT_FORMATS,
-    OutputFormat,
-    encoded_size,
-    format_info,
-    output_format,
-)
-from engine.media.thumbnails import (
-    SPRITE_MAX_PIXELS,
-    THUMBNAIL_FORMATS,
-    THUMBNAIL_MAX_ASPECT,
-    SpriteSheet,
-    encode_image,
-    encode_still,
-    shrink,
-    sprite_size,
-    thumbnail_size,
-)
-from engine.media.writers import PngWriter, ThreadedWriter, open_writer
+from __future__ import annotations
 
-__all__ = [
-    "FILE_FORMATS",
-    "FORMATS",
-    "OUTPUT_FORMATS",
-    "SPRITE_MAX_PIXELS",
-    "THUMBNAIL_FORMATS",
-    "THUMBNAIL_MAX_ASPECT",
-    "AviWriter",
-    "FfmpegWriter",
-    "FrameWriter",
-    "ImageInfo",
-    "OutputFormat",
-    "PngWriter",
-    "Repeats",
-    "SpriteSheet",
-    "ThreadedWriter",
-    "bundled_ffmpeg",
-    "decode_image",
-    "encode_image",
-    "encode_still",
-    "encoded_size",
-    "ffmpeg_command",
-    "ffmpeg_exe",
-    "ffmpeg_output_args",
-    "fit_image",
-    "flatten",
-    "format_info",
-    "load_image",
-    "open_writer",
-    "output_format",
-    "peek_image",
-    "probe_image",
-    "read_source",
-    "sends_yuv420",
-    "shrink",
-    "sprite_size",
-    "thumbnail_size",
-]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from engine.media.avi import AviWriter as AviWriter
+    from engine.media.base import FrameWriter as FrameWriter
+    from engine.media.base import Repeats as Repeats
+    from engine.media.decode import ImageInfo as ImageInfo
+    from engine.media.decode import decode_image as decode_image
+    from engine.media.decode import fit_image as fit_image
+    from engine.media.decode import flatten as flatten
+    from engine.media.decode import load_image as load_image
+    from engine.media.decode import peek_image as peek_image
+    from engine.media.decode import probe_image as probe_image
+    from engine.media.decode import read_source as read_source
+    from engine.media.ffmpeg import FfmpegWriter as FfmpegWriter
+    from engine.media.ffmpeg import bundled_ffmpeg as bundled_ffmpeg
+    from engine.media.ffmpeg import ffmpeg_command as ffmpeg_command
+    from engine.media.ffmpeg import ffmpeg_exe as ffmpeg_exe
+    from engine.media.ffmpeg import ffmpeg_output_args as ffmpeg_output_args
+    from engine.media.ffmpeg import sends_yuv420 as sends_yuv420
+    from engine.media.formats import FILE_FORMATS as FILE_FORMATS
+    from engine.media.formats import FORMATS as FORMATS
+    from engine.media.formats import OUTPUT_FORMATS as OUTPUT_FORMATS
+    from engine.media.formats import THUMBNAIL_FORMATS as THUMBNAIL_FORMATS
+    from engine.media.formats import OutputFormat as OutputFormat
+    from engine.media.formats import encoded_size as encoded_size
+    from engine.media.formats import format_info as format_info
+    from engine.media.formats import output_format as output_format
+    from engine.media.thumbnails import SPRITE_MAX_PIXELS as SPRITE_MAX_PIXELS
+    from engine.media.thumbnails import THUMBNAIL_MAX_ASPECT as THUMBNAIL_MAX_ASPECT
+    from engine.media.thumbnails import SpriteSheet as SpriteSheet
+    from engine.media.thumbnails import ThumbnailWriter as ThumbnailWriter
+    from engine.media.thumbnails import encode_image as encode_image
+    from engine.media.thumbnails import encode_still as encode_still
+    from engine.media.thumbnails import shrink as shrink
+    from engine.media.thumbnails import sprite_size as sprite_size
+    from engine.media.thumbnails import thumbnail_size as thumbnail_size
+    from engine.media.writers import PngWriter as PngWriter
+    from engine.media.writers import ThreadedWriter as ThreadedWriter
+    from engine.media.writers import open_writer as open_writer
+
+# Each public name -> the module of this package that defines it.
+_EXPORTS: dict[str, str] = {
+    "AviWriter": "avi",
+    "FrameWriter": "base",
+    "Repeats": "base",
+    "ImageInfo": "decode",
+    "decode_image": "decode",
+    "fit_image": "decode",
+    "flatten": "decode",
+    "load_image": "decode",
+    "peek_image": "decode",
+    "probe_image": "decode",
+    "read_source": "decode",
+    "FfmpegWriter": "ffmpeg",
+    "bundled_ffmpeg": "ffmpeg",
+    "ffmpeg_command": "ffmpeg",
+    "ffmpeg_exe": "ffmpeg",
+    "ffmpeg_output_args": "ffmpeg",
+    "sends_yuv420": "ffmpeg",
+    "FILE_FORMATS": "formats",
+    "FORMATS": "formats",
+    "OUTPUT_FORMATS": "formats",
+    "OutputFormat": "formats",
+    "encoded_size": "formats",
+    "format_info": "formats",
+    "output_format": "formats",
+    "SPRITE_MAX_PIXELS": "thumbnails",
+    "THUMBNAIL_FORMATS": "formats",
+    "THUMBNAIL_MAX_ASPECT": "thumbnails",
+    "SpriteSheet": "thumbnails",
+    "ThumbnailWriter": "thumbnails",
+    "encode_image": "thumbnails",
+    "encode_still": "thumbnails",
+    "shrink": "thumbnails",
+    "sprite_size": "thumbnails",
+    "thumbnail_size": "thumbnails",
+    "PngWriter": "writers",
+    "ThreadedWriter": "writers",
+    "open_writer": "writers",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # once: later look-ups are plain attributes
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_EXPORTS})

@@ -122,7 +122,7 @@ class AviWriter(FrameWriter):
         else:
             data = np.ascontiguousarray(frame)
         head = _AVI_CHUNK + struct.pack("<I", self._frame_bytes)
-        parts: list[bytes | memoryview] = [head, memoryview(data).cast("B")]
+        parts: list[bytes | memoryview] = [head, data.data.cast("B")]
         while parts:  # os.writev may write less than asked (a signal, a full disk)
             written = os.writev(self._fd, parts)
             parts = _advance(parts, written)

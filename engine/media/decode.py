@@ -261,4 +261,5 @@ def flatten(image: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
         return image
     alpha = image[..., 3:4].astype(np.float32) / 255.0
     rgb = image[..., :3] * alpha + np.asarray(color, np.float32) * (1.0 - alpha)
-    return np.rint(rgb).astype(np.uint8)
+    flat: np.ndarray = np.rint(rgb).astype(np.uint8)
+    return flat

@@ -185,13 +185,13 @@ def ffmpeg_exe() -> str:
     command-line render; its wheel's binary (:func:`bundled_ffmpeg`) is taken as it is when it
     is there.
     """
-    import imageio_ffmpeg
+    import imageio_ffmpeg  # type: ignore[import-untyped]
 
     if not os.environ.get("IMAGEIO_FFMPEG_EXE"):
         bundled = bundled_ffmpeg()
         if bundled is not None:
             return str(bundled)
-    return imageio_ffmpeg.get_ffmpeg_exe()
+    return str(imageio_ffmpeg.get_ffmpeg_exe())
 
 
 def bundled_ffmpeg() -> Path | None:
@@ -288,7 +288,7 @@ class FfmpegWriter(FrameWriter):
         assert self._process.stdin is not None
         data = np.ascontiguousarray(frame) if self._yuv is None else rgb_to_yuv420(frame, self._yuv)
         try:
-            self._process.stdin.write(memoryview(data).cast("B"))
+            self._process.stdin.write(data.data.cast("B"))
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None

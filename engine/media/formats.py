@@ -30,7 +30,7 @@ class OutputFormat:
     (:class:`engine.media.AviWriter`) or the PNG writer. ``alpha``: the format could store
     transparency (frames are rendered opaque today: none is written). ``pads_even``: an odd
     width or height is padded by one black column / row (H.264 in yuv420p). ``max_fps``: the
-    highest rate it plays as asked, when lower than the engine's.
+    highest rate it plays as asked, when lower than the engine's, and ``max_fps_reason`` why.
     """
 
     name: str
@@ -41,6 +41,7 @@ class OutputFormat:
     alpha: bool = False
     pads_even: bool = False
     max_fps: float | None = None
+    max_fps_reason: str = ""
 
     @property
     def is_file(self) -> bool:
@@ -55,13 +56,24 @@ OUTPUT_FORMATS: dict[str, OutputFormat] = {
         OutputFormat("mp4", ".mp4", "video/mp4", "ffmpeg", "libx264", pads_even=True),
         OutputFormat("webm", ".webm", "video/webm", "ffmpeg", "libvpx-vp9", alpha=True),
         OutputFormat("avi", ".avi", "video/x-msvideo", "avi", "rawvideo"),
-        # A GIF frame's delay is a whole number of centiseconds and players (browsers) treat
-        # delays under 2 cs as 10 cs: over 50 fps a GIF would play slower than its fps says.
-        OutputFormat("gif", ".gif", "image/gif", "ffmpeg", "gif", alpha=True, max_fps=50.0),
+        # Over 50 fps a GIF would play slower than its fps says.
+        OutputFormat(
+            "gif",
+            ".gif",
+            "image/gif",
+            "ffmpeg",
+            "gif",
+            alpha=True,
+            max_fps=50.0,
+            max_fps_reason="its frame delays are whole centiseconds, and players stretch "
+            "delays under 2 cs",
+        ),
         OutputFormat("zip", ".zip", "application/zip", "png", "png", alpha=True),
         OutputFormat("frames", "", None, "png", "png", alpha=True),
     )
 }
+#: How thumbnails (and the sprite sheet, always JPEG) can be encoded: format -> file suffix.
+THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}
 #: The formats written as one file (the ones a job of the service can ask for).
 FILE_FORMATS: tuple[str, ...] = tuple(f.name for f in OUTPUT_FORMATS.values() if f.is_file)
 #: Output formats by path suffix; a path without one is a folder of PNG files (``frames``).

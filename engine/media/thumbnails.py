@@ -4,6 +4,7 @@ them all in frame order (what a player's timeline shows on hover)."""
 from __future__ import annotations
 
 import io
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -12,8 +13,7 @@ from PIL import Image
 
 from engine.errors import OutputFormatError
 from engine.fit import Size
-
-THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}  # format -> suffix
+from engine.media.formats import THUMBNAIL_FORMATS
 
 
 def shrink(frame: np.ndarray, width: int) -> np.ndarray:
@@ -103,3 +103,69 @@ def sprite_size(frame_size: Size, total: int, width: int, columns: int = 10) -> 
     if max(size) > _JPEG_MAX_SIDE or size[0] * size[1] > SPRITE_MAX_PIXELS:
         return None
     return size
+
+
+class ThumbnailWriter:
+    """Writes each frame's thumbnail as it comes, ``{folder}/{k:05d}.{suffix}``, and pastes it
+    into the sprite sheet, ``{folder}/sprite.jpg``, ``columns`` tiles per row (when it fits:
+    :func:`sprite_size`). Frames in BGR order (``bgr``) give thumbnails swapped back to RGB."""
+
+    def __init__(
+        self,
+        folder: Path,
+        frame_size: Size,
+        total: int,
+        *,
+        width: int,
+        format: str = "jpeg",
+        sprite: bool = True,
+        columns: int = 10,
+        bgr: bool = False,
+    ) -> None:
+        self.folder, self.width, self.format = Path(folder), width, format
+        self._bgr = bgr
+        self.suffix = THUMBNAIL_FORMATS[format]
+        self.tile_w, self.tile_h = thumbnail_size(frame_size, width)
+        self.columns = max(1, min(columns, total))
+        self.rows = max(1, -(-total // self.columns))
+        self.paths: list[Path] = []
+        self._made_folder = not self.folder.exists()
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._last: tuple[np.ndarray, np.ndarray, bytes] | None = None
+        size = sprite_size(frame_size, total, width, columns)
+        # Built as a Pillow image (black, like the numpy zeros it replaces): the JPEG encoder
+        # reads it as it is, where an array would be copied into one first.
+        self._sprite = Image.new("RGB", size) if sprite and size is not None else None
+        self._sprite_path = self.folder / "sprite.jpg"
+
+    def add(self, k: int, frame: np.ndarray) -> None:
+        if self._last is not None and self._last[0] is frame:
+            # A hold or lead frame: iter_frames yields the same array again.
+            small, data = self._last[1], self._last[2]
+        else:
+            small = shrink(frame, self.width)
+            if self._bgr:
+                small = np.ascontiguousarray(small[..., ::-1])
+            data = encode_still(small, self.format)
+            self._last = (frame, small, data)
+        path = self.folder / f"{k:05d}.{self.suffix}"
+        path.write_bytes(data)
+        self.paths.append(path)
+        if self._sprite is not None:
+            y, x = (k // self.columns) * self.tile_h, (k % self.columns) * self.tile_w
+            self._sprite.paste(Image.fromarray(small), (x, y))
+
+    def finish(self) -> SpriteSheet | None:
+        self._last = None
+        if self._sprite is None:
+            return None
+        self._sprite_path.write_bytes(encode_image(self._sprite, "jpeg", quality=75))
+        self._sprite = None
+        return SpriteSheet(self._sprite_path, self.columns, self.rows, self.tile_w, self.tile_h)
+
+    def abort(self) -> None:
+        for path in self.paths:
+            path.unlink(missing_ok=True)
+        self._sprite_path.unlink(missing_ok=True)
+        if self._made_folder:
+            shutil.rmtree(self.folder, ignore_errors=True)

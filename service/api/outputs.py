@@ -22,16 +22,22 @@ from starlette.concurrency import run_in_threadpool
 from starlette.responses import MalformedRangeHeader
 from starlette.responses import RangeNotSatisfiable as StarletteRangeNotSatisfiable
 
+from engine.media import FILE_FORMATS, OUTPUT_FORMATS, THUMBNAIL_FORMATS, SpriteSheet
 from service.api.deps import JobDep, SettingsDep
 from service.api.problems import problems
 from service.errors import BadRequest, JobNotDone, NotFound, RangeNotSatisfiable
-from service.files import MEDIA_TYPES, JobFiles
+from service.files import JobFiles
 from service.schemas import ThumbnailList, video_filename
 from service.store import JobRecord
 
 router = APIRouter(prefix="/v1/jobs", tags=["outputs"])
 
-_THUMBNAIL_TYPES = {"jpeg": ("jpg", "image/jpeg"), "webp": ("webp", "image/webp")}
+# Each one-file format's media type, from the format table.
+MEDIA_TYPES: dict[str, str] = {
+    name: media_type
+    for name in FILE_FORMATS
+    if (media_type := OUTPUT_FORMATS[name].media_type) is not None
+}
 # Outputs never change once a job succeeded; a client still revalidates with the ETag, since
 # a deleted job's id could in principle be reused.
 _CACHE_CONTROL = "private, max-age=0, must-revalidate"
@@ -157,8 +163,8 @@ async def video(
 
 
 def _thumbnail_count(output: dict[str, Any]) -> int:
-    thumbnails = output.get("thumbnails") or {}
-    return int(thumbnails.get("count", 0))
+    thumbnails = output["thumbnails"]
+    return int(thumbnails["count"]) if thumbnails else 0
 
 
 @router.get(
@@ -178,7 +184,7 @@ async def thumbnails(job: JobDep) -> Response:
     "/{job_id}/thumbnails/{k}",
     operation_id="get_thumbnail",
     response_class=FileResponse,
-    responses=_file_responses("image/jpeg", "image/webp"),
+    responses=_file_responses(*(f"image/{fmt}" for fmt in THUMBNAIL_FORMATS)),
     summary="The thumbnail of frame k (from 0)",
 )
 async def thumbnail(
@@ -201,9 +207,10 @@ async def thumbnail(
     index = int(k)
     if not 0 <= index < count:
         raise NotFound(f"job {job.id} has {count} thumbnails (0..{count - 1}); no {k}")
-    suffix, media_type = _THUMBNAIL_TYPES[output["thumbnails"].get("format", "jpeg")]
+    fmt = output["thumbnails"]["format"]
     files = JobFiles(settings.files_path, job.id)
-    return await file_response(request, files.thumbnails_dir / f"{index:05d}.{suffix}", media_type)
+    path = files.thumbnails_dir / f"{index:05d}.{THUMBNAIL_FORMATS[fmt]}"
+    return await file_response(request, path, f"image/{fmt}")
 
 
 def _sprite(job: JobRecord) -> dict[str, Any]:
@@ -234,14 +241,21 @@ def _timestamp(seconds: float) -> str:
 
 
 def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
-    """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite."""
-    columns, tile_w, tile_h = sprite["columns"], sprite["tile_width"], sprite["tile_height"]
+    """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite (the
+    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping)."""
+    sheet = SpriteSheet(
+        Path(sprite["path"]),
+        sprite["columns"],
+        sprite["rows"],
+        sprite["tile_width"],
+        sprite["tile_height"],
+    )
     lines = ["WEBVTT", ""]
     for k in range(frames):
-        x, y = (k % columns) * tile_w, (k // columns) * tile_h
+        x, y, w, h = sheet.tile(k)
         lines += [
             f"{_timestamp(k / fps)} --> {_timestamp((k + 1) / fps)}",
-            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{tile_w},{tile_h}",
+            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{w},{h}",
             "",
         ]
     return "\n".join(lines)

@@ -3,6 +3,7 @@ back by independent decoders (Pillow, ffmpeg through imageio, OpenCV, zipfile)."
 
 from __future__ import annotations
 
+import importlib
 import io
 import os
 import struct
@@ -551,3 +552,12 @@ def test_bundled_ffmpeg_is_the_binary_imageio_ffmpeg_finds(monkeypatch) -> None:
         pytest.skip("this imageio-ffmpeg ships no binary")
     assert found.is_file() and os.access(found, os.X_OK)
     assert Path(imageio_ffmpeg.get_ffmpeg_exe()).resolve() == found.resolve()
+
+
+def test_every_public_name_of_the_package_loads_from_its_module() -> None:
+    import engine.media as media
+
+    for name in media.__all__:
+        value = getattr(media, name)
+        module = importlib.import_module(f"engine.media.{media._EXPORTS[name]}")
+        assert value is getattr(module, name)

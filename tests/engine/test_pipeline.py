@@ -24,8 +24,9 @@ from engine.errors import (
 )
 from engine.frames import iter_frames
 from engine.imagefiles import PrefetchedImage
-from engine.media import load_image, shrink
-from engine.pipeline import RenderResult, ThumbnailSpec, render_overture
+from engine.media import load_image, output_format, shrink
+from engine.output_spec import OutputSpec
+from engine.pipeline import RenderResult, render_overture
 from engine.spec import OvertureSpec
 
 SPEC = OvertureSpec(frames=5, hold=2, lead=1, background_color=(255, 0, 0))  # 8 frames
@@ -135,8 +136,10 @@ def test_background_of_another_size_is_cover_cropped(tmp_path: Path, foreground,
 
 
 def test_thumbnails_and_sprite(tmp_path: Path, foreground: Path):
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=40, sprite_columns=3)
-    result = render_overture(foreground, tmp_path / "out.avi", SPEC, thumbnails=thumbs)
+    output = OutputSpec("avi", thumbnail_width=40, sprite_columns=3)
+    result = render_overture(
+        foreground, tmp_path / "out.avi", SPEC, output, thumbnails=tmp_path / "thumbs"
+    )
     names = sorted(p.name for p in (tmp_path / "thumbs").iterdir())
     assert names == [f"{k:05d}.jpg" for k in range(8)] + ["sprite.jpg"]
     assert result.thumbnails == [tmp_path / "thumbs" / f"{k:05d}.jpg" for k in range(8)]
@@ -156,8 +159,10 @@ def test_thumbnails_and_sprite(tmp_path: Path, foreground: Path):
 
 
 def test_webp_thumbnails(tmp_path: Path, foreground: Path):
-    thumbs = ThumbnailSpec(tmp_path / "t", width=16, format="webp", sprite=False)
-    result = render_overture(foreground, tmp_path / "out.zip", SPEC, thumbnails=thumbs)
+    output = OutputSpec("zip", thumbnail_width=16, thumbnail_format="webp", sprite=False)
+    result = render_overture(
+        foreground, tmp_path / "out.zip", SPEC, output, thumbnails=tmp_path / "t"
+    )
     assert [p.name for p in result.thumbnails][:2] == ["00000.webp", "00001.webp"]
     assert Image.open(result.thumbnails[0]).format == "WEBP"
     assert result.sprite is None and not (tmp_path / "t" / "sprite.jpg").exists()
@@ -174,13 +179,13 @@ def test_progress_is_reported_after_every_frame(tmp_path: Path, foreground: Path
 @pytest.mark.parametrize("name", ["out.mp4", "out.zip", "frames"])
 def test_should_stop_cancels_and_cleans_up(tmp_path: Path, foreground: Path, name: str):
     done: list[int] = []
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=16)
     with pytest.raises(RenderCanceled):
         render_overture(
             foreground,
             tmp_path / name,
             SPEC,
-            thumbnails=thumbs,
+            OutputSpec(output_format(tmp_path / name), thumbnail_width=16),
+            thumbnails=tmp_path / "thumbs",
             on_progress=lambda d, t: done.append(d),
             should_stop=lambda: len(done) >= 3,
         )
@@ -246,8 +251,10 @@ def test_avi_with_a_background_and_alpha_holds_exactly_the_frames(
 
 
 def test_avi_thumbnails_keep_their_colours(tmp_path: Path, foreground: Path):
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=16)
-    result = render_overture(foreground, tmp_path / "out.avi", SPEC, thumbnails=thumbs)
+    output = OutputSpec("avi", thumbnail_width=16)
+    result = render_overture(
+        foreground, tmp_path / "out.avi", SPEC, output, thumbnails=tmp_path / "thumbs"
+    )
     lead = np.asarray(Image.open(result.thumbnails[0])).astype(int)  # SPEC's red background
     assert np.abs(lead - [255, 0, 0]).max() < 8
     hold = np.asarray(Image.open(result.thumbnails[-1])).astype(int)

@@ -15,8 +15,9 @@ from PIL import Image
 
 from engine.errors import RenderCanceled, SpecError
 from engine.media import encode_still, thumbnail_size
-from engine.pipeline import SPRITE_MAX_PIXELS, ThumbnailSpec, render_overture, sprite_size
-from engine.spec import MAX_SIDE, OvertureSpec, check_format
+from engine.output_spec import OutputSpec, check_format
+from engine.pipeline import SPRITE_MAX_PIXELS, render_overture, sprite_size
+from engine.spec import MAX_SIDE, OvertureSpec
 
 
 def png(width: int, height: int, seed: int = 0) -> bytes:
@@ -94,9 +95,12 @@ def test_thumbnails_fit_in_a_box_of_width_by_four_widths(
 
 def test_a_tall_frame_renders_with_thumbnails_and_sprite_in_their_box(tmp_path: Path) -> None:
     # 2 x 4000: the thumbnail of width 160 would have been 160 x 320000 pixels.
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=160)
     result = render_overture(
-        png(2, 4000), tmp_path / "out.mp4", OvertureSpec(frames=3, hold=1), thumbnails=thumbs
+        png(2, 4000),
+        tmp_path / "out.mp4",
+        OvertureSpec(frames=3, hold=1),
+        OutputSpec("mp4", thumbnail_width=160),
+        thumbnails=tmp_path / "thumbs",
     )
     with Image.open(result.thumbnails[0]) as thumb:
         assert thumb.size == (1, 640)
@@ -111,18 +115,24 @@ def test_a_sprite_over_its_pixel_limit_is_not_written(tmp_path: Path) -> None:
     assert sprite_size((1000, 1000), 300, 1024) is None
     assert sprite_size((1000, 1000), 30, 1024) == (10240, 3072)
     assert SPRITE_MAX_PIXELS >= 10240 * 3072
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=1024)
     result = render_overture(
-        png(40, 40), tmp_path / "out.zip", OvertureSpec(frames=2, hold=298), thumbnails=thumbs
+        png(40, 40),
+        tmp_path / "out.zip",
+        OvertureSpec(frames=2, hold=298),
+        OutputSpec("zip", thumbnail_width=1024),
+        thumbnails=tmp_path / "thumbs",
     )
     assert result.sprite is None and not (tmp_path / "thumbs" / "sprite.jpg").exists()
     assert len(result.thumbnails) == 300
 
 
 def test_the_sprite_holds_each_thumbnail_at_its_tile(tmp_path: Path) -> None:
-    thumbs = ThumbnailSpec(tmp_path / "thumbs", width=16, sprite_columns=2)
     result = render_overture(
-        png(20, 10), tmp_path / "out.zip", OvertureSpec(frames=3, hold=0), thumbnails=thumbs
+        png(20, 10),
+        tmp_path / "out.zip",
+        OvertureSpec(frames=3, hold=0),
+        OutputSpec("zip", thumbnail_width=16, sprite_columns=2),
+        thumbnails=tmp_path / "thumbs",
     )
     assert result.sprite is not None
     sprite = np.asarray(Image.open(result.sprite.path)).astype(int)

@@ -343,7 +343,8 @@ def warm_kernels(tmp_path_factory: pytest.TempPathFactory) -> None:
     """Render once in this process so numba's on-disk cache holds the kernels: every worker
     process then loads them instead of compiling them again (which can take most of a
     minute on a busy 2-core machine, the same for each of the test's many processes)."""
-    from engine.pipeline import ThumbnailSpec, render_overture
+    from engine.output_spec import OutputSpec
+    from engine.pipeline import render_overture
     from engine.spec import OvertureSpec
 
     folder = tmp_path_factory.mktemp("warm")
@@ -355,7 +356,8 @@ def warm_kernels(tmp_path_factory: pytest.TempPathFactory) -> None:
             source,
             folder / f"out{extension}",
             OvertureSpec.from_mapping(mapping),
-            thumbnails=ThumbnailSpec(folder=folder / f"thumbs{extension}", width=16),
+            OutputSpec(extension.lstrip("."), thumbnail_width=16),
+            thumbnails=folder / f"thumbs{extension}",
         )
 
 

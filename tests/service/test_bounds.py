@@ -31,6 +31,7 @@ from waiting import wait_for
 from engine.media import ffmpeg_exe
 from engine.spec import MAX_SIDE
 from service.files import JobFiles
+from service.settings import Settings
 from service.worker import error_of
 
 REPO = Path(__file__).resolve().parents[2]
@@ -65,6 +66,28 @@ def test_a_background_with_a_side_over_the_maximum_is_refused(client: Any) -> No
     response = submit(client, {}, foreground=tall_png(10, 10), background=tall_png(MAX_SIDE + 1, 2))
     body = assert_problem(response, 422, "limit-exceeded")
     assert body["limit"] == "max_output_side" and body["field"] == "background"
+
+
+@pytest.mark.parametrize(
+    ("width", "limit", "value"),
+    [(15, "min_thumbnail_width", 16), (1025, "max_thumbnail_width", 1024)],
+)
+def test_a_thumbnail_width_outside_the_settings_is_refused_at_submit(
+    client: Any, width: int, limit: str, value: int
+) -> None:
+    body = assert_problem(submit(client, {"thumbnail_width": width}), 422, "limit-exceeded")
+    assert (body["limit"], body["limit_value"], body["field"]) == (limit, value, "thumbnail_width")
+    assert client.get("/v1/jobs").json()["items"] == []
+
+
+def test_the_thumbnail_width_limits_are_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("OVERTURE_MAX_THUMBNAIL_WIDTH", "2048")
+    settings = Settings(data_dir=tmp_path / "data")
+    assert (settings.min_thumbnail_width, settings.max_thumbnail_width) == (16, 2048)
+    with api_client(settings) as client:
+        assert submit(client, {"thumbnail_width": 2048, "frames": 2}).status_code == 202
 
 
 def test_an_explicit_size_over_the_maximum_side_is_a_validation_error(client: Any) -> None:

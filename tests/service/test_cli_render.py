@@ -15,7 +15,7 @@ from PIL import Image
 
 from engine.spec import OvertureSpec
 from service.cli import main
-from service.render_cli import THUMBNAIL_WIDTH, render
+from service.render_cli import render
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -222,10 +222,14 @@ def test_render_loads_none_of_the_service(tmp_path: Path, foreground: Path):
     assert len(list(iio.imiter(out, plugin="FFMPEG"))) == 2
 
 
-def test_the_help_states_the_thumbnail_width_the_engine_uses():
-    from engine.pipeline import ThumbnailSpec
+def test_the_help_states_the_thumbnail_width_the_engine_uses(capsys):
+    from engine.output_spec import OutputSpec
+    from service.cli import build_parser
 
-    assert ThumbnailSpec(folder=Path("t")).width == THUMBNAIL_WIDTH
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["render", "--help"])
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert f"thumbnail width in pixels (default: {OutputSpec().thumbnail_width})" in help_text
 
 
 def test_building_the_parser_imports_no_numpy():

@@ -10,9 +10,11 @@ from pathlib import Path
 from _api_fixtures import BASE_URL, make_settings
 from fastapi.testclient import TestClient
 
+from engine.output_spec import OutputSpec
 from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
+from service.jobspec import JOB_SPEC_FIELDS
 from service.schemas import CURSOR_PATTERN, JobSpec
 
 OPERATIONS = {
@@ -81,10 +83,21 @@ def test_every_error_response_is_a_problem() -> None:
 def test_job_spec_schema_mirrors_the_engine_spec() -> None:
     engine_fields = {f.name for f in dataclasses.fields(OvertureSpec)}
     assert set(JobSpec.model_fields) == engine_fields | {"format", "thumbnail_width"}
+    assert tuple(JobSpec.model_fields) == JOB_SPEC_FIELDS  # the engine's fields, in order
+    output_fields = {f.name for f in dataclasses.fields(OutputSpec)}
+    assert set(JobSpec.model_fields) - engine_fields == output_fields & set(JobSpec.model_fields)
     schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
     job_spec = schema["components"]["schemas"]["JobSpec"]
     assert job_spec["additionalProperties"] is False
     assert set(job_spec["properties"]) == set(JobSpec.model_fields)
+
+
+def test_job_spec_descriptions_quote_the_engine_defaults() -> None:
+    defaults = {**OvertureSpec().to_mapping(), **OutputSpec().to_mapping()}
+    defaults["background_color"] = OvertureSpec().background_color  # as the dataclass holds it
+    for name, field in JobSpec.model_fields.items():
+        assert field.description is not None
+        assert field.description.endswith(f"Default {defaults[name]!r}."), name
 
 
 def test_create_job_documents_the_multipart_body() -> None:

@@ -24,14 +24,12 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from engine.media import probe_image
-from engine.pipeline import ThumbnailSpec, render_overture
+from engine.media import FILE_FORMATS, OUTPUT_FORMATS, probe_image
+from engine.pipeline import render_overture
 from engine.spec import AXES, COMPOSITES, DIRECTIONS, EASINGS, EDGES_BY_AXIS, FITS, INTERPOLATIONS
 from service.errors import ServiceError
-from service.files import VIDEO_EXTENSIONS
 from service.settings import Settings
 from service.submit import ImageUpload, JobForm, check_limits, parse_spec
-from service.worker import THUMBNAIL_FORMAT
 
 SETTINGS = Settings()  # the default limits
 
@@ -104,7 +102,7 @@ def frames_read_back(path: Path, fmt: str) -> int:
     return sum(1 for _ in reader)
 
 
-@pytest.mark.parametrize("fmt", [*VIDEO_EXTENSIONS, "default"])
+@pytest.mark.parametrize("fmt", [*FILE_FORMATS, "default"])
 @settings(
     max_examples=12,
     derandomize=True,
@@ -127,15 +125,14 @@ def test_every_accepted_spec_renders_its_frames(fmt: str, data: st.DataObject) -
         return  # refused at submit with a 4xx: nothing to render
     event(f"rendered {request.format}")
     with tempfile.TemporaryDirectory() as folder:
-        out = Path(folder) / f"overture{VIDEO_EXTENSIONS[request.format]}"
+        out = Path(folder) / f"overture{OUTPUT_FORMATS[request.format].suffix}"
         result = render_overture(
             fg_data,
             out,
             request.spec,
+            request.output,
             background=bg_data,
-            thumbnails=ThumbnailSpec(
-                Path(folder) / "thumbnails", width=request.thumbnail_width, format=THUMBNAIL_FORMAT
-            ),
+            thumbnails=Path(folder) / "thumbnails",
             max_image_pixels=SETTINGS.max_image_pixels,
         )
         total = request.spec.total_frames

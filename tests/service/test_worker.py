@@ -56,6 +56,9 @@ def test_job_runs_to_succeeded_with_outputs_in_place(
         "frames": 8,
         "fps": 24.0,
         "duration": pytest.approx(8 / 24),
+        "frame_width": 64,
+        "frame_height": 48,
+        "poster": 5,  # lead 1 + 5 skew frames: the last, at 0 degrees, is the whole image
         "bytes": video.stat().st_size,
         "video": "overture.mp4",
         "thumbnails": {"count": 8, "width": 160, "height": 120, "format": "jpeg"},
