@@ -24,6 +24,7 @@ import numpy as np
 from engine.errors import OutputFormatError, RenderCanceled
 from engine.kernels import rgb_to_yuv420
 from engine.media.base import FrameWriter, Repeats, check_frame, partial_path
+from engine.media.formats import OUTPUT_FORMATS
 from engine.yuv import yuv420_bytes, yuv420_size
 
 
@@ -77,6 +78,8 @@ _BT709_TAGS = ("-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc"
 
 
 def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
+    kind = OUTPUT_FORMATS.get(fmt)
+    encoder = kind.encoder if kind is not None else ""  # the format table's -c:v
     bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
     tags = list(_BT709_TAGS)
     if fmt == "mp4":
@@ -85,7 +88,7 @@ def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
             "-vf",
             pad + bt709,
             "-c:v",
-            "libx264",
+            encoder,
             "-preset",
             "veryfast",
             "-crf",
@@ -103,7 +106,7 @@ def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
             "-vf",
             bt709,
             "-c:v",
-            "libvpx-vp9",
+            encoder,
             "-crf",
             "32",
             "-b:v",
@@ -121,7 +124,7 @@ def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
             "webm",
         ]
     if fmt == "avi":
-        return ["-c:v", "rawvideo", "-pix_fmt", "bgr24", "-f", "avi"]
+        return ["-c:v", encoder, "-pix_fmt", "bgr24", "-f", "avi"]
     if fmt == "gif":
         return [
             "-vf",
