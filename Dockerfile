@@ -16,9 +16,9 @@ COPY pyproject.toml README.md ./
 COPY engine ./engine
 COPY service ./service
 # imageio-ffmpeg's wheel carries a static ffmpeg, so the image needs no ffmpeg package.
-# The skew kernel is compiled ahead of time (numba's pycc links it with gcc) for a portable
-# x86-64 level (v3: AVX2, any server CPU since 2013), not this builder's CPU: the image may
-# run on other machines.
+# The kernels (engine/_compiled_*.py) are compiled ahead of time (numba's pycc links them
+# with gcc) for a portable x86-64 level (v3: AVX2, any server CPU since 2013), not this
+# builder's CPU: the image may run on other machines.
 RUN apt-get update -q \
  && apt-get install -y -q --no-install-recommends gcc libc6-dev \
  && rm -rf /var/lib/apt/lists/*

@@ -1,9 +1,10 @@
-"""Compiles the skew kernel ahead of time: ``python -m engine.build_kernels [--cpu host]``.
+"""Compiles the kernels ahead of time: ``python -m engine.build_kernels [--cpu host]``.
 
-Writes ``engine/_kernels_aot.<platform>.so`` (see :mod:`engine.kernels`) with numba's ``pycc``:
-:func:`engine._kernels.render` and :func:`engine._kernels.rgb_to_yuv420` for their one
-signature each, plus ``source_digest()``, the digest of the kernel sources it was built from,
-so that a build left behind by older sources is not used.
+Writes ``engine/_compiled_aot.<platform>.so`` (see :mod:`engine.kernels`) with numba's ``pycc``:
+:func:`engine._compiled_skew.render` and :func:`engine._compiled_yuv.rgb_to_yuv420` for their
+one signature each, plus ``source_digest()``, the digest of the kernel sources it was built
+from (:data:`engine.kernels.KERNEL_SOURCES`), so that a build left behind by older sources is
+not used.
 Nothing is compiled when the module present is already current (``--force`` rebuilds). The
 module is linked in a temporary folder and moved into place, so a process that has the old one
 loaded is not disturbed and an interrupted build leaves nothing half-written.
@@ -19,20 +20,21 @@ import os
 import sys
 import tempfile
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 from engine import kernels
 
 
-def _digest_function(value: int):
-    def source_digest():
+def _digest_function(value: int) -> Callable[[], int]:
+    def source_digest() -> int:
         return value
 
     return source_digest
 
 
 def is_current() -> bool:
-    """True if ``engine._kernels_aot`` is built from the installed kernel sources."""
+    """True if ``engine._compiled_aot`` is built from the installed kernel sources."""
     return kernels.load_aot() is not None
 
 
@@ -45,7 +47,10 @@ def build(cpu: str = "host", force: bool = False) -> Path | None:
         warnings.simplefilter("ignore")
         from numba.pycc import CC
 
-        from engine import _kernels
+        # imported as the JIT imports them, so that the callees pycc compiles through their
+        # dispatchers are cached in the digest's folder, not beside the sources
+        kernels.load_jit()
+        from engine import _compiled_skew, _compiled_yuv
 
     package = Path(kernels.__file__).parent
     name = kernels.AOT_MODULE.rpartition(".")[2]
@@ -54,8 +59,8 @@ def build(cpu: str = "host", force: bool = False) -> Path | None:
         cc.output_dir = tmp
         cc.target_cpu = cpu
         cc.verbose = False
-        cc.export("render", _kernels.RENDER_SIGNATURE)(_kernels.render.py_func)
-        cc.export("rgb_to_yuv420", _kernels.YUV_SIGNATURE)(_kernels.rgb_to_yuv420.py_func)
+        cc.export("render", _compiled_skew.RENDER_SIGNATURE)(_compiled_skew.render.py_func)
+        cc.export("rgb_to_yuv420", _compiled_yuv.YUV_SIGNATURE)(_compiled_yuv.rgb_to_yuv420.py_func)
         cc.export("source_digest", "i8()")(_digest_function(kernels.source_digest()))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -3,24 +3,21 @@
 Skewing "over user-defined background color" fills the uncovered region with the colour;
 "over user-provided image frame" the paper combines foreground ``r1`` (filled with 0 where
 uncovered) and background ``r2`` per channel as ``r2 (x) xor(r2, r1) + r1``. Overture offers
-that formula as ``composite='paper-xor'`` and, by default, ``'mask'``: the warp's coverage
-(times the foreground's alpha) decides, so a black foreground pixel stays black.
+that formula as ``composite='paper-xor'`` (:func:`composite_paper_xor`) and, by default,
+``'mask'``: the warp's coverage (times the foreground's alpha) decides,
+``out = fg * a + bg * (1 - a)``, so a black foreground pixel stays black. The colour fill and
+the mask are fused into the compiled skew (:func:`engine.kernels.skew_into`, run by
+:mod:`engine.frames`); tests hold them against tests/engine/reference.py.
 
-Conventions: ``pixels`` are a skewed image over 0, i.e. already multiplied by the coverage
-(what :func:`engine.skew.skew_frame` returns). An RGBA foreground is premultiplied by its
-alpha (:func:`premultiply`) *before* skewing, so that interpolation mixes colour and alpha
-alike; its skewed alpha channel is then ``coverage * alpha``. Arithmetic is uint8 / uint16
-fixed point with rounding (``x / 255`` as ``(x + 128 + ((x + 128) >> 8)) >> 8``).
-
-The frame renderer (:mod:`engine.frames`) fuses these into the skew kernels; the functions
-here are the NumPy forms, for callers that hold ``pixels`` and ``coverage``.
+An RGBA foreground is premultiplied by its alpha (:func:`premultiply`) *before* skewing, so
+that interpolation mixes colour and alpha alike; its skewed alpha channel is then
+``coverage * alpha``. Arithmetic is uint8 / uint16 fixed point with rounding (``x / 255`` as
+``(x + 128 + ((x + 128) >> 8)) >> 8``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-from engine.color import RGB
 
 
 def _div255(x: np.ndarray) -> np.ndarray:
@@ -36,46 +33,6 @@ def premultiply(rgba: np.ndarray) -> np.ndarray:
     out[..., :3] = _div255(rgba[..., :3].astype(np.uint32) * alpha)
     out[..., 3] = rgba[..., 3]
     return out
-
-
-def _opacity255(pixels: np.ndarray, coverage: np.ndarray) -> np.ndarray:
-    """Opacity in 0..255: the skewed alpha for RGBA, else the coverage."""
-    if pixels.shape[-1] == 4:
-        return pixels[..., 3].astype(np.uint32)
-    if coverage.dtype == np.bool_:
-        return coverage.astype(np.uint32) * 255
-    return np.rint(np.clip(coverage, 0.0, 1.0) * 255).astype(np.uint32)
-
-
-def composite_color(pixels: np.ndarray, coverage: np.ndarray, color: RGB) -> np.ndarray:
-    """``out = fg * cov + color * (1 - cov)`` with ``pixels = fg * cov`` (paper: the region
-    outside the skewed image "can be filled with pre-decided color")."""
-    fill = np.asarray(color, dtype=np.uint8)
-    background = np.broadcast_to(fill, pixels.shape[:2] + (3,))
-    return composite_mask(pixels, coverage, background)
-
-
-def composite_mask(pixels: np.ndarray, coverage: np.ndarray, background: np.ndarray) -> np.ndarray:
-    """``out = fg * a + bg * (1 - a)`` with ``a = coverage * alpha``.
-
-    Parameters
-    ----------
-    pixels : (M, N, 3|4) uint8
-        Skewed foreground over 0 (RGBA: skewed after :func:`premultiply`).
-    coverage : (M, N) bool or float
-        From :func:`engine.skew.skew_frame`; ignored for RGBA (the alpha carries it).
-    background : (M, N, 3) uint8
-
-    Notes
-    -----
-    ``pixels`` are rounded and clipped, so for bicubic the negative lobe at the sheared edge
-    is lost here; :class:`engine.frames.FrameRenderer` blends the unclipped sum instead.
-    """
-    keep = 255 - _opacity255(pixels, coverage)
-    out = pixels[..., :3].astype(np.uint32) + _div255(
-        background.astype(np.uint32) * keep[..., None]
-    )
-    return np.minimum(out, 255).astype(np.uint8)
 
 
 def composite_paper_xor(foreground: np.ndarray, background: np.ndarray) -> np.ndarray:

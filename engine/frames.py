@@ -1,6 +1,9 @@
 """The overture's frames, one at a time: what the encoder consumes.
 
-:func:`iter_frames` walks the frame plan (:mod:`engine.plan`) and yields finished RGB frames.
+:func:`iter_frames` walks the frame plan (:mod:`engine.plan`) and yields finished frames, RGB
+or, for a writer that takes them so (the AVI's bgr24), BGR: every step is per channel, so the
+renderer swaps the inputs' channels and the background colour once and the frames come out in
+that order at no cost per frame.
 The hold frame (the still full image) and the lead frame (background alone) are rendered once
 and the *same array* is yielded again for each repeat, so yielded arrays are read-only: a
 consumer that wants to draw on a frame must copy it. Apart from those two, one frame is alive
@@ -21,17 +24,22 @@ background image the composite is always the colour fill, as in the paper's firs
 from __future__ import annotations
 
 from collections.abc import Iterator
+from typing import Literal
 
 import numpy as np
 
 from engine import kernels
 from engine.composite import composite_paper_xor, premultiply
 from engine.errors import EngineError, ImageError
-from engine.plan import frame_count, frame_plan, still_of
-from engine.skew import EDGES_BY_AXIS, TAPS
-from engine.spec import OvertureSpec
+from engine.kernel_constants import TAPS
+from engine.plan import frame_plan, still_of
+from engine.spec import EDGES_BY_AXIS, OvertureSpec
 
-__all__ = ["FrameRenderer", "frame_count", "iter_frames", "render_frame"]
+__all__ = ["CHANNEL_ORDERS", "Channels", "FrameRenderer", "iter_frames", "render_frame"]
+
+#: The order of the colour channels in a frame (an alpha channel stays last).
+Channels = Literal["rgb", "bgr"]
+CHANNEL_ORDERS: tuple[Channels, ...] = ("rgb", "bgr")
 
 
 def _check_image(name: str, image: object, channels: tuple[int, ...]) -> np.ndarray:
@@ -51,6 +59,19 @@ def _check_image(name: str, image: object, channels: tuple[int, ...]) -> np.ndar
     return np.ascontiguousarray(image)
 
 
+def _in_order(image: np.ndarray, channels: Channels, *, owned: bool = False) -> np.ndarray:
+    """``image`` with its colour channels in ``channels`` order: itself for ``'rgb'``, else
+    red and blue swapped (alpha stays last), in place when ``owned`` (an array the renderer
+    made), so that no more than one extra copy is ever alive."""
+    if channels == "rgb":
+        return image
+    out = image if owned else image.copy()
+    red = out[..., 0].copy()
+    out[..., 0] = out[..., 2]
+    out[..., 2] = red
+    return out
+
+
 class FrameRenderer:
     """Renders frames of one overture: fixed foreground, background and spec.
 
@@ -61,11 +82,22 @@ class FrameRenderer:
     background : (M, N, 3) uint8 or None
         The background image, or None for ``spec.background_color``.
     spec : OvertureSpec
+    channels : {'rgb', 'bgr'}
+        The channel order of the frames rendered (the inputs and ``spec`` are RGB).
     """
 
     def __init__(
-        self, foreground: np.ndarray, background: np.ndarray | None, spec: OvertureSpec
+        self,
+        foreground: np.ndarray,
+        background: np.ndarray | None,
+        spec: OvertureSpec,
+        *,
+        channels: Channels = "rgb",
     ) -> None:
+        if channels not in CHANNEL_ORDERS:
+            raise EngineError(
+                f"channels must be rgb or bgr, got {channels!r}", field="channels", value=channels
+            )
         fg = _check_image("foreground", foreground, (3, 4))
         rows, cols = fg.shape[:2]
         if background is not None:
@@ -77,6 +109,9 @@ class FrameRenderer:
                     field="background",
                     value=bg.shape,
                 )
+            bg = _in_order(bg, channels)
+        red, green, blue = spec.background_color
+        self._color = (blue, green, red) if channels == "bgr" else (red, green, blue)
         self.spec = spec
         self.shape = (rows, cols, 3)
         self._vertical = spec.axis == "vertical"
@@ -85,16 +120,21 @@ class FrameRenderer:
         self._fixed = 0 if edge == EDGES_BY_AXIS[spec.axis][0] else extent_axis - 1
         self._xor = background is not None and spec.composite == "paper-xor"
         if self._xor:
-            self._src = np.ascontiguousarray(fg[..., :3])
+            src = np.ascontiguousarray(fg[..., :3])
+            self._src = _in_order(src, channels, owned=not np.may_share_memory(src, fg))
             self._alpha = False
             self._bg_rows = np.zeros((1, cols * 3), dtype=np.uint8)
             self._bg_step = 0
             self._xor_bg = bg
         else:
             self._alpha = fg.shape[2] == 4
-            self._src = premultiply(fg) if self._alpha else fg
+            self._src = (
+                _in_order(premultiply(fg), channels, owned=True)
+                if self._alpha
+                else _in_order(fg, channels)
+            )
             if background is None:
-                row = np.tile(np.asarray(spec.background_color, dtype=np.uint8), cols)
+                row = np.tile(np.asarray(self._color, dtype=np.uint8), cols)
                 self._bg_rows, self._bg_step = row.reshape(1, cols * 3), 0
             else:
                 self._bg_rows, self._bg_step = bg.reshape(rows, cols * 3), 1
@@ -149,9 +189,7 @@ class FrameRenderer:
         """The background alone."""
         if self._background is not None:
             return self._background.copy()
-        return np.broadcast_to(
-            np.asarray(self.spec.background_color, dtype=np.uint8), self.shape
-        ).copy()
+        return np.broadcast_to(np.asarray(self._color, dtype=np.uint8), self.shape).copy()
 
 
 def render_frame(
@@ -167,15 +205,20 @@ def render_frame(
 
 
 def iter_frames(
-    foreground: np.ndarray, background: np.ndarray | None, spec: OvertureSpec
+    foreground: np.ndarray,
+    background: np.ndarray | None,
+    spec: OvertureSpec,
+    *,
+    channels: Channels = "rgb",
 ) -> Iterator[np.ndarray]:
-    """Yield the movie's ``frame_count(spec)`` frames in plan order (paper steps 4-6).
+    """Yield the movie's ``spec.total_frames`` frames in plan order (paper steps 4-6).
 
-    Each frame is a read-only C-contiguous (M, N, 3) uint8 array. Hold and lead repeats are
-    the same array object yielded again, never recomputed. Inputs are checked before the
-    first frame is asked for.
+    Each frame is a read-only C-contiguous (M, N, 3) uint8 array, its channels in
+    ``channels`` order (the inputs are RGB either way). Hold and lead repeats are the same
+    array object yielded again, never recomputed. Inputs are checked before the first frame
+    is asked for.
     """
-    renderer = FrameRenderer(foreground, background, spec)
+    renderer = FrameRenderer(foreground, background, spec, channels=channels)
     return _frames(renderer, spec)
 
 

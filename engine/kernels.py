@@ -1,16 +1,24 @@
 """Which build of the compiled kernels runs, and their Python entries.
 
-:func:`skew_into` runs :func:`engine._kernels.render` (numba; the NumPy reference it is tested
-against is :func:`engine.skew.skew_frame_reference`) and :func:`rgb_to_yuv420` runs
-:func:`engine._kernels.rgb_to_yuv420` (reference: :func:`engine.yuv.rgb_to_yuv420_reference`).
-They run in one of two builds of the same source:
+:func:`skew_into` runs :func:`engine._compiled_skew.render` (numba; the NumPy reference it is
+tested against is :func:`engine.skew_reference.skew_frame_reference`) and :func:`rgb_to_yuv420`
+runs :func:`engine._compiled_yuv.rgb_to_yuv420` (reference:
+:func:`engine.yuv_reference.rgb_to_yuv420_reference`). They run in one of two builds of the
+same source:
 
-- ``aot``: the module ``engine._kernels_aot``, compiled ahead of time by
+- ``aot``: the module ``engine._compiled_aot``, compiled ahead of time by
   ``python -m engine.build_kernels`` (the set-up runs it). It needs neither numba nor LLVM at
   run time, so a process's first frame costs nothing extra: importing numba and loading its
   cached machine code took about 0.4 s of every command-line render.
 - ``jit``: numba's just-in-time build, used when the ahead-of-time module is missing or was
   built from other sources than the ones installed (its :func:`source_digest` differs).
+
+Both are keyed by :func:`source_digest`, the digest of :data:`KERNEL_SOURCES`: the compiled
+modules and the one leaf they import (:mod:`engine.kernel_constants`), nothing else, so an edit
+to a reference or to this file leaves the build current. numba's own cache checks only the
+date of the file that defines each cached function, not of the functions it calls from other
+files; so the JIT's cache lives in a folder named for the digest (:func:`jit_cache_dir`), and
+an edit to any compiled source starts from a fresh cache.
 
 The choice is made once, at the first frame, and :func:`kernel_build` tells which it was.
 """
@@ -18,28 +26,46 @@ The choice is made once, at the first frame, and :func:`kernel_build` tells whic
 from __future__ import annotations
 
 import importlib
+import os
 import zlib
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
 from types import ModuleType
+from typing import Literal
 
 import numpy as np
 
 from engine.yuv import yuv420_bytes
 
-__all__ = ["KERNEL_SOURCES", "kernel_build", "rgb_to_yuv420", "skew_into", "source_digest"]
+__all__ = [
+    "KERNEL_SOURCES",
+    "jit_cache_dir",
+    "kernel_build",
+    "rgb_to_yuv420",
+    "skew_into",
+    "source_digest",
+]
 
-AOT_MODULE = "engine._kernels_aot"
-# The kernels' sources and the modules whose constants they compile in.
-KERNEL_SOURCES = ("_kernels.py", "_kernels_vertical.py", "skew.py", "yuv.py")
+AOT_MODULE = "engine._compiled_aot"
+#: The compiled modules (each imports only numba, NumPy, the others and the leaf) and the leaf
+#: whose constants they compile in; tests/engine/test_kernels.py holds this to their imports.
+KERNEL_SOURCES = (
+    "_compiled_skew.py",
+    "_compiled_nearest.py",
+    "_compiled_resample.py",
+    "_compiled_vertical.py",
+    "_compiled_yuv.py",
+    "kernel_constants.py",
+)
+_PACKAGE = Path(__file__).parent
 
 
 def source_digest() -> int:
     """A signed 64-bit digest of the kernel sources: what an ahead-of-time build must match
     (two CRC-32s, of the sources and of their reverse: a stale build is what it guards
     against, not an adversary)."""
-    data = b"".join((Path(__file__).parent / name).read_bytes() for name in KERNEL_SOURCES)
+    data = b"".join((_PACKAGE / name).read_bytes() for name in KERNEL_SOURCES)
     value = (zlib.crc32(data) << 32) | zlib.crc32(data[::-1])
     return value - (1 << 64) if value >= 1 << 63 else value
 
@@ -53,19 +79,42 @@ def load_aot() -> ModuleType | None:
     return module if module.source_digest() == source_digest() else None
 
 
+def jit_cache_dir(base: str | os.PathLike[str] | None = None) -> Path:
+    """The folder of numba's cache for these sources: ``kernels-<digest>`` under ``base``,
+    by default ``$NUMBA_CACHE_DIR`` when set, else ``engine/__pycache__`` (numba's own
+    default place)."""
+    root = Path(base or os.environ.get("NUMBA_CACHE_DIR") or _PACKAGE / "__pycache__")
+    return root / f"kernels-{source_digest() & (1 << 64) - 1:016x}"
+
+
 def load_jit() -> ModuleType:
-    """numba's just-in-time kernels (imports numba; each compiles or loads its cache when
-    first called)."""
-    return importlib.import_module("engine._kernels")
+    """numba's just-in-time kernels (imports numba; each compiles or loads its cache, in
+    :func:`jit_cache_dir`, when first called). Returns a module with ``render`` and
+    ``rgb_to_yuv420``, as the ahead-of-time one has."""
+    from numba.core import config
+
+    # numba reads CACHE_DIR as each function is decorated, so it is set for these imports
+    # only; it keeps a value set here until a NUMBA_ variable of the environment changes.
+    saved = config.CACHE_DIR
+    config.CACHE_DIR = str(jit_cache_dir(saved or None))
+    try:
+        skew = importlib.import_module("engine._compiled_skew")
+        yuv = importlib.import_module("engine._compiled_yuv")
+    finally:
+        config.CACHE_DIR = saved
+    module = ModuleType("engine._compiled_jit", "numba's just-in-time build of the kernels")
+    module.render = skew.render  # type: ignore[attr-defined]
+    module.rgb_to_yuv420 = yuv.rgb_to_yuv420  # type: ignore[attr-defined]
+    return module
 
 
 @cache
-def _kernels() -> tuple[ModuleType, str]:
+def _kernels() -> tuple[ModuleType, Literal["aot", "jit"]]:
     aot = load_aot()
     return (aot, "aot") if aot is not None else (load_jit(), "jit")
 
 
-def kernel_build() -> str:
+def kernel_build() -> Literal["aot", "jit"]:
     """``'aot'`` or ``'jit'``: the build that renders frames in this process."""
     return _kernels()[1]
 
@@ -90,7 +139,7 @@ def skew_into(
     ``src`` (M, N, C), ``bg`` rows (R, N * C_out), ``out`` (M, N, C_out), all C-contiguous
     uint8; ``bg_step`` 0 repeats ``bg``'s one row. ``scratch``: a uint8 buffer of ``src.size``
     bytes to reuse (else one is allocated when needed). ``render``: a kernel build to use
-    instead of this process's (tests compare the two). See :func:`engine._kernels.render`.
+    instead of this process's (tests compare the two). See :func:`engine._compiled_skew.render`.
     """
     tan = float(np.tan(np.deg2rad(np.float64(phi))))
     (render or _kernels()[0].render)(

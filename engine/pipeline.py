@@ -10,7 +10,6 @@ partial output and thumbnails are removed.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import os
 import shutil
@@ -29,7 +28,7 @@ from engine import media
 from engine.errors import RenderCanceled, SpecError
 from engine.fit import output_size
 from engine.imagefiles import PrefetchedImage
-from engine.plan import frame_count, repeated_ends
+from engine.plan import repeated_ends
 from engine.spec import OvertureSpec, check_format, check_frame_size
 
 # JPEG cannot be taller or wider than this; a longer sprite sheet is not written.
@@ -197,7 +196,7 @@ def render_overture(
     check_frame_size((width, height))
     check_format(spec, fmt)
     # The lead and hold frames at the ends go to ffmpeg once each; it repeats them.
-    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
+    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
 
     writer = media.open_writer(output, width, height, spec.fps, repeats=repeats)
     sheet: _Thumbnails | None = None
@@ -220,13 +219,9 @@ def render_overture(
         width, height, writer = _resized(writer, (width, height), _size(fg), bg_size, spec, output)
         fg = media.fit_image(fg, (width, height), spec.fit)
         bgr = writer.channels == "bgr"
-        if bgr:
-            # Every step is per channel, so swapping the inputs' channels once gives frames
-            # already in the writer's order, at no cost per frame.
-            fg, bg, spec = _to_bgr(fg, bg, spec)
         frames_module = core.result()
         total = repeats.total
-        frames = frames_module.iter_frames(fg, bg, spec)
+        frames = frames_module.iter_frames(fg, bg, spec, channels="bgr" if bgr else "rgb")
         del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
             sheet = _Thumbnails(thumbnails, (width, height), total, bgr=bgr)
@@ -281,20 +276,8 @@ def _resized(
         return (*size, writer)
     check_frame_size(decoded)
     writer.abort()
-    repeats = media.Repeats(*repeated_ends(spec), frame_count(spec))
+    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
     return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats))
-
-
-def _to_bgr(
-    fg: np.ndarray, bg: np.ndarray | None, spec: OvertureSpec
-) -> tuple[np.ndarray, np.ndarray | None, OvertureSpec]:
-    """The inputs with red and blue swapped (alpha stays last), the background colour too."""
-    order = [2, 1, 0, 3][: fg.shape[2]]
-    fg = np.ascontiguousarray(fg[..., order])
-    if bg is not None:
-        bg = np.ascontiguousarray(bg[..., ::-1])
-    red, green, blue = spec.background_color
-    return fg, bg, dataclasses.replace(spec, background_color=(blue, green, red))
 
 
 def _decoded(source: Source | None) -> Image.Image | None:

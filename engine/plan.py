@@ -90,8 +90,3 @@ def repeated_ends(spec: OvertureSpec) -> tuple[int, int]:
     first = run(stills)
     last = 0 if first == len(stills) - 1 else run(stills[::-1])
     return first, last
-
-
-def frame_count(spec: OvertureSpec) -> int:
-    """Number of frames in the movie: lead + skew frames + hold (paper: N1 + N2)."""
-    return spec.total_frames

@@ -1,4 +1,5 @@
-"""engine.composite: colour fill, coverage mask and the paper's xor formula."""
+"""Colour fill, coverage mask and the paper's xor formula (engine.composite; the fill and the
+mask are fused into the compiled skew, so they are held here through engine.frames)."""
 
 from __future__ import annotations
 
@@ -6,13 +7,10 @@ import numpy as np
 import pytest
 import reference
 
-from engine.composite import (
-    composite_color,
-    composite_mask,
-    composite_paper_xor,
-    premultiply,
-)
-from engine.skew import skew_frame
+from engine.composite import composite_paper_xor, premultiply
+from engine.frames import render_frame
+from engine.skew_reference import skew_frame_reference
+from engine.spec import OvertureSpec
 
 
 def paper_xor_literal(r1: np.ndarray, r2: np.ndarray) -> np.ndarray:
@@ -48,8 +46,8 @@ def test_paper_xor_keeps_its_artefact_a_zero_red_channel_shows_the_background() 
 
 def test_color_fill_with_nearest_is_the_papers_fill() -> None:
     image = np.full((4, 4, 3), 50, dtype=np.uint8)
-    pixels, coverage = skew_frame(image, 45, axis="vertical")
-    out = composite_color(pixels, coverage, (255, 0, 0))
+    _, coverage = skew_frame_reference(image, 45, axis="vertical")
+    out = render_frame(image, None, OvertureSpec(background_color=(255, 0, 0)), 45)
     np.testing.assert_array_equal(out[coverage], 50)
     np.testing.assert_array_equal(out[~coverage], [[255, 0, 0]] * int((~coverage).sum()))
 
@@ -57,24 +55,22 @@ def test_color_fill_with_nearest_is_the_papers_fill() -> None:
 def test_mask_keeps_a_black_foreground_black() -> None:
     fg = np.zeros((3, 3, 3), dtype=np.uint8)
     bg = np.full((3, 3, 3), 255, dtype=np.uint8)
-    pixels, coverage = skew_frame(fg, 0, axis="vertical")
-    np.testing.assert_array_equal(composite_mask(pixels, coverage, bg), 0)
+    pixels, _ = skew_frame_reference(fg, 0, axis="vertical")
+    np.testing.assert_array_equal(render_frame(fg, bg, OvertureSpec(composite="mask"), 0), 0)
     # where paper-xor lets the background through
     np.testing.assert_array_equal(composite_paper_xor(pixels, bg), 255)
 
 
-# bicubic is left to the fused renderer (test_frames): skew_frame's pixels are clipped to
-# 0..255, which drops the negative lobe that the unclipped sum P would carry into the blend
+# bicubic is held against the reference in test_frames, with the rest of the fused renderer
 @pytest.mark.parametrize("interpolation", ["nearest", "bilinear"])
 @pytest.mark.parametrize("axis", ["vertical", "horizontal"])
 def test_mask_over_image_matches_the_reference(interpolation, axis) -> None:
     rng = np.random.default_rng(6)
     fg = rng.integers(0, 256, (8, 9, 3), dtype=np.uint8)
     bg = rng.integers(0, 256, (8, 9, 3), dtype=np.uint8)
-    pixels, coverage = skew_frame(fg, 33, axis=axis, interpolation=interpolation)
-    out = composite_mask(pixels, coverage, bg)
+    spec = OvertureSpec(axis=axis, interpolation=interpolation, composite="mask")
+    out = render_frame(fg, bg, spec, 33)
     expected = reference.frame(fg, bg, (0, 0, 0), 33, axis=axis, interpolation=interpolation)
-    # pixels are already rounded before the blend: one more half level than the fused path
     assert np.abs(out.astype(int) - np.floor(expected + 0.5)).max() <= (
         0 if interpolation == "nearest" else 2
     )
@@ -85,8 +81,7 @@ def test_rgba_alpha_is_respected() -> None:
     fg[..., 0] = 255
     fg[..., 3] = [[255, 128], [0, 64]]
     bg = np.full((2, 2, 3), (0, 0, 200), dtype=np.uint8)
-    pixels, coverage = skew_frame(premultiply(fg), 0, axis="vertical")
-    out = composite_mask(pixels, coverage, bg).astype(int)
+    out = render_frame(fg, bg, OvertureSpec(composite="mask"), 0).astype(int)
     a = fg[..., 3] / 255
     expected = np.stack([255 * a, 0 * a, 200 * (1 - a)], axis=-1)
     assert np.abs(out - expected).max() <= 1

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine.errors import EngineError, ImageError
-from engine.frames import FrameRenderer, frame_count, iter_frames, render_frame
+from engine.frames import FrameRenderer, iter_frames, render_frame
 from engine.spec import OvertureSpec
 
 RED = (255, 0, 0)
@@ -42,7 +42,7 @@ def test_paper_movie_1_over_red() -> None:
     fg, _ = images()
     spec = OvertureSpec(frames=7, hold=3, background_color=RED)
     frames = list(iter_frames(fg, None, spec))
-    assert len(frames) == frame_count(spec) == 10
+    assert len(frames) == spec.total_frames == 10
     # the 3rd frame is the 60 degree skew over red (paper's Figure 6)
     np.testing.assert_array_equal(frames[2], expected_frame(fg, None, spec, 60))
     np.testing.assert_array_equal(frames[0], expected_frame(fg, None, spec, 90))
@@ -182,3 +182,41 @@ def test_any_frame_matches_the_reference(case) -> None:
         assert (diff > 1).mean() <= 0.05
     else:
         assert np.abs(out - expected).max() <= tolerance
+
+
+@pytest.mark.parametrize("channels", [3, 4])
+@pytest.mark.parametrize("with_image", [False, True])
+@pytest.mark.parametrize("composite", ["mask", "paper-xor"])
+@pytest.mark.parametrize("interpolation", ["nearest", "bilinear", "bicubic"])
+def test_bgr_frames_are_the_rgb_frames_with_red_and_blue_swapped(
+    channels, with_image, composite, interpolation
+) -> None:
+    fg, bg = images(channels=channels, seed=7)
+    if channels == 4:
+        fg[0, :, 3] = 0  # a transparent row, and partly transparent pixels elsewhere
+    bg = bg if with_image else None
+    before = (fg.copy(), None if bg is None else bg.copy())
+    spec = OvertureSpec(
+        frames=5,
+        hold=1,
+        lead=2,
+        composite=composite,
+        interpolation=interpolation,
+        background_color=(10, 120, 230),
+    )
+    rgb = list(iter_frames(fg, bg, spec))
+    bgr = list(iter_frames(fg, bg, spec, channels="bgr"))
+    assert len(bgr) == len(rgb) == spec.total_frames
+    for a, b in zip(rgb, bgr, strict=True):
+        np.testing.assert_array_equal(b, a[..., ::-1])
+        assert not b.flags.writeable
+    np.testing.assert_array_equal(fg, before[0])  # the inputs are not swapped in place
+    if bg is not None:
+        np.testing.assert_array_equal(bg, before[1])
+
+
+def test_an_unknown_channel_order_is_refused() -> None:
+    fg, _ = images()
+    with pytest.raises(EngineError) as info:
+        FrameRenderer(fg, None, OvertureSpec(), channels="rgba")
+    assert info.value.field == "channels"

@@ -6,8 +6,10 @@ here the two builds are held against each other, byte for byte, on the same inpu
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from engine import kernels
-from engine.skew import TAPS
+from engine.kernel_constants import TAPS
 
 
 def test_the_ahead_of_time_build_is_current_and_is_the_one_that_runs() -> None:
@@ -27,6 +29,54 @@ def test_a_build_from_other_kernel_sources_is_not_used(monkeypatch: pytest.Monke
     built_from = kernels.source_digest()
     monkeypatch.setattr(kernels, "source_digest", lambda: built_from ^ 1)
     assert kernels.load_aot() is None
+
+
+ENGINE = Path(kernels.__file__).parent
+
+
+def _imported(name: str) -> set[str]:
+    """The modules a file of the engine imports, dotted (``from a import b``: a and a.b)."""
+    found = set()
+    for node in ast.walk(ast.parse((ENGINE / name).read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            found |= {node.module, *(f"{node.module}.{a.name}" for a in node.names)}
+        elif isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+    return found
+
+
+def _engine_files(name: str) -> set[str]:
+    names = {m.split(".")[1] + ".py" for m in _imported(name) if m.startswith("engine.")}
+    return {m for m in names if (ENGINE / m).exists()}
+
+
+def test_the_digest_covers_the_compiled_sources_and_their_leaf_only() -> None:
+    # what the two compiled entries import, transitively, is exactly what the digest reads
+    seen, todo = set(), ["_compiled_skew.py", "_compiled_yuv.py"]
+    while todo:
+        name = todo.pop()
+        if name not in seen:
+            seen.add(name)
+            todo.extend(_engine_files(name))
+    assert seen == set(kernels.KERNEL_SOURCES)
+    # the leaf imports neither the engine nor numba: a reference can use it without the JIT
+    assert {m.split(".")[0] for m in _imported("kernel_constants.py")} <= {
+        "__future__",
+        "typing",
+        "numpy",
+    }
+
+
+def test_the_jit_cache_folder_is_named_for_the_sources(monkeypatch: pytest.MonkeyPatch) -> None:
+    # numba's cache checks only the date of the file defining each function, so an edit to
+    # another compiled source must change the folder instead
+    render = kernels.load_jit().render
+    assert Path(render.stats.cache_path).is_relative_to(kernels.jit_cache_dir())
+    before = kernels.jit_cache_dir()
+    monkeypatch.setattr(kernels, "source_digest", lambda: 12345)
+    assert kernels.jit_cache_dir() != before
+    assert kernels.jit_cache_dir().parent == before.parent
+    assert kernels.jit_cache_dir("/elsewhere") == Path("/elsewhere", kernels.jit_cache_dir().name)
 
 
 def test_a_render_process_never_imports_numba(tmp_path) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.plan import FrameStep, frame_count, frame_plan, repeated_ends
+from engine.plan import FrameStep, frame_plan, repeated_ends
 from engine.schedule import skew_angles
 from engine.spec import OvertureSpec
 
@@ -54,7 +54,7 @@ def test_paper_movie_1() -> None:
     # N1 = 7, N2 = 3: 10 frames, the 3rd (index 2) at 60 degrees, hold at the end
     spec = OvertureSpec(frames=7, hold=3)
     plan = frame_plan(spec)
-    assert len(plan) == frame_count(spec) == 10
+    assert len(plan) == spec.total_frames == 10
     assert plan[2] == FrameStep(index=2, kind="skew", angle=60.0)
     assert [s.kind for s in plan] == ["skew"] * 7 + ["hold"] * 3
 
@@ -63,7 +63,7 @@ def test_paper_movie_2() -> None:
     # 3 background frames + 7 skew + 3 still: 13 frames, the 6th (index 5) at 60 degrees
     spec = OvertureSpec(frames=7, hold=3, lead=3)
     plan = frame_plan(spec)
-    assert len(plan) == frame_count(spec) == 13
+    assert len(plan) == spec.total_frames == 13
     assert plan[5].kind == "skew" and plan[5].angle == 60.0
     assert [s.kind for s in plan] == ["lead"] * 3 + ["skew"] * 7 + ["hold"] * 3
     assert [s.index for s in plan] == list(range(13))

@@ -1,4 +1,5 @@
-"""engine.skew: the paper's shears, against hand-worked tiny images and a per-pixel reference."""
+"""The paper's shears: the compiled kernel (engine.kernels.skew_into) and its NumPy reference
+(engine.skew_reference), against hand-worked tiny images and a per-pixel reference."""
 
 from __future__ import annotations
 
@@ -8,8 +9,11 @@ import reference
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from engine import kernels
 from engine.errors import EngineError
-from engine.skew import skew_frame, skew_frame_reference
+from engine.kernel_constants import TAPS
+from engine.skew_reference import kernel_coverage_reference, skew_frame_reference
+from engine.spec import EDGES_BY_AXIS
 
 # angles where fl(k tan) has a fraction of exactly .5 for some line k (k = 1, 2, 2, 4)
 HALF_ANGLES = [56.309932474020215, 14.036243467926479, 36.86989764584402, 7.125016348901798]
@@ -21,6 +25,40 @@ F3 = np.arange(1, 10, dtype=np.uint8).reshape(3, 3)
 
 def rgb(gray: np.ndarray) -> np.ndarray:
     return np.repeat(gray[..., None], 3, axis=2)
+
+
+def compiled_skew(
+    image: np.ndarray,
+    phi: float,
+    *,
+    axis: str,
+    edge: str | None = None,
+    sign: int = 1,
+    interpolation: str = "nearest",
+) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled kernel's skew of ``image`` over 0, as the frame renderer runs it, and the
+    coverage the kernel composites with (same parameters as ``skew_frame_reference``)."""
+    coverage = kernel_coverage_reference(
+        image, phi, axis=axis, edge=edge, sign=sign, interpolation=interpolation
+    )
+    src = np.ascontiguousarray(image)
+    rows, cols, channels = src.shape
+    vertical = axis == "vertical"
+    last = (cols if vertical else rows) - 1
+    out = np.empty_like(src)
+    kernels.skew_into(
+        src,
+        np.zeros((1, cols * channels), dtype=np.uint8),
+        0,
+        out,
+        alpha=False,
+        vertical=vertical,
+        phi=phi,
+        fixed=0 if edge in (None, EDGES_BY_AXIS[axis][0]) else last,
+        sign=sign,
+        taps=TAPS[interpolation],
+    )
+    return out, coverage
 
 
 @pytest.mark.parametrize(
@@ -40,7 +78,7 @@ def rgb(gray: np.ndarray) -> np.ndarray:
 )
 @pytest.mark.parametrize("interpolation", ["nearest", "bilinear"])
 def test_45_degrees_by_hand(axis, edge, sign, expected, interpolation) -> None:
-    pixels, coverage = skew_frame(
+    pixels, coverage = compiled_skew(
         rgb(F3), 45, axis=axis, edge=edge, sign=sign, interpolation=interpolation
     )
     expected = np.array(expected)
@@ -53,7 +91,7 @@ def test_half_fraction_skips_the_first_source_pixel() -> None:
     # tan = 1.5 exactly: column 1 maps m' to m' - 1.5; m' = 1 gives -0.5, which rounds
     # away from zero to -1 (outside), m' = 2 gives 0.5 -> 1; source row 0 is never used.
     image = rgb(np.arange(1, 13, dtype=np.uint8).reshape(4, 3))
-    pixels, coverage = skew_frame(image, 56.309932474020215, axis="vertical")
+    pixels, coverage = compiled_skew(image, 56.309932474020215, axis="vertical")
     assert np.tan(np.deg2rad(56.309932474020215)) == 1.5
     np.testing.assert_array_equal(pixels[:, 1, 0], [0, 0, 5, 8])
     np.testing.assert_array_equal(pixels[:, 2, 0], [0, 0, 0, 3])
@@ -63,7 +101,7 @@ def test_half_fraction_skips_the_first_source_pixel() -> None:
 def test_tan_half_column_by_hand() -> None:
     # tan(14.036...) = 0.25: column 2 shifts by exactly 0.5 (m' = 0 -> -0.5 -> outside)
     image = rgb(np.arange(1, 13, dtype=np.uint8).reshape(3, 4))
-    pixels, _ = skew_frame(image, 14.036243467926479, axis="vertical")
+    pixels, _ = compiled_skew(image, 14.036243467926479, axis="vertical")
     np.testing.assert_array_equal(pixels[:, 2, 0], [0, 7, 11])
     np.testing.assert_array_equal(pixels[:, 1, 0], [2, 6, 10])  # 0.25 rounds to 0
 
@@ -73,7 +111,7 @@ def test_tan_half_column_by_hand() -> None:
 @pytest.mark.parametrize("channels", [3, 4])
 def test_zero_degrees_is_the_identity(axis, interpolation, channels) -> None:
     image = np.random.default_rng(1).integers(0, 256, (7, 9, channels), dtype=np.uint8)
-    pixels, coverage = skew_frame(image, 0, axis=axis, interpolation=interpolation)
+    pixels, coverage = compiled_skew(image, 0, axis=axis, interpolation=interpolation)
     np.testing.assert_array_equal(pixels, image)
     assert np.all(np.asarray(coverage) == 1)
 
@@ -91,7 +129,7 @@ def test_zero_degrees_is_the_identity(axis, interpolation, channels) -> None:
 @pytest.mark.parametrize("interpolation", ["nearest", "bilinear", "bicubic"])
 def test_90_degrees_leaves_exactly_the_fixed_line(axis, edge, line, sign, interpolation) -> None:
     image = np.random.default_rng(2).integers(1, 256, (6, 5, 3), dtype=np.uint8)
-    pixels, coverage = skew_frame(
+    pixels, coverage = compiled_skew(
         image, 90, axis=axis, edge=edge, sign=sign, interpolation=interpolation
     )
     expected_cov = np.zeros(image.shape[:2], dtype=bool)
@@ -107,7 +145,7 @@ def test_90_degrees_leaves_exactly_the_fixed_line(axis, edge, line, sign, interp
 def test_nearest_matches_the_per_pixel_reference(phi, axis, sign) -> None:
     image = np.random.default_rng(3).integers(0, 256, (9, 11, 3), dtype=np.uint8)
     for edge in EDGES[axis]:
-        pixels, coverage = skew_frame(image, phi, axis=axis, edge=edge, sign=sign)
+        pixels, coverage = compiled_skew(image, phi, axis=axis, edge=edge, sign=sign)
         acc, cov = reference.skew(image, phi, axis=axis, edge=edge, sign=sign)
         np.testing.assert_array_equal(pixels, acc.astype(np.uint8))
         np.testing.assert_array_equal(coverage, cov > 0)
@@ -120,7 +158,7 @@ def test_a_naive_float64_rounding_would_differ_here() -> None:
     assert np.floor(np.float64(2) - tan + 0.5) == 2.0
     assert reference.round_half_away(reference.inverse(2, 1, 0, 1, float(tan))) == 1
     image = rgb(np.arange(1, 13, dtype=np.uint8).reshape(4, 3))
-    pixels, _ = skew_frame(image, NEAR_HALF, axis="vertical")
+    pixels, _ = compiled_skew(image, NEAR_HALF, axis="vertical")
     np.testing.assert_array_equal(pixels[:, 1, 0], [0, 2, 5, 8])  # m' - 0.50..01 -> m' - 1
 
 
@@ -151,7 +189,7 @@ def cases(draw):
 @given(cases())
 def test_nearest_fast_equals_numpy_reference(case) -> None:
     image, phi, axis, edge, sign = case
-    fast = skew_frame(image, phi, axis=axis, edge=edge, sign=sign)
+    fast = compiled_skew(image, phi, axis=axis, edge=edge, sign=sign)
     slow = skew_frame_reference(image, phi, axis=axis, edge=edge, sign=sign)
     np.testing.assert_array_equal(fast[0], slow[0])
     np.testing.assert_array_equal(fast[1], slow[1])
@@ -161,7 +199,7 @@ def test_nearest_fast_equals_numpy_reference(case) -> None:
 @given(cases(), st.sampled_from(["bilinear", "bicubic"]))
 def test_interpolated_fast_within_one_level_of_numpy_reference(case, interpolation) -> None:
     image, phi, axis, edge, sign = case
-    fast, fcov = skew_frame(
+    fast, fcov = compiled_skew(
         image, phi, axis=axis, edge=edge, sign=sign, interpolation=interpolation
     )
     slow, scov = skew_frame_reference(
@@ -195,10 +233,10 @@ def test_numpy_reference_equals_per_pixel_reference(case, interpolation) -> None
 
 def test_bilinear_antialiases_the_edge_by_coverage() -> None:
     image = np.full((10, 10, 3), 200, dtype=np.uint8)
-    _, coverage = skew_frame(image, 10, axis="vertical", interpolation="bilinear")
+    _, coverage = compiled_skew(image, 10, axis="vertical", interpolation="bilinear")
     inside = coverage[(coverage > 0) & (coverage < 1)]
     assert inside.size > 0  # fractional coverage along the sheared edge, not a stair
-    nearest = skew_frame(image, 10, axis="vertical")[1]
+    nearest = compiled_skew(image, 10, axis="vertical")[1]
     assert abs(coverage.sum() - nearest.sum()) <= image.shape[1]
 
 
@@ -213,20 +251,20 @@ def test_bilinear_antialiases_the_edge_by_coverage() -> None:
 )
 def test_bad_arguments_raise_with_the_value(kwargs, field) -> None:
     with pytest.raises(EngineError) as info:
-        skew_frame(rgb(F3), 10, **kwargs)
+        skew_frame_reference(rgb(F3), 10, **kwargs)
     assert info.value.field == field
 
 
 @pytest.mark.parametrize("phi", [-1, 90.5, float("nan")])
 def test_angle_out_of_range_raises(phi) -> None:
     with pytest.raises(EngineError) as info:
-        skew_frame(rgb(F3), phi, axis="vertical")
+        skew_frame_reference(rgb(F3), phi, axis="vertical")
     assert info.value.value is phi
 
 
 def test_non_uint8_image_raises() -> None:
     with pytest.raises(EngineError):
-        skew_frame(np.zeros((3, 3, 3), dtype=np.float32), 10, axis="vertical")
+        skew_frame_reference(np.zeros((3, 3, 3), dtype=np.float32), 10, axis="vertical")
 
 
 @pytest.mark.parametrize("phi", [0.05, 0.5, 2.0, 3.0])
@@ -239,7 +277,7 @@ def test_long_runs_match_the_numpy_reference(phi, axis, interpolation, channels)
     if axis == "horizontal":
         image = np.ascontiguousarray(image.transpose(1, 0, 2))
     for sign in (1, -1):
-        fast, _ = skew_frame(image, phi, axis=axis, sign=sign, interpolation=interpolation)
+        fast, _ = compiled_skew(image, phi, axis=axis, sign=sign, interpolation=interpolation)
         slow, _ = skew_frame_reference(
             image, phi, axis=axis, sign=sign, interpolation=interpolation
         )
@@ -253,6 +291,6 @@ def test_steep_vertical_shears_match_the_numpy_reference(phi, edge, sign) -> Non
     # tall and wide enough for the kernel's bands of rows and blocks of columns, with a
     # height that is not a whole number of bands
     image = np.random.default_rng(5).integers(0, 256, (203, 150, 3), dtype=np.uint8)
-    fast, _ = skew_frame(image, phi, axis="vertical", edge=edge, sign=sign)
+    fast, _ = compiled_skew(image, phi, axis="vertical", edge=edge, sign=sign)
     slow, _ = skew_frame_reference(image, phi, axis="vertical", edge=edge, sign=sign)
     np.testing.assert_array_equal(fast, slow)

@@ -1,4 +1,5 @@
-"""engine.yuv: the frames' conversion to BT.709 limited-range yuv420p before ffmpeg.
+"""The frames' conversion to BT.709 limited-range yuv420p before ffmpeg: engine.yuv, its
+reference engine.yuv_reference and the compiled engine.kernels.rgb_to_yuv420.
 
 Held against the standard's equations written here in floating point, the kernel against
 the NumPy reference byte for byte (both builds), and the videos against ffmpeg's own
@@ -17,7 +18,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine import kernels, media
-from engine.yuv import rgb_to_yuv420_reference, yuv420_bytes, yuv420_size
+from engine.yuv import yuv420_bytes, yuv420_size
+from engine.yuv_reference import rgb_to_yuv420_reference
 
 
 def bt709(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

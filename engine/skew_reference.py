@@ -1,4 +1,4 @@
-"""The paper's two shears of a digital image, by inverse mapping.
+"""The NumPy reference of the paper's two shears of a digital image, by inverse mapping.
 
 Image ``f[m, n]``: ``m`` is the row 0..M-1, ``n`` the column 0..N-1; arrays are ``(M, N, C)``
 uint8 with C = 3 or 4. The paper (section "Skewing or Shearing a Digital Image") defines
@@ -31,9 +31,12 @@ only; the other coordinate is an integer. Taps outside the image are transparent
   make the raw sum leave 0..1 at the sheared edge). Compositing is then
   ``out = clip(P + background * (1 - coverage))`` with ``P`` the unclipped weighted sum.
 
-Public functions: :func:`skew_frame` (fast, numba kernels) and :func:`skew_frame_reference`
-(plain NumPy, the reference the kernels are tested against). The geometry tables shared by the
-frame renderer are built by :func:`line_shifts`, :func:`nearest_lines` and :func:`tap_lines`.
+This module is the reference the compiled fast path (:func:`engine.kernels.skew_into`, which
+the frame renderer runs) is tested against; nothing in production imports it. Public
+functions: :func:`skew_frame_reference` (plain NumPy, slow and exact) and
+:func:`kernel_coverage_reference` (the fixed-point coverage the compiled kernels composite
+with); the per-line tables the compiled kernels rebuild are :func:`line_shifts`,
+:func:`nearest_lines` and :func:`tap_lines`. The constants are :mod:`engine.kernel_constants`'.
 """
 
 from __future__ import annotations
@@ -42,14 +45,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine import kernels
 from engine.errors import EngineError
+from engine.kernel_constants import KEYS_A, ONE
 from engine.spec import EDGES_BY_AXIS, INTERPOLATIONS
 
-TAPS = {"nearest": 1, "bilinear": 2, "bicubic": 4}
-ONE_BITS = 14
-ONE = 1 << ONE_BITS  # fixed-point 1.0 of the kernels' weights
-KEYS_A = -0.5
+__all__ = [
+    "LineShifts",
+    "NearestLines",
+    "TapLines",
+    "keys_weight",
+    "kernel_coverage_reference",
+    "line_shifts",
+    "nearest_lines",
+    "skew_frame_reference",
+    "tap_lines",
+]
 
 
 @dataclass(frozen=True)
@@ -216,10 +226,32 @@ def skew_frame_reference(
     sign: int = 1,
     interpolation: str = "nearest",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Plain NumPy skew: the reference :func:`skew_frame`'s kernels are tested against.
-
-    Same parameters and results as :func:`skew_frame`; every output pixel is computed by
+    """Skew ``image`` by ``phi`` degrees (paper: vertical ``m' = m + n tan(phi)``, horizontal
+    ``n' = m tan(phi) + n``) by inverse mapping ``T^-1``, keeping its size: plain NumPy, the
+    reference the compiled kernels are tested against. Every output pixel is computed by
     vectorised gathers with float64 weights (slow, exact).
+
+    Parameters
+    ----------
+    image : (M, N, C) uint8 array, C = 3 or 4
+        ``f[m, n]``; all C channels are skewed alike (an alpha channel is not premultiplied).
+    phi : float
+        Skew angle in degrees, 0..90 (0 is the identity, 90 leaves only the fixed line).
+    axis : {'vertical', 'horizontal'}
+    edge : {'left', 'right'} (vertical), {'top', 'bottom'} (horizontal), or None
+        The line that stays fixed; None is the paper's (left / top).
+    sign : {1, -1}
+        1 is the paper's positive ``tan``; -1 shears the other way.
+    interpolation : {'nearest', 'bilinear', 'bicubic'}
+
+    Returns
+    -------
+    pixels : (M, N, C) uint8 array
+        The skewed image over 0: the in-range taps' weighted sum, rounded and clipped (with
+        nearest exactly the paper's result with fill 0).
+    coverage : (M, N) array
+        Nearest: bool, true where the source is inside the image. Bilinear / bicubic:
+        float32 in 0..1, the sum of the in-range weights clipped to 0..1.
     """
     edge = _check(image, phi, axis, edge, sign, interpolation)
     shifts = _geometry(image, phi, axis, edge, sign)
@@ -254,7 +286,7 @@ def skew_frame_reference(
     return np.ascontiguousarray(pixels), np.ascontiguousarray(coverage)
 
 
-def skew_frame(
+def kernel_coverage_reference(
     image: np.ndarray,
     phi: float,
     *,
@@ -262,58 +294,20 @@ def skew_frame(
     edge: str | None = None,
     sign: int = 1,
     interpolation: str = "nearest",
-) -> tuple[np.ndarray, np.ndarray]:
-    """Skew ``image`` by ``phi`` degrees (paper: vertical ``m' = m + n tan(phi)``, horizontal
-    ``n' = m tan(phi) + n``) by inverse mapping ``T^-1``, keeping its size.
+) -> np.ndarray:
+    """The coverage the compiled kernels composite ``image`` skewed by ``phi`` with.
 
-    Parameters
-    ----------
-    image : (M, N, C) uint8 array, C = 3 or 4
-        ``f[m, n]``; all C channels are skewed alike (an alpha channel is not premultiplied).
-    phi : float
-        Skew angle in degrees, 0..90 (0 is the identity, 90 leaves only the fixed line).
-    axis : {'vertical', 'horizontal'}
-    edge : {'left', 'right'} (vertical), {'top', 'bottom'} (horizontal), or None
-        The line that stays fixed; None is the paper's (left / top).
-    sign : {1, -1}
-        1 is the paper's positive ``tan``; -1 shears the other way.
-    interpolation : {'nearest', 'bilinear', 'bicubic'}
-
-    Returns
-    -------
-    pixels : (M, N, C) uint8 array
-        The skewed image over 0: the in-range taps' weighted sum, rounded and clipped (with
-        nearest exactly the paper's result with fill 0).
-    coverage : (M, N) array
-        Nearest: bool, true where the source is inside the image. Bilinear / bicubic:
-        float32 in 0..1, the sum of the in-range weights clipped to 0..1.
+    Nearest: bool, true where the source is inside the image (as :func:`skew_frame_reference`).
+    Bilinear / bicubic: float32, the sum of the in-range taps' fixed-point weights
+    (:meth:`TapLines.fixed_point`, in units of ``ONE`` = 2**14) clipped to 0..1, which is what
+    the kernels blend the background with, ``out = clip(P + bg * (1 - coverage))``.
     """
     edge = _check(image, phi, axis, edge, sign, interpolation)
-    src = np.ascontiguousarray(image)
-    rows, cols, channels = src.shape
-    vertical = axis == "vertical"
-    extent_axis = cols if vertical else rows
-    fixed = 0 if edge == EDGES_BY_AXIS[axis][0] else extent_axis - 1
-    out = np.empty_like(src)
-    zero = np.zeros((1, cols * channels), dtype=np.uint8)
-    kernels.skew_into(
-        src,
-        zero,
-        0,
-        out,
-        alpha=False,
-        vertical=vertical,
-        phi=phi,
-        fixed=fixed,
-        sign=sign,
-        taps=TAPS[interpolation],
-    )
+    rows, cols = image.shape[:2]
     shifts = _geometry(image, phi, axis, edge, sign)
     if interpolation == "nearest":
-        coverage = _nearest_coverage(nearest_lines(shifts), axis, rows, cols)
-    else:
-        coverage = _tap_coverage(tap_lines(shifts, interpolation), axis, rows, cols)
-    return out, coverage
+        return _nearest_coverage(nearest_lines(shifts), axis, rows, cols)
+    return _tap_coverage(tap_lines(shifts, interpolation), axis, rows, cols)
 
 
 def _nearest_coverage(table: NearestLines, axis: str, rows: int, cols: int) -> np.ndarray:

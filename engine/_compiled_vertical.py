@@ -1,4 +1,4 @@
-"""Numba kernel of the vertical shift: every column moves by its own integer offset.
+"""Compiled vertical shift: every column moves by its own integer offset.
 
 ``out[p, n] = src[p - c[n], n]`` for ``start[p] <= n < end[p]`` and the background elsewhere
 (a vertical nearest skew, and the interior of vertical bilinear's second pass). Arrays are flat
@@ -16,10 +16,9 @@ neighbouring rows of the same cache lines); steeper shears (every column its own
 3 bytes) go in bands of rows and blocks of columns, so that a block's source lines stay in
 L1 through the band. The background is one ``memcpy`` each side.
 
-Caching. :func:`engine._kernels.render` calls :func:`vertical_shift`, and numba's on-disk cache
-of ``render`` holds the code compiled from this file without checking this file's date: after
-editing it, delete ``engine/__pycache__/_kernels.*.nbi`` (or touch ``engine/_kernels.py``), or
-the old kernel keeps running.
+Caching. :func:`engine._compiled_skew.render` calls :func:`vertical_shift`, and numba's
+on-disk cache of ``render`` checks only ``_compiled_skew.py``'s date; the cache folder is
+therefore keyed by :func:`engine.kernels.source_digest`, which covers this file too.
 """
 
 from __future__ import annotations
@@ -29,7 +28,8 @@ import numpy as np
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
-_JIT = {"cache": True, "nogil": True, "boundscheck": False}
+from engine.kernel_constants import JIT_OPTIONS as _JIT
+
 U = np.uint64  # unsigned table indices: a signed index costs a wraparound test per load
 
 
