@@ -95,13 +95,14 @@ def load_jit() -> ModuleType:
 
     # numba reads CACHE_DIR as each function is decorated, so it is set for these imports
     # only; it keeps a value set here until a NUMBA_ variable of the environment changes.
-    saved = config.CACHE_DIR
-    config.CACHE_DIR = str(jit_cache_dir(saved or None))
+    settings = vars(config)  # its settings are set from the environment at run time
+    saved: str = settings["CACHE_DIR"]
+    settings["CACHE_DIR"] = str(jit_cache_dir(saved or None))
     try:
         skew = importlib.import_module("engine._compiled_skew")
         yuv = importlib.import_module("engine._compiled_yuv")
     finally:
-        config.CACHE_DIR = saved
+        settings["CACHE_DIR"] = saved
     module = ModuleType("engine._compiled_jit", "numba's just-in-time build of the kernels")
     module.render = skew.render  # type: ignore[attr-defined]
     module.rgb_to_yuv420 = yuv.rgb_to_yuv420  # type: ignore[attr-defined]
