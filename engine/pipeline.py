@@ -10,7 +10,6 @@ partial output and thumbnails are removed.
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import os
 import sys
@@ -231,13 +230,9 @@ def render_overture(
         )
         fg = media.fit_image(fg, (width, height), spec.fit)
         bgr = writer.channels == "bgr"
-        if bgr:
-            # Every step is per channel, so swapping the inputs' channels once gives frames
-            # already in the writer's order, at no cost per frame.
-            fg, bg, spec = _to_bgr(fg, bg, spec)
         frames_module = core.result()
         total = repeats.total
-        frames = frames_module.iter_frames(fg, bg, spec)
+        frames = frames_module.iter_frames(fg, bg, spec, channels="bgr" if bgr else "rgb")
         del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
             sheet = media.ThumbnailWriter(
@@ -308,18 +303,6 @@ def _resized(
     writer.abort()
     repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
     return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats, format=fmt))
-
-
-def _to_bgr(
-    fg: np.ndarray, bg: np.ndarray | None, spec: OvertureSpec
-) -> tuple[np.ndarray, np.ndarray | None, OvertureSpec]:
-    """The inputs with red and blue swapped (alpha stays last), the background colour too."""
-    order = [2, 1, 0, 3][: fg.shape[2]]
-    fg = np.ascontiguousarray(fg[..., order])
-    if bg is not None:
-        bg = np.ascontiguousarray(bg[..., ::-1])
-    red, green, blue = spec.background_color
-    return fg, bg, dataclasses.replace(spec, background_color=(blue, green, red))
 
 
 def _decoded(source: Source | None) -> Image.Image | None:
