@@ -22,8 +22,8 @@ Encoding
 The package, one module per concern (as imageio keeps one plugin per file):
 
 ``decode``      probing, decoding and fitting input images
-``thumbnails``  thumbnails, stills and the sprite sheet's geometry
-``formats``     the table of output formats
+``thumbnails``  thumbnails and stills, the sprite sheet (ThumbnailWriter writes both)
+``formats``     the tables of output formats (OUTPUT_FORMATS) and thumbnail formats
 ``base``        :class:`FrameWriter`, the interface every writer implements
 ``ffmpeg``      the ffmpeg command, its encoder arguments and :class:`FfmpegWriter`
 ``avi``         :class:`AviWriter`, the uncompressed AVI / OpenDML muxer
