@@ -16,7 +16,8 @@ test:
 	PYTHON=$(PYTHON) VENV=$(VENV) bash scripts/test.sh
 
 lint:
-	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
+	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check . && \
+	$(VENV)/bin/lint-imports && $(VENV)/bin/mypy engine service
 
 bench:
 	$(VENV)/bin/python bench/engine.py && $(VENV)/bin/python bench/render.py && \

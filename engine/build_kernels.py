@@ -19,13 +19,14 @@ import os
 import sys
 import tempfile
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 from engine import kernels
 
 
-def _digest_function(value: int):
-    def source_digest():
+def _digest_function(value: int) -> Callable[[], int]:
+    def source_digest() -> int:
         return value
 
     return source_digest

@@ -26,7 +26,8 @@ from engine.color import RGB
 def _div255(x: np.ndarray) -> np.ndarray:
     """Round ``x / 255`` for ``0 <= x <= 255 * 255`` (uint32 in, uint8 out)."""
     x = x + 128
-    return ((x + (x >> 8)) >> 8).astype(np.uint8)
+    out: np.ndarray = ((x + (x >> 8)) >> 8).astype(np.uint8)
+    return out
 
 
 def premultiply(rgba: np.ndarray) -> np.ndarray:
@@ -43,8 +44,10 @@ def _opacity255(pixels: np.ndarray, coverage: np.ndarray) -> np.ndarray:
     if pixels.shape[-1] == 4:
         return pixels[..., 3].astype(np.uint32)
     if coverage.dtype == np.bool_:
-        return coverage.astype(np.uint32) * 255
-    return np.rint(np.clip(coverage, 0.0, 1.0) * 255).astype(np.uint32)
+        opacity: np.ndarray = coverage.astype(np.uint32) * 255
+        return opacity
+    opacity = np.rint(np.clip(coverage, 0.0, 1.0) * 255).astype(np.uint32)
+    return opacity
 
 
 def composite_color(pixels: np.ndarray, coverage: np.ndarray, color: RGB) -> np.ndarray:
@@ -75,7 +78,8 @@ def composite_mask(pixels: np.ndarray, coverage: np.ndarray, background: np.ndar
     out = pixels[..., :3].astype(np.uint32) + _div255(
         background.astype(np.uint32) * keep[..., None]
     )
-    return np.minimum(out, 255).astype(np.uint8)
+    image: np.ndarray = np.minimum(out, 255).astype(np.uint8)
+    return image
 
 
 def composite_paper_xor(foreground: np.ndarray, background: np.ndarray) -> np.ndarray:
@@ -96,4 +100,5 @@ def composite_paper_xor(foreground: np.ndarray, background: np.ndarray) -> np.nd
     fg = foreground[..., :3]
     mask = np.logical_xor(background != 0, fg != 0)
     total = background.astype(np.uint16) * mask + fg
-    return np.minimum(total, 255).astype(np.uint8)
+    image: np.ndarray = np.minimum(total, 255).astype(np.uint8)
+    return image

@@ -28,8 +28,8 @@ from engine import kernels
 from engine.composite import composite_paper_xor, premultiply
 from engine.errors import EngineError, ImageError
 from engine.plan import frame_count, frame_plan, still_of
-from engine.skew import EDGES_BY_AXIS, TAPS
-from engine.spec import OvertureSpec
+from engine.skew import TAPS
+from engine.spec import EDGES_BY_AXIS, OvertureSpec
 
 __all__ = ["FrameRenderer", "frame_count", "iter_frames", "render_frame"]
 
@@ -186,6 +186,7 @@ def _frames(renderer: FrameRenderer, spec: OvertureSpec) -> Iterator[np.ndarray]
         frame = None if key is None else stills.get(key)
         if frame is None:
             if step.kind == "skew":
+                assert step.angle is not None  # a skew step always has its angle
                 frame = renderer.render(step.angle)
             else:
                 frame = renderer.hold() if step.kind == "hold" else renderer.lead()

@@ -312,7 +312,8 @@ def flatten(image: np.ndarray, color: tuple[int, int, int]) -> np.ndarray:
         return image
     alpha = image[..., 3:4].astype(np.float32) / 255.0
     rgb = image[..., :3] * alpha + np.asarray(color, np.float32) * (1.0 - alpha)
-    return np.rint(rgb).astype(np.uint8)
+    flat: np.ndarray = np.rint(rgb).astype(np.uint8)
+    return flat
 
 
 THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}  # format -> suffix
@@ -578,7 +579,7 @@ def ffmpeg_exe() -> str:
             bundled = Path(_get_bin_dir()) / FNAME_PER_PLATFORM[get_platform()]
             if bundled.is_file() and os.access(bundled, os.X_OK):
                 return str(bundled)
-    return imageio_ffmpeg.get_ffmpeg_exe()
+    return str(imageio_ffmpeg.get_ffmpeg_exe())
 
 
 class FrameWriter:
@@ -742,7 +743,7 @@ class _FfmpegWriter(FrameWriter):
         assert self._process.stdin is not None
         data = np.ascontiguousarray(frame) if self._yuv is None else rgb_to_yuv420(frame, self._yuv)
         try:
-            self._process.stdin.write(memoryview(data).cast("B"))
+            self._process.stdin.write(data.data.cast("B"))
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None
@@ -917,7 +918,7 @@ class AviWriter(FrameWriter):
         else:
             data = np.ascontiguousarray(frame)
         head = _AVI_CHUNK + struct.pack("<I", self._frame_bytes)
-        parts = [head, memoryview(data).cast("B")]
+        parts: list[bytes | memoryview] = [head, data.data.cast("B")]
         expected = chunk
         while parts:  # os.writev may write less than asked (a signal, a full disk)
             written = os.writev(self._fd, parts)
@@ -992,7 +993,7 @@ def _list(kind: bytes, data: bytes) -> bytes:
     return _chunk(b"LIST", kind + data)
 
 
-def _advance(parts: list, written: int) -> list:
+def _advance(parts: list[bytes | memoryview], written: int) -> list[bytes | memoryview]:
     while parts and written >= len(parts[0]):
         written -= len(parts[0])
         parts = parts[1:]

@@ -216,7 +216,7 @@ def render_overture(
             )
             bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
         fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
-        fg_data = None
+        del fg_data
         width, height, writer = _resized(writer, (width, height), _size(fg), bg_size, spec, output)
         fg = media.fit_image(fg, (width, height), spec.fit)
         bgr = writer.channels == "bgr"

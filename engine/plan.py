@@ -48,9 +48,9 @@ def frame_plan(spec: OvertureSpec) -> list[FrameStep]:
     >>> len(plan), plan[2].angle
     (10, 60.0)
     """
-    skew = [("skew", float(a)) for a in skew_angles(spec)]
-    lead = [("lead", None)] * spec.lead
-    hold = [("hold", None)] * spec.hold
+    skew: list[tuple[StepKind, float | None]] = [("skew", float(a)) for a in skew_angles(spec)]
+    lead: list[tuple[StepKind, float | None]] = [("lead", None)] * spec.lead
+    hold: list[tuple[StepKind, float | None]] = [("hold", None)] * spec.hold
     order = lead + skew + hold if spec.direction == "in" else hold + skew + lead
     return [FrameStep(index=i, kind=kind, angle=angle) for i, (kind, angle) in enumerate(order)]
 

@@ -23,7 +23,8 @@ def ease(u: np.ndarray, easing: str) -> np.ndarray:
     if easing == "linear":
         return u
     if easing == "ease-in":
-        return u * u
+        squared: np.ndarray = u * u
+        return squared
     if easing == "ease-out":
         return 1.0 - (1.0 - u) ** 2
     if easing == "ease-in-out":
@@ -56,4 +57,5 @@ def skew_angles(spec: OvertureSpec) -> np.ndarray:
         u = np.arange(n1, dtype=np.float64) / (n1 - 1)
         motion = 90.0 * (1.0 - ease(u, spec.easing))
     motion = np.clip(motion, 0.0, 90.0)
-    return motion if spec.direction == "in" else 90.0 - motion
+    angles: np.ndarray = motion if spec.direction == "in" else 90.0 - motion
+    return angles

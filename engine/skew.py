@@ -175,7 +175,7 @@ class TapLines:
 
     def fixed_point(self) -> np.ndarray:
         """Weights as int32 in units of ``ONE`` (2**14), each line summing to ``ONE``."""
-        w = np.rint(self.weights * ONE).astype(np.int32)
+        w: np.ndarray = np.rint(self.weights * ONE).astype(np.int32)
         # Put the rounding residue on the heaviest tap so a full pixel stays exactly 1.
         heavy = np.argmax(w, axis=1)
         w[np.arange(w.shape[0]), heavy] += ONE - w.sum(axis=1, dtype=np.int32)

@@ -7,4 +7,7 @@ bash scripts/setup.sh test
 bash scripts/services.sh
 "$VENV/bin/ruff" check .
 "$VENV/bin/ruff" format --check .
+# The architecture contracts and the type check, both configured in pyproject.toml.
+"$VENV/bin/lint-imports"
+"$VENV/bin/mypy" engine service
 exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider "$@"

@@ -74,7 +74,9 @@ class JobQueue:
         registered either way, so that every process serialises it under the same name.
     """
 
-    def __init__(self, settings: Settings, *, handler: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self, settings: Settings, *, handler: Callable[[str], object] | None = None
+    ) -> None:
         self.settings = settings
         self.huey = make_huey(settings)
         self._handler = handler

@@ -24,7 +24,7 @@ VideoFormat = Literal["mp4", "webm", "avi", "gif", "zip"]
 
 # The service's own spec fields, next to the engine's.
 DEFAULT_FORMAT: str = "mp4"
-DEFAULT_THUMBNAIL_WIDTH: int = ThumbnailSpec.__dataclass_fields__["width"].default
+DEFAULT_THUMBNAIL_WIDTH: int = ThumbnailSpec.__dataclass_fields__["width"].default  # type: ignore[assignment]
 THUMBNAIL_WIDTH_RANGE: tuple[int, int] = (16, 1024)
 SERVICE_SPEC_FIELDS: frozenset[str] = frozenset({"format", "thumbnail_width"})
 ENGINE_SPEC_FIELDS: frozenset[str] = frozenset(f.name for f in dataclasses.fields(OvertureSpec))

@@ -64,7 +64,7 @@ def _no_migrate_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def add_parsers(commands: argparse._SubParsersAction) -> None:
     """Add ``serve``, ``api``, ``worker`` and ``migrate`` to ``commands`` (no abbreviations;
     each parser is its namespace's ``parser``, which reports a mistake with its usage)."""
     serve = commands.add_parser(

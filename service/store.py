@@ -30,6 +30,9 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection, Engine
 
+# Spelt once outside JobStore, whose ``list`` method would shadow the builtin in annotations.
+JobIds = list[str]
+
 STATUSES: tuple[str, ...] = ("queued", "running", "succeeded", "failed", "canceled")
 FINAL_STATUSES: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
 
@@ -565,7 +568,7 @@ class JobStore:
 
     # -- the sweeper's side -----------------------------------------------------------------
 
-    def sweep(self, *, requeue_after_seconds: float) -> tuple[list[str], list[str]]:
+    def sweep(self, *, requeue_after_seconds: float) -> tuple[JobIds, JobIds]:
         """Recover jobs nobody is working on.
 
         Running jobs whose lease expired go back to queued, or to failed when they have used
@@ -642,7 +645,7 @@ class JobStore:
                 to_enqueue.extend(stale)
         return to_enqueue, failed
 
-    def queued_ids(self, limit: int | None = None) -> list[str]:
+    def queued_ids(self, limit: int | None = None) -> JobIds:
         """Every queued job (or the ``limit`` oldest), oldest first (re-enqueued when a
         service starts, or when the queue is found empty)."""
         query = sa.select(jobs.c.id).where(jobs.c.status == "queued").order_by(jobs.c.created_at)

@@ -518,7 +518,7 @@ class JobRunner:
         without counting the attempt and enqueue it again, so another worker starts it now."""
         job_id = task.args[0] if getattr(task, "args", None) else None
         owner = self.running.pop(job_id, None) if job_id else None
-        if owner is None:
+        if job_id is None or owner is None:
             return
         try:
             if self.store.release(job_id, owner):

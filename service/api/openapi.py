@@ -166,7 +166,7 @@ def _add_head_operations(app: FastAPI, paths: dict[str, Any]) -> None:
     """A ``head`` operation beside each GET that also answers HEAD: the GET's parameters and
     status codes, no bodies (operation id ``<get id>_head``)."""
     for route in api_routes(app):
-        if "HEAD" not in route.methods or route.include_in_schema:
+        if "HEAD" not in (route.methods or ()) or route.include_in_schema:
             continue
         get = paths.get(route.path, {}).get("get")
         if get is None or "head" in paths[route.path]:
@@ -198,7 +198,7 @@ def api_routes(app: FastAPI) -> list[APIRoute]:
             pending.extend(inner.routes)
         elif isinstance(route, APIRoute):
             found.append(route)
-    return sorted(found, key=lambda r: (r.path, sorted(r.methods)))
+    return sorted(found, key=lambda r: (r.path, sorted(r.methods or ())))
 
 
 def _nullable_as_type_lists(node: Any) -> Any:

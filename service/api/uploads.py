@@ -17,7 +17,7 @@ decoded format, never from the client's file name.
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import AsyncGenerator
 
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
@@ -85,7 +85,7 @@ class _CountedBody:
         self.max_bytes = max_bytes
         self.received = 0
 
-    async def stream(self) -> AsyncIterator[bytes]:
+    async def stream(self) -> AsyncGenerator[bytes, None]:
         try:
             async for chunk in self.request.stream():
                 self.received += len(chunk)
