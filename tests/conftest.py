@@ -9,6 +9,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
+# Fixtures that tests of several folders ask for by name (the plugin modules are on
+# ``pythonpath``, see pyproject.toml).
+pytest_plugins = ["postgres"]
+
 
 def gradient(width: int = 64, height: int = 48, seed: int = 0) -> np.ndarray:
     """An ``(height, width, 3)`` uint8 image with distinct, known pixels: red follows the

@@ -9,12 +9,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
+from api_helpers import (
     PROBLEM,
     api_client,
     assert_problem,
-    client_fixture,
-    client_with_fixture,
     image_bytes,
     make_settings,
     served_in_thread,

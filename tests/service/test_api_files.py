@@ -17,10 +17,9 @@ from email.utils import formatdate
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from _api_fixtures import (  # noqa: F401  (the fixture client)
+from api_helpers import (
     api_client,
     assert_problem,
-    client_fixture,
     image_bytes,
     make_settings,
     run_worker,

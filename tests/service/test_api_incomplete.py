@@ -17,10 +17,9 @@ from typing import Any
 
 import pytest
 import uvicorn
-from _api_fixtures import (  # noqa: F401  (the fixture client)
+from api_helpers import (
     PROBLEM,
     assert_problem,
-    client_fixture,
     image_bytes,
     make_settings,
 )

@@ -5,9 +5,8 @@ bytes, trailing newlines or lax integers each answer a 4xx problem+json, and sto
 from __future__ import annotations
 
 import pytest
-from _api_fixtures import (  # noqa: F401  (the fixture client)
+from api_helpers import (
     assert_problem,
-    client_fixture,
     image_bytes,
     run_worker,
     submit,

@@ -13,10 +13,8 @@ from pathlib import Path
 
 import httpx
 import pytest
-from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
+from api_helpers import (
     assert_problem,
-    client_fixture,
-    client_with_fixture,
     image_bytes,
     make_settings,
     run_worker,

@@ -16,10 +16,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _api_fixtures import (  # client_fixture: the fixture "client"
+from api_helpers import (
     api_client,
     assert_problem,
-    client_fixture,  # noqa: F401
     image_bytes,
     make_settings,
     run_worker,

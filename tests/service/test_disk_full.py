@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _api_fixtures import api_client, assert_problem, submit
+from api_helpers import api_client, assert_problem, submit
 from PIL import Image
 
 from service.files import JobFiles

@@ -31,7 +31,7 @@ from typing import Any
 
 import pytest
 import schemathesis
-from _api_fixtures import make_settings
+from api_helpers import make_settings
 from hypothesis import HealthCheck, settings
 
 from service.api.app import create_app, open_backends

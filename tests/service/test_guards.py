@@ -9,11 +9,9 @@ import socket
 from pathlib import Path
 
 import pytest
-from _api_fixtures import (  # noqa: F401  (the fixtures client and client_with)
+from api_helpers import (
     PROBLEM,
     assert_problem,
-    client_fixture,
-    client_with_fixture,
     make_settings,
     run_worker,
     served_in_thread,

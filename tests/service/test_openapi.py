@@ -7,7 +7,7 @@ import dataclasses
 import json
 from pathlib import Path
 
-from _api_fixtures import BASE_URL, make_settings
+from api_helpers import BASE_URL, make_settings
 from fastapi.testclient import TestClient
 
 from engine.spec import OvertureSpec

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import (
+from service_process import (
     OVERTURE,
     REPO,
     ServiceProcess,

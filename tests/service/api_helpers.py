@@ -1,8 +1,7 @@
 """Helpers of the in-process API tests: an app on a temporary data folder, real images.
 
-Test modules import what they use (``from _api_fixtures import ...``); pytest finds the
-fixtures through that import (``client_fixture`` is the fixture ``client``: the other name
-keeps a test's parameter from shadowing the import).
+Test modules import what they use (``from api_helpers import ...``); the fixtures built on
+these (``client``, ``client_with``) are in ``conftest.py``.
 """
 
 from __future__ import annotations
@@ -10,13 +9,12 @@ from __future__ import annotations
 import io
 import json
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pytest
 import uvicorn
 from fastapi.testclient import TestClient
 from PIL import Image
@@ -114,24 +112,3 @@ def assert_problem(response: Any, status: int, slug: str) -> dict[str, Any]:
     assert body["status"] == status
     assert body["title"] and body["detail"]
     return body
-
-
-@pytest.fixture(name="client")
-def client_fixture(tmp_path: Path) -> Iterator[TestClient]:
-    with api_client(make_settings(tmp_path)) as c:
-        yield c
-
-
-@pytest.fixture(name="client_with")
-def client_with_fixture(tmp_path: Path) -> Iterator[Callable[..., TestClient]]:
-    """``client_with(**settings)``: a client of an app with those settings."""
-    stack: list[Any] = []
-
-    def make(**overrides: Any) -> TestClient:
-        manager = api_client(make_settings(tmp_path / f"app{len(stack)}", **overrides))
-        stack.append(manager)
-        return manager.__enter__()
-
-    yield make
-    for manager in reversed(stack):
-        manager.__exit__(None, None, None)
