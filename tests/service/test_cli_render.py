@@ -15,7 +15,7 @@ from PIL import Image
 
 from engine.spec import OvertureSpec
 from service.cli import main
-from service.render_cli import THUMBNAIL_WIDTH, render
+from service.cli.render import THUMBNAIL_WIDTH, render
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -1,5 +1,5 @@
 """``python -m service.cli worker`` restarted by SIGHUP, as huey's consumer does it: it
-re-executes ``python .../service/cli.py`` (a file, not ``-m``), and must come back up."""
+re-executes ``python .../service/cli/__main__.py`` (a file, not ``-m``), and must come back up."""
 
 from __future__ import annotations
 

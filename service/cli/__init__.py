@@ -1,7 +1,7 @@
 """The ``overture`` command line: parses arguments and hands them to plain functions.
 
-Subcommands: ``render`` (engine only, see :mod:`service.render_cli`) and ``serve``, ``api``,
-``worker``, ``migrate`` (the service, see :mod:`service.serve_cli`). Exit status 2 is a usage
+Subcommands: ``render`` (engine only, see :mod:`service.cli.render`) and ``serve``, ``api``,
+``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`). Exit status 2 is a usage
 error or bad input, 1 an unexpected failure.
 
 Every mistake in a subcommand's arguments is reported by that subcommand's parser: its usage,
@@ -16,16 +16,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-if __name__ == "__main__" and not __package__:
-    # Run as a file, ``python .../service/cli.py``: how huey's consumer re-executes itself on
-    # SIGHUP when it was started as ``python -m service.cli worker``. Python then puts
-    # service/ first on sys.path, where queue.py would shadow the standard library's queue;
-    # the project's folder is what belongs there.
-    sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
 
 def build_parser() -> argparse.ArgumentParser:
-    from service import render_cli, serve_cli
+    from service.cli import render, serve
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -33,8 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    render_cli.add_parser(commands)
-    serve_cli.add_parsers(commands)
+    render.add_parser(commands)
+    serve.add_parsers(commands)
     return parser
 
 
@@ -60,7 +53,3 @@ def main(argv: Sequence[str] | None = None, *, exit_when_rendered: bool = False)
 def entry() -> int:
     """The ``overture`` console script."""
     return main(exit_when_rendered=True)
-
-
-if __name__ == "__main__":
-    sys.exit(entry())
