@@ -1,9 +1,10 @@
-"""The service's errors and the one place that turns any exception into problem+json.
+"""The service's errors and the one mapping from any exception to what it means to a user.
 
-Every error answer is ``application/problem+json`` (RFC 9457) with a stable ``type``
-``https://overture.dev/problems/<slug>``::
+A :class:`ServiceError` is a problem type: its class decides the stable slug (the ``type``
+``https://overture.dev/problems/<slug>`` of an HTTP answer, the ``type`` of a failed job's
+``error``), the HTTP status and the title::
 
-    ServiceError                      slug / status / title on the class
+    ServiceError                      internal-error (500): anything unexpected, logged
     ├── BadRequest                    bad-request (400): a malformed multipart body
     ├── NotFound                      not-found (404): unknown or malformed job id, past the end
     ├── JobNotDone                    job-not-done (409): an output of a job that has not succeeded
@@ -13,45 +14,50 @@ Every error answer is ``application/problem+json`` (RFC 9457) with a stable ``ty
     ├── ValidationFailed              validation-error (422): ``errors`` and, for one, ``field``
     │   ├── InvalidImage              invalid-image (422): an upload that is not a usable image
     │   ├── UnknownSpecField          unknown-spec-field (422): a spec key nobody knows
-    │   └── IdempotencyKeyReused      idempotency-key-reused (422): a key sent with another request
+    │   ├── IdempotencyKeyReused      idempotency-key-reused (422): a key sent with another request
+    │   └── RenderFailed              render-failed (422): the engine refused the job's input
     ├── LimitExceeded                 limit-exceeded (422): ``limit`` and ``limit_value``
     │   ├── PayloadTooLarge           payload-too-large (413): the request body
     │   └── QueueFull                 queue-full (429): too many queued jobs, with Retry-After
     ├── ServiceUnavailable            service-unavailable (503): database or queue down
+    ├── ResourcesExhausted            resources-exhausted (503): more memory than a process may use
     └── StorageFull                   storage-full (507): no room for the files
 
-:func:`problem_response` also maps the engine's :class:`~engine.errors.EngineError` tree,
-FastAPI's ``RequestValidationError``, Starlette's ``HTTPException`` (unknown routes, 405),
-SQLAlchemy's ``OperationalError`` (503 with Retry-After) and anything else (500, without the
-exception's text, which may hold paths or SQL).
+:func:`as_service_error` is the one table from other exceptions to these (the engine's errors,
+``MemoryError``, a full disk, the database away); the API's one handler
+(:mod:`service.api.problems`), the upload parser and the worker (:func:`job_error`) all use it.
+Each error has two texts: ``detail`` for the HTTP answer to the request that caused it, and
+``job_detail``, the sentence a failed job shows its user. Neither carries an exception's class,
+ffmpeg's text or a path; those go to the log.
 """
 
 from __future__ import annotations
 
-import logging
-import math
 from collections.abc import Sequence
 from typing import Any
 
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
 from sqlalchemy.exc import OperationalError
-from starlette.exceptions import HTTPException as StarletteHTTPException
-from starlette.routing import Match
 
-from engine.errors import EngineError, ImageDecodeError, ImageTooLargeError
+from engine.errors import (
+    EngineError,
+    ImageDecodeError,
+    ImageError,
+    ImageTooLargeError,
+    OutputFormatError,
+    SpecError,
+)
+from service.files import DISK_FULL_ERRNOS
 
-log = logging.getLogger(__name__)
-
-PROBLEM_BASE = "https://overture.dev/problems/"
-PROBLEM_MEDIA_TYPE = "application/problem+json"
 # How long a client should wait before retrying after a 429 / 503.
 RETRY_AFTER_SECONDS = 5
 
 
 class ServiceError(Exception):
-    """Base of the errors the API raises on purpose; the class decides slug, status, title."""
+    """Base of the service's problem types; the class decides slug, status and title.
+
+    ``detail`` answers the request; ``job_detail`` (``detail`` unless given) is the sentence a
+    failed job carries; ``extensions`` are the problem's other members (``field``, ``limit``).
+    """
 
     slug = "internal-error"
     status = 500
@@ -62,12 +68,18 @@ class ServiceError(Exception):
         detail: str,
         *,
         headers: dict[str, str] | None = None,
+        job_detail: str | None = None,
         **extensions: Any,
     ) -> None:
         super().__init__(detail)
         self.detail = detail
+        self.job_detail = detail if job_detail is None else job_detail
         self.headers = headers or {}
         self.extensions = extensions
+
+    def job_error(self) -> dict[str, str]:
+        """The ``{"type", "detail"}`` a failed job stores."""
+        return {"type": self.slug, "detail": self.job_detail}
 
 
 class BadRequest(ServiceError):
@@ -131,6 +143,10 @@ class IdempotencyKeyReused(ValidationFailed):
     slug, title = "idempotency-key-reused", "Idempotency-Key reused with another request"
 
 
+class RenderFailed(ValidationFailed):
+    slug, title = "render-failed", "The render failed"
+
+
 class LimitExceeded(ServiceError):
     """A configured limit was passed: ``limit`` names the setting, ``limit_value`` its value."""
 
@@ -176,6 +192,10 @@ class ServiceUnavailable(ServiceError):
         super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
 
 
+class ResourcesExhausted(ServiceError):
+    slug, status, title = "resources-exhausted", 503, "Not enough memory"
+
+
 class StorageFull(ServiceError):
     slug, status, title = "storage-full", 507, "Insufficient storage"
 
@@ -183,149 +203,115 @@ class StorageFull(ServiceError):
         super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
 
 
-# Titles of the statuses Starlette raises itself as HTTPException.
-_HTTP_SLUGS: dict[int, tuple[str, str]] = {
-    400: ("bad-request", "Malformed request"),
-    404: ("not-found", "Not found"),
-    405: ("method-not-allowed", "Method not allowed"),
-    413: ("payload-too-large", "Request body too large"),
-    415: ("unsupported-media-type", "Unsupported media type"),
-}
+def as_service_error(exc: BaseException, *, field: str | None = None) -> ServiceError:
+    """What ``exc`` means to a user, as a :class:`ServiceError`; ``field`` names the input it
+    concerns when the exception names none (the upload's part, say).
 
-
-def problem(
-    status: int,
-    slug: str,
-    title: str,
-    detail: str,
-    *,
-    instance: str | None = None,
-    headers: dict[str, str] | None = None,
-    **extensions: Any,
-) -> JSONResponse:
-    """A problem+json response."""
-    body: dict[str, Any] = {
-        "type": PROBLEM_BASE + slug,
-        "title": title,
-        "status": status,
-        "detail": detail,
-    }
-    if instance is not None:
-        body["instance"] = instance
-    body.update(extensions)
-    return ProblemResponse(body, status_code=status, headers=headers, media_type=PROBLEM_MEDIA_TYPE)
-
-
-class ProblemResponse(JSONResponse):
-    """A JSON response that cannot fail to render: an error answer quoting a client's value
-    (a lone surrogate, a NaN) must not turn into a second error and a 500."""
-
-    def render(self, content: Any) -> bytes:
-        try:
-            return super().render(content)
-        except (TypeError, ValueError):  # UnicodeEncodeError is a ValueError
-            return super().render(_renderable(content))
-
-
-def _renderable(value: Any) -> Any:
-    """``value`` with what strict JSON in UTF-8 cannot hold replaced by readable text."""
-    if isinstance(value, dict):
-        return {_renderable(str(k)): _renderable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_renderable(v) for v in value]
-    if isinstance(value, str):
-        return value.encode("utf-8", "backslashreplace").decode("utf-8")
-    if isinstance(value, float) and not math.isfinite(value):
-        return repr(value)
-    if value is None or isinstance(value, bool | int | float):
-        return value
-    return _renderable(repr(value))
-
-
-def _allowed_methods(request: Request) -> list[str]:
-    # Starlette's 405 names only the first route that matched the path; a path served by
-    # several routes (GET and POST /v1/jobs) allows the methods of all of them. FastAPI keeps
-    # an included router's routes on the router it wraps.
-    methods: set[str] = set()
-    pending = list(request.app.router.routes)
-    while pending:
-        route = pending.pop()
-        inner = getattr(route, "original_router", None)
-        if inner is not None:
-            pending.extend(inner.routes)
-            continue
-        match, _ = route.matches(request.scope)
-        if match != Match.NONE:  # PARTIAL: the path matched, the method did not
-            methods |= getattr(route, "methods", None) or set()
-    return sorted(methods)
-
-
-def as_service_error(exc: BaseException, request: Request | None = None) -> ServiceError:
-    """The :class:`ServiceError` an exception means to a client."""
+    ======================  ======================  ===========================================
+    exception               slug (HTTP status)      a failed job's sentence (``job_detail``)
+    ======================  ======================  ===========================================
+    ServiceError            its own                 its detail
+    ImageTooLargeError      limit-exceeded (422)    the pixels and the limit
+    ImageDecodeError        invalid-image (422)     the image could not be decoded
+    other ImageError        invalid-image (422)     the image could not be read
+    SpecError, OutputFor..  validation-error (422)  the engine's own sentence about the field
+    other EngineError       render-failed (422)     the engine's own sentence
+    MemoryError             resources-exhausted     more memory than a worker may use
+    OSError ENOSPC/EDQUOT   storage-full (507)      the service's storage is full
+    OperationalError        service-unavailable     the job database could not be reached
+    anything else           internal-error (500)    an internal error, logged
+    ======================  ======================  ===========================================
+    """
     if isinstance(exc, ServiceError):
         return exc
-    if isinstance(exc, ImageTooLargeError):
-        return LimitExceeded(
-            exc.message, limit="max_image_pixels", limit_value=exc.limit, field=exc.field
+    if isinstance(exc, EngineError):
+        return _engine_error(exc, field or exc.field)
+    if isinstance(exc, MemoryError):
+        return ResourcesExhausted(
+            "the request needed more memory than the service may use",
+            job_detail="The render needed more memory than a worker may use; a smaller image or "
+            "output size needs less.",
         )
-    if isinstance(exc, ImageDecodeError):
-        return InvalidImage(exc.message, field=exc.field or "foreground")
-    if isinstance(exc, EngineError):  # SpecError and the rest: bad input, named by field
-        return ValidationFailed(exc.message, field=exc.field)
-    if isinstance(exc, RequestValidationError):
-        errors = [_validation_item(e) for e in exc.errors()]
-        detail = "; ".join(f"{e['field']}: {e['message']}" for e in errors) or "invalid request"
-        return ValidationFailed(detail, errors=errors)
-    if isinstance(exc, StarletteHTTPException):
-        slug, title = _HTTP_SLUGS.get(exc.status_code, ("http-error", "HTTP error"))
-        detail = str(exc.detail)
-        if exc.status_code == 404 and detail == "Not Found":
-            detail = "no such resource; the API is under /v1"
-        headers = dict(exc.headers or {})
-        if exc.status_code == 405 and request is not None:
-            headers["Allow"] = ", ".join(_allowed_methods(request)) or headers.get("Allow", "")
-            detail = f"{request.method} is not allowed here; allowed: {headers['Allow']}"
-        error = ServiceError(detail, headers=headers)
-        error.slug, error.status, error.title = slug, exc.status_code, title
-        return error
+    if _disk_full(exc):
+        return StorageFull(
+            "the service's storage is full; retry later",
+            job_detail="The render stopped because the service's storage is full; submit the job "
+            "again later.",
+        )
     if isinstance(exc, OperationalError):
-        return ServiceUnavailable("the job database cannot be reached; retry shortly")
-    return ServiceError("an unexpected error occurred; it has been logged")
-
-
-def _validation_item(error: dict[str, Any]) -> dict[str, Any]:
-    # FastAPI's locations look like ("query", "limit") or ("path", "k"); clients want the name.
-    where = ("body", "query", "path", "header", "cookie")
-    loc = [str(part) for part in error.get("loc", ()) if part not in where]
-    return {"field": ".".join(loc) or "request", "message": str(error.get("msg", "invalid"))}
-
-
-async def problem_response(request: Request, exc: Exception) -> JSONResponse:
-    """The one exception handler: every error the API answers goes through here."""
-    error = as_service_error(exc, request)
-    if error.status >= 500 and not isinstance(exc, ServiceError | OperationalError):
-        log.error("unhandled error on %s %s", request.method, request.url.path, exc_info=exc)
-    elif isinstance(exc, OperationalError):
-        log.warning("database unavailable on %s: %s", request.url.path, exc)
-    return problem(
-        error.status,
-        error.slug,
-        error.title,
-        error.detail,
-        instance=request.url.path,
-        headers=error.headers,
-        **error.extensions,
+        return ServiceUnavailable(
+            "the job database cannot be reached; retry shortly",
+            job_detail="The job database could not be reached; submit the job again later.",
+        )
+    return ServiceError(
+        "an unexpected error occurred; it has been logged",
+        job_detail="The render failed because of an internal error; the service's log has the "
+        "details.",
     )
 
 
-def install_error_handler(app: FastAPI) -> None:
-    """Route every exception type the API can meet to :func:`problem_response`."""
-    for exc_type in (
-        ServiceError,
-        EngineError,
-        RequestValidationError,
-        StarletteHTTPException,
-        OperationalError,
-        Exception,
-    ):
-        app.add_exception_handler(exc_type, problem_response)
+def job_error(exc: BaseException) -> dict[str, str]:
+    """The ``{"type", "detail"}`` a job that failed with ``exc`` carries
+    (:func:`as_service_error`'s slug and sentence)."""
+    return as_service_error(exc).job_error()
+
+
+def _engine_error(exc: EngineError, field: str | None) -> ServiceError:
+    if isinstance(exc, ImageTooLargeError):
+        return LimitExceeded(
+            f"the {field or 'input'} image has {exc.pixels} pixels, over the limit of {exc.limit}",
+            limit="max_image_pixels",
+            limit_value=exc.limit,
+            field=field,
+            job_detail=f"An input image has {exc.pixels} pixels, more than the limit of "
+            f"{exc.limit}.",
+        )
+    if isinstance(exc, ImageDecodeError):
+        role = field or "foreground"
+        return InvalidImage(
+            f"the {role} is not a usable image: {exc.message}",
+            field=role,
+            job_detail="An input image could not be decoded: it is corrupt, truncated or not in "
+            "a supported format.",
+        )
+    if isinstance(exc, ImageError):
+        return InvalidImage(
+            exc.message,
+            field=field or "foreground",
+            job_detail="An input image of the job could not be read.",
+        )
+    if isinstance(exc, SpecError | OutputFormatError):
+        return ValidationFailed(
+            exc.message,
+            field=field,
+            job_detail=f"The spec cannot be rendered: {_sentence(exc)}",
+        )
+    return RenderFailed(exc.message, field=field, job_detail=f"The render failed: {_sentence(exc)}")
+
+
+def _sentence(exc: EngineError) -> str:
+    """The engine's message (written for users: it names the field and the value) as the end
+    of a sentence."""
+    text = exc.message.strip().rstrip(".")
+    if exc.field and exc.field not in text:
+        text = f"{exc.field}: {text}"
+    return text + "."
+
+
+# ffmpeg's last line when it is the encoder that could not write (the engine turns it into an
+# ENOSPC OSError; a message read elsewhere may still carry only the text).
+_DISK_FULL_TEXT = ("No space left on device", "Disk quota exceeded")
+
+
+def _disk_full(exc: BaseException) -> bool:
+    """Whether ``exc``, or anything in its chain of causes, is a full disk or quota."""
+    seen: list[BaseException] = []
+    link: BaseException | None = exc
+    while link is not None and link not in seen:  # a chain can loop back on itself
+        seen.append(link)
+        if isinstance(link, OSError) and link.errno in DISK_FULL_ERRNOS:
+            return True
+        if any(text in str(link) for text in _DISK_FULL_TEXT):
+            return True
+        link = link.__cause__ or link.__context__
+    return False

@@ -11,7 +11,9 @@ The job table carries the delivery guarantee (huey forgets a task once a worker 
 3. **Publish** by renaming the video and the thumbnails into place, then mark the job
    succeeded with its ``output``; the API never sees ``succeeded`` before the files exist.
 
-A render that raises ends the job failed with ``{"type", "detail"}``; it never stays running.
+A render that raises ends the job failed with ``{"type", "detail"}``
+(:func:`service.errors.job_error`: the slug and a sentence for the user); it never stays
+running.
 A worker interrupted by SIGTERM (huey raises KeyboardInterrupt in the task and sends
 ``SIGNAL_INTERRUPTED``) gives the job back with :meth:`JobStore.release` and enqueues it
 again at once; a worker killed outright is recovered by the sweeper when its lease expires.
@@ -35,16 +37,9 @@ from typing import Any
 
 import sqlalchemy as sa
 
-from engine.errors import (
-    EngineError,
-    ImageDecodeError,
-    ImageError,
-    ImageTooLargeError,
-    OutputFormatError,
-    RenderCanceled,
-    SpecError,
-)
-from service.files import DISK_FULL_ERRNOS, JobFiles
+from engine.errors import EngineError, RenderCanceled
+from service.errors import job_error
+from service.files import JobFiles
 from service.queue import JobQueue
 from service.schemas import DEFAULT_FORMAT, DEFAULT_THUMBNAIL_WIDTH
 from service.settings import Settings
@@ -86,89 +81,6 @@ def split_spec(stored: dict[str, Any]) -> tuple[dict[str, Any], str, int]:
     return mapping, str(fmt), int(width)
 
 
-def error_of(exc: BaseException) -> dict[str, str]:
-    """The ``{"type", "detail"}`` a failed job carries: a stable slug (the API's problem slugs
-    where one fits) and a sentence for the user. What went wrong inside (the exception's class,
-    its message, ffmpeg's own text, file paths) goes to the worker's log, never here.
-
-    ======================  ========================  ==========================================
-    exception               type                      detail
-    ======================  ========================  ==========================================
-    ImageTooLargeError      ``limit-exceeded``        the pixels and the limit
-    other ImageError        ``invalid-image``         the image could not be read / decoded
-    SpecError, OutputFor..  ``validation-error``      the engine's own sentence about the field
-    other EngineError       ``render-failed``         the engine's own sentence
-    MemoryError             ``resources-exhausted``   more memory than a worker may use
-    OSError ENOSPC/EDQUOT   ``storage-full``          the service's storage is full
-    anything else           ``internal-error``        an internal error, logged
-    ======================  ========================  ==========================================
-    """
-    if isinstance(exc, ImageTooLargeError):
-        return _error(
-            "limit-exceeded",
-            f"An input image has {exc.pixels} pixels, more than the limit of {exc.limit}.",
-        )
-    if isinstance(exc, ImageDecodeError):
-        return _error(
-            "invalid-image",
-            "An input image could not be decoded: it is corrupt, truncated or not in a "
-            "supported format.",
-        )
-    if isinstance(exc, ImageError):
-        return _error("invalid-image", "An input image of the job could not be read.")
-    if isinstance(exc, (SpecError, OutputFormatError)):
-        return _error("validation-error", f"The spec cannot be rendered: {_sentence(exc)}")
-    if isinstance(exc, EngineError):
-        return _error("render-failed", f"The render failed: {_sentence(exc)}")
-    if isinstance(exc, MemoryError):
-        return _error(
-            "resources-exhausted",
-            "The render needed more memory than a worker may use; a smaller image or output "
-            "size needs less.",
-        )
-    if _disk_full(exc):
-        return _error(
-            "storage-full",
-            "The render stopped because the service's storage is full; submit the job again later.",
-        )
-    return _error(
-        "internal-error",
-        "The render failed because of an internal error; the service's log has the details.",
-    )
-
-
-# ffmpeg's last line when it is the encoder that could not write (the engine turns it into an
-# ENOSPC OSError; a message read elsewhere may still carry only the text).
-_DISK_FULL_TEXT = ("No space left on device", "Disk quota exceeded")
-
-
-def _disk_full(exc: BaseException) -> bool:
-    """Whether ``exc``, or anything in its chain of causes, is a full disk or quota."""
-    seen: list[BaseException] = []
-    link: BaseException | None = exc
-    while link is not None and link not in seen:  # a chain can loop back on itself
-        seen.append(link)
-        if isinstance(link, OSError) and link.errno in DISK_FULL_ERRNOS:
-            return True
-        if any(text in str(link) for text in _DISK_FULL_TEXT):
-            return True
-        link = link.__cause__ or link.__context__
-    return False
-
-
-def _error(slug: str, detail: str) -> dict[str, str]:
-    return {"type": slug, "detail": detail}
-
-
-def _sentence(exc: EngineError) -> str:
-    """The engine's message (written for users: it names the field and the value) as the end
-    of a sentence."""
-    text = exc.message.strip().rstrip(".")
-    if exc.field and exc.field not in text:
-        text = f"{exc.field}: {text}"
-    return text + "."
-
-
 # glibc's mallopt(M_ARENA_MAX, n): each thread's malloc arena reserves 64 MiB of address
 # space; under an address-space limit two arenas leave the limit to the data.
 _M_ARENA_MAX = -8
@@ -182,8 +94,8 @@ def limit_memory(limit: int | None) -> int | None:
     ``Settings.worker_memory_bytes``). The limit passes to every ffmpeg the worker starts
     (resource limits are inherited through fork and exec), each of which gets the same cap on
     its own address space. A render that would pass it fails with ``MemoryError`` (Python's,
-    or ffmpeg's "Cannot allocate memory", :func:`error_of`): that job fails, the worker and
-    the host go on.
+    or ffmpeg's "Cannot allocate memory": ``resources-exhausted``, see :func:`job_error`):
+    that job fails, the worker and the host go on.
     """
     if limit is None:
         return None
@@ -400,7 +312,7 @@ class JobRunner:
                 # the lease: the sweeper gives it another attempt.
                 logger.exception("job %s: rendered, but its state could not be read", job.id)
                 return "unrecorded"
-            error = error_of(exc)
+            error = job_error(exc)
             if error["type"] == "storage-full":
                 logger.warning("job %s failed: the disk is full (%s)", job.id, exc)
             elif isinstance(exc, EngineError):

@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from service.api import health, jobs, outputs, web
 from service.api.guards import RequestGuards
 from service.api.openapi import api_routes, build_openapi
-from service.errors import install_error_handler
+from service.api.problems import install_error_handler
 from service.migrate import upgrade
 from service.queue import JobQueue
 from service.settings import Settings, get_settings

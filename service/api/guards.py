@@ -40,7 +40,7 @@ from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from service.errors import PROBLEM_BASE, PROBLEM_MEDIA_TYPE
+from service.api.problems import PROBLEM_BASE, PROBLEM_MEDIA_TYPE
 from service.settings import Settings
 
 UNSAFE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})

@@ -1,13 +1,12 @@
 """The OpenAPI document: FastAPI's, with every error answer described as a Problem.
 
-``python -m service.api.openapi`` writes ``openapi/openapi.json`` (or the path given); a test
-keeps the committed file equal to what the application serves.
+``overture openapi`` (:mod:`service.cli.openapi`) writes ``openapi/openapi.json`` with
+:func:`render`; a test keeps the committed file equal to what the application serves.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +15,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
 
 from service.api.guards import UNSAFE_METHODS
-from service.errors import PROBLEM_MEDIA_TYPE
+from service.api.problems import PROBLEM_MEDIA_TYPE
 from service.schemas import Problem
 
 DEFAULT_PATH = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
@@ -224,19 +223,5 @@ def _nullable_as_type_lists(node: Any) -> Any:
 
 
 def render(app: FastAPI) -> str:
+    """The document as committed: indented JSON, UTF-8, one final newline."""
     return json.dumps(app.openapi(), indent=2, ensure_ascii=False) + "\n"
-
-
-def main(argv: list[str] | None = None) -> int:
-    from service.api.app import create_app
-
-    args = sys.argv[1:] if argv is None else argv
-    path = Path(args[0]) if args else DEFAULT_PATH
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render(create_app()), encoding="utf-8")
-    print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -25,15 +25,14 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 from starlette.requests import ClientDisconnect
 
-from engine.errors import ImageDecodeError, ImageTooLargeError
+from engine.errors import EngineError
 from engine.media import probe_image
 from service.errors import (
     BadRequest,
-    InvalidImage,
-    LimitExceeded,
     PayloadTooLarge,
     UnsupportedMediaType,
     ValidationFailed,
+    as_service_error,
 )
 from service.submit import ImageUpload, JobForm
 
@@ -180,13 +179,6 @@ async def _image(part: object, role: str, max_pixels: int) -> ImageUpload | None
         return None
     try:
         info = await run_in_threadpool(probe_image, data, max_pixels)
-    except ImageTooLargeError as exc:
-        raise LimitExceeded(
-            f"the {role} image has {exc.pixels} pixels, over the limit of {exc.limit}",
-            limit="max_image_pixels",
-            limit_value=exc.limit,
-            field=role,
-        ) from None
-    except ImageDecodeError as exc:
-        raise InvalidImage(f"the {role} is not a usable image: {exc.message}", field=role) from None
+    except EngineError as exc:  # too many pixels (limit-exceeded), not an image (invalid-image)
+        raise as_service_error(exc, field=role) from None
     return ImageUpload(role=role, data=data, info=info)

@@ -30,8 +30,8 @@ from waiting import wait_for
 
 from engine.media import ffmpeg_exe
 from engine.spec import MAX_SIDE
+from service.errors import job_error
 from service.files import JobFiles
-from service.worker import error_of
 
 REPO = Path(__file__).resolve().parents[2]
 # What a user must never read in error.detail: Python class names, ffmpeg's own text, paths.
@@ -182,7 +182,7 @@ def test_a_full_disk_is_storage_full() -> None:
     with pytest.raises(OSError) as caught, open("/dev/full", "wb", buffering=0) as full:
         full.write(b"x")
     assert caught.value.errno == errno.ENOSPC
-    error = error_of(caught.value)
+    error = job_error(caught.value)
     assert error["type"] == "storage-full"
     assert not INTERNALS.search(error["detail"]), error
 
@@ -190,7 +190,7 @@ def test_a_full_disk_is_storage_full() -> None:
 def test_a_spec_the_engine_refuses_is_its_sentence() -> None:
     from engine.errors import SpecError
 
-    error = error_of(SpecError("fps must be at most 50 for gif, got 60", field="fps", value=60))
+    error = job_error(SpecError("fps must be at most 50 for gif, got 60", field="fps", value=60))
     assert error == {
         "type": "validation-error",
         "detail": "The spec cannot be rendered: fps must be at most 50 for gif, got 60.",
