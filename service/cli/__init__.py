@@ -1,8 +1,13 @@
 """The ``overture`` command line: parses arguments and hands them to plain functions.
 
-Subcommands: ``render`` (engine only, see :mod:`service.cli.render`) and ``serve``, ``api``,
-``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`). Exit status 2 is a usage
-error or bad input, 1 an unexpected failure.
+Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``serve``, ``api``,
+``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi`` (the HTTP
+API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or bad input,
+1 an unexpected failure (or, for ``openapi --check``, a stale document).
+
+``python -m service.cli`` (:mod:`service.cli.__main__`) is how the service starts its child
+processes; each subcommand's module imports what it runs only in its handler, so that building
+the parser costs no numpy, FastAPI or SQLAlchemy.
 
 Every mistake in a subcommand's arguments is reported by that subcommand's parser: its usage,
 then one line ``overture <command>: error: ...``. No parser takes abbreviations (``--frame``
@@ -18,7 +23,7 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from service.cli import render, serve
+    from service.cli import openapi, render, serve
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -28,6 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     render.add_parser(commands)
     serve.add_parsers(commands)
+    openapi.add_parser(commands)
     return parser
 
 

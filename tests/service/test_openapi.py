@@ -13,6 +13,7 @@ from fastapi.testclient import TestClient
 from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
+from service.cli import main
 from service.schemas import CURSOR_PATTERN, JobSpec
 
 OPERATIONS = {
@@ -44,7 +45,21 @@ def test_committed_openapi_is_what_the_app_serves(tmp_path: Path) -> None:
     committed = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
     with TestClient(create_app(make_settings(tmp_path)), base_url=BASE_URL) as client:
         served = client.get("/openapi.json").json()
-    assert served == committed, "openapi/openapi.json is stale: run `python -m service.api.openapi`"
+    assert served == committed, "openapi/openapi.json is stale: run `overture openapi`"
+
+
+def test_overture_openapi_writes_the_document_and_checks_it(tmp_path: Path, capsys) -> None:
+    path = tmp_path / "openapi" / "openapi.json"
+    assert main(["openapi", str(path)]) == 0
+    assert path.read_text(encoding="utf-8") == DEFAULT_PATH.read_text(encoding="utf-8")
+    assert main(["openapi", "--check", str(path)]) == 0
+    assert main(["openapi", "--check"]) == 0  # the committed document
+    path.write_text("{}\n", encoding="utf-8")
+    assert main(["openapi", "--check", str(path)]) == 1
+    assert path.read_text(encoding="utf-8") == "{}\n"  # --check writes nothing
+    assert main(["openapi", "--check", str(tmp_path / "absent.json")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("overture openapi: ") == 2 and "stale" in err
 
 
 def test_rendering_is_deterministic(tmp_path: Path) -> None:
