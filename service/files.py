@@ -15,6 +15,12 @@ from pathlib import Path
 # fullmatch, not match with "$": "$" also matches before a final newline.
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
 
+
+def is_job_id(text: str) -> bool:
+    """Whether ``text`` is a job id (32 lowercase hexadecimal digits, nothing around them)."""
+    return _JOB_ID.fullmatch(text) is not None
+
+
 # "No space left on device" and "disk quota exceeded": no room for the files, whatever the
 # free space the file system reports to everyone else.
 DISK_FULL_ERRNOS: frozenset[int] = frozenset({errno.ENOSPC, errno.EDQUOT})
@@ -43,7 +49,7 @@ class JobFiles:
     job_id: str
 
     def __post_init__(self) -> None:
-        if not _JOB_ID.fullmatch(self.job_id):
+        if not is_job_id(self.job_id):
             raise ValueError(f"not a job id: {self.job_id!r}")
 
     @property

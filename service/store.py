@@ -209,6 +209,23 @@ class JobStore:
         self.engine = engine
         self._clock = clock
 
+    @property
+    def reads_inline(self) -> bool:
+        """Whether an async caller should run :meth:`get` inline rather than in a thread.
+
+        True for SQLite: one indexed row from a local WAL file takes ~0.1 ms and never waits
+        for a writer, and handing it to a thread costs more than that (measured: a quarter of
+        GET /v1/jobs/{id}'s throughput under load, from the GIL hand-offs). A networked
+        database can take a round trip or a pool wait, which must not block the event loop.
+        """
+        return self.embedded
+
+    @property
+    def embedded(self) -> bool:
+        """Whether the job table is a local SQLite file: no server, and nobody else to bring
+        its schema up to date, so the API does that itself as it starts."""
+        return self.engine.dialect.name == "sqlite"
+
     @classmethod
     def from_url(cls, url: str) -> JobStore:
         return cls(create_db_engine(url))

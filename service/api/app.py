@@ -42,7 +42,7 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     """The job store (migrated, for the embedded SQLite default) and the queue."""
     settings.ensure_dirs()
     store = JobStore.from_url(settings.resolved_database_url)
-    if store.engine.dialect.name == "sqlite":
+    if store.embedded:
         try:
             upgrade(store.engine)
         except OperationalError:

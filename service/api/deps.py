@@ -8,13 +8,13 @@ so that FastAPI does not send them through the thread pool.
 
 from __future__ import annotations
 
-import re
 from typing import Annotated, Protocol
 
 from fastapi import Depends, Path, Request
 from starlette.concurrency import run_in_threadpool
 
 from service.errors import NotFound
+from service.files import is_job_id
 from service.settings import Settings
 from service.store import JobRecord, JobStore
 
@@ -27,10 +27,6 @@ class Queue(Protocol):
     def ping(self) -> None: ...
 
     def depth(self) -> int: ...
-
-
-# fullmatch, not match with "$": "$" also matches before a final newline.
-_JOB_ID = re.compile(r"[0-9a-f]{32}")
 
 
 async def get_settings(request: Request) -> Settings:
@@ -55,15 +51,12 @@ async def get_job(
     job_id: Annotated[str, Path(description="The job's id (32 hex digits).")],
 ) -> JobRecord:
     """The job of the path, or a 404 problem (malformed ids too: they name no job)."""
-    if not _JOB_ID.fullmatch(job_id):
+    if not is_job_id(job_id):
         raise NotFound(f"no job {job_id!r}: a job id is 32 hexadecimal digits")
     # The store straight from the app, not through StoreDep: one dependency less to solve on
     # GET /v1/jobs/{id}, the hottest route.
     store: JobStore = request.app.state.store
-    if store.engine.dialect.name == "sqlite":
-        # One indexed row from a local WAL file takes ~0.1 ms and never waits for a writer;
-        # handing it to a thread costs more than that (measured: a quarter of the throughput
-        # under load, from the GIL hand-offs). A networked database is read in the thread pool.
+    if store.reads_inline:
         record = store.get(job_id)
     else:
         record = await run_in_threadpool(store.get, job_id)

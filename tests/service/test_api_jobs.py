@@ -486,3 +486,27 @@ def test_metrics_count_jobs_render_time_and_queue_depth(client) -> None:
     assert samples["overture_queue_up"] == 1
     # All three were enqueued; the in-process worker ran one directly, not from the queue.
     assert samples["overture_queue_depth"] == 3
+
+
+def test_the_store_decides_whether_a_job_is_read_in_the_thread_pool(
+    client, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from service.api import deps
+    from service.store import create_db_engine
+
+    job_id = submit(client).json()["id"]
+    handed: list[object] = []
+
+    async def run_in_threadpool(function, *args):
+        handed.append(function)
+        return function(*args)
+
+    monkeypatch.setattr(deps, "run_in_threadpool", run_in_threadpool)
+    assert client.get(f"/v1/jobs/{job_id}").status_code == 200
+    assert handed == []  # SQLite: inline
+    monkeypatch.setattr(JobStore, "reads_inline", False)
+    assert client.get(f"/v1/jobs/{job_id}").status_code == 200
+    assert len(handed) == 1
+    monkeypatch.undo()
+    networked = JobStore(create_db_engine("postgresql+psycopg://127.0.0.1:5432/test"))
+    assert (client.app.state.store.reads_inline, networked.reads_inline) == (True, False)
