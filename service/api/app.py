@@ -115,9 +115,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(web.router)
     add_head_routes(app)
-    mount_static = getattr(web, "mount_static", None)
-    if callable(mount_static):
-        mount_static(app)
     app.openapi = lambda: build_openapi(app)  # type: ignore[method-assign]
     # The guards (Host, Origin, nosniff, Cache-Control) wrap the whole stack, outside even
     # Starlette's ServerErrorMiddleware, so that a 500 gets their headers too; add_middleware

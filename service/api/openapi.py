@@ -15,6 +15,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.routing import APIRoute
 
 from service.api.guards import UNSAFE_METHODS
+from service.api.http_headers import RANGE_PATTERN
 from service.api.problems import PROBLEM_MEDIA_TYPE
 from service.schemas import Problem
 
@@ -143,8 +144,6 @@ def _describe_events(operation: dict[str, Any] | None) -> None:
 
 
 def _describe_range(operation: dict[str, Any]) -> None:
-    from service.api.outputs import RANGE_PATTERN
-
     parameters = operation.setdefault("parameters", [])
     parameters.append(
         {

@@ -2,16 +2,14 @@
 track that maps time ranges to the sprite's tiles (what players use for scrubbing previews).
 
 Files are served by Starlette's ``FileResponse``, which does ``Accept-Ranges``, single and
-multiple ``Range`` requests and ``If-Range``; this module adds what it leaves out:
-``If-None-Match`` / ``If-Modified-Since`` (304) and problem+json for a bad or unsatisfiable
-range (Starlette answers those in plain text).
+multiple ``Range`` requests and ``If-Range``; :mod:`service.api.http_headers` adds what it
+leaves out: ``If-None-Match`` / ``If-Modified-Since`` (304) and problem+json for a bad or
+unsatisfiable range (Starlette answers those in plain text).
 """
 
 from __future__ import annotations
 
 import os
-import re
-from email.utils import parsedate_to_datetime
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -19,12 +17,11 @@ from fastapi import APIRouter, Query, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
-from starlette.responses import MalformedRangeHeader
-from starlette.responses import RangeNotSatisfiable as StarletteRangeNotSatisfiable
 
 from service.api.deps import JobDep, SettingsDep
+from service.api.http_headers import byte_ranges, not_modified
 from service.api.problems import problems
-from service.errors import BadRequest, JobNotDone, NotFound, RangeNotSatisfiable
+from service.errors import JobNotDone, NotFound
 from service.files import MEDIA_TYPES, JobFiles
 from service.schemas import ThumbnailList, video_filename
 from service.store import JobRecord
@@ -39,12 +36,6 @@ _CACHE_CONTROL = "private, max-age=0, must-revalidate"
 # regex alike: "$" is the end of the text, not before a final newline). A negative one is
 # well-formed and names no thumbnail: 404, like one past the end.
 THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
-# A Range header this API serves (RFC 9110 14.1.2, bytes only): first-last, first- or -suffix,
-# comma-separated; anything else is 400. RANGE_PATTERN is the same for the OpenAPI document.
-_RANGE_SPEC = r"(?:[0-9]{1,18}-[0-9]{0,18}|-[0-9]{1,18})"
-# The unit is case-insensitive (RFC 9110 14.1), spelt out so that ECMA-262 reads it alike.
-RANGE_PATTERN = rf"^[Bb][Yy][Tt][Ee][Ss]={_RANGE_SPEC}(?:, ?{_RANGE_SPEC}){{0,15}}$"
-RANGE_RE = re.compile(RANGE_PATTERN.removeprefix("^").removesuffix("$"))
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
@@ -54,26 +45,6 @@ def _output(job: JobRecord) -> dict[str, Any]:
             job_status=job.status,
         )
     return job.output
-
-
-def _etag_matches(header: str, etag: str) -> bool:
-    # Weak comparison (RFC 9110 13.1.2): W/ prefixes do not count.
-    tags = [t.strip().removeprefix("W/") for t in header.split(",")]
-    return "*" in tags or etag.removeprefix("W/") in tags
-
-
-def _not_modified(request: Request, response: FileResponse, stat: os.stat_result) -> bool:
-    if_none_match = request.headers.get("if-none-match")
-    if if_none_match is not None:
-        return _etag_matches(if_none_match, response.headers["etag"])
-    if_modified_since = request.headers.get("if-modified-since")
-    if if_modified_since is not None:
-        try:
-            since = parsedate_to_datetime(if_modified_since).timestamp()
-        except (TypeError, ValueError):
-            return False
-        return int(stat.st_mtime) <= since
-    return False
 
 
 async def file_response(
@@ -98,27 +69,12 @@ async def file_response(
         content_disposition_type=disposition,
         headers={"Cache-Control": _CACHE_CONTROL},
     )
-    if _not_modified(request, response, stat):
-        keep = ("etag", "last-modified", "cache-control")
-        return Response(
-            status_code=304, headers={k: v for k, v in response.headers.items() if k in keep}
-        )
+    unchanged = not_modified(request, response, stat.st_mtime)
+    if unchanged is not None:
+        return unchanged
     http_range = request.headers.get("range")
     if http_range is not None:
-        # The RFC 9110 14.1.2 syntax first: Starlette's parser skips parts it cannot read, so
-        # "bytes=0-1,junk" would be served as if it were "bytes=0-1".
-        if not RANGE_RE.fullmatch(http_range):
-            raise BadRequest(f"malformed Range header {http_range[:100]!r}: want bytes=first-last")
-        # Starlette's own parser, so that this check and the ranges it serves agree.
-        try:
-            FileResponse._parse_range_header(http_range, stat.st_size)
-        except StarletteRangeNotSatisfiable:
-            raise RangeNotSatisfiable(
-                f"range {http_range!r} starts past the end of the {stat.st_size}-byte file",
-                size=stat.st_size,
-            ) from None
-        except MalformedRangeHeader as exc:
-            raise BadRequest(f"malformed Range header {http_range!r}: {exc.content}") from None
+        byte_ranges(http_range, stat.st_size)  # a bad one is a problem+json, not plain text
     return response
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, Response
 
+from service.api.http_headers import not_modified
+
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
 # Set here rather than guessed from the system's mime.types, which differs between machines and
@@ -40,20 +42,14 @@ router = APIRouter(include_in_schema=False)
 def _static_response(request: Request, path: Path) -> Response:
     # no-cache still lets the browser reuse a file, after an ETag check, so a new release of the
     # page is never mixed with cached modules of the old one.
+    stat = path.stat()
     response = FileResponse(
         path,
         media_type=_MEDIA_TYPES.get(path.suffix, "application/octet-stream"),
         headers={"Cache-Control": "no-cache", "X-Content-Type-Options": "nosniff"},
-        stat_result=path.stat(),
+        stat_result=stat,
     )
-    etag = response.headers["etag"]
-    wanted = {
-        tag.strip().removeprefix("W/")
-        for tag in request.headers.get("if-none-match", "").split(",")
-    }
-    if etag in wanted or "*" in wanted:
-        return Response(status_code=304, headers={"ETag": etag, "Cache-Control": "no-cache"})
-    return response
+    return not_modified(request, response, stat.st_mtime) or response
 
 
 @router.api_route("/", methods=["GET", "HEAD"])
