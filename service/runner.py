@@ -102,14 +102,21 @@ def _libc() -> ctypes.CDLL | None:
         return None
 
 
-_LIBC = _libc()  # loaded before any fork: a child must not dlopen between fork and exec
+# Looked up before any fork: a child must not dlopen or dlsym between fork and exec.
+_PRCTL = getattr(_libc(), "prctl", None)
 
 
-def die_with_parent(signum: int) -> None:
-    """Ask Linux to send ``signum`` to this process when its parent exits."""
-    parent = os.getppid()
-    if _LIBC is not None and hasattr(_LIBC, "prctl"):
-        _LIBC.prctl(_PR_SET_PDEATHSIG, signum, 0, 0, 0)
+def _prctl(option: int, argument: int | ctypes.c_char_p) -> None:
+    """Linux's ``prctl(option, argument)``; nothing where the C library has none."""
+    if _PRCTL is not None:
+        _PRCTL(option, argument, 0, 0, 0)
+
+
+def die_with_parent(signum: int, *, parent: int | None = None) -> None:
+    """Ask Linux to send ``signum`` to this process when its parent exits; exit at once if
+    the parent (``parent``, by default the one now) is already gone."""
+    parent = os.getppid() if parent is None else parent
+    _prctl(_PR_SET_PDEATHSIG, signum)
     if os.getppid() != parent:  # the parent died before the request was in place
         os._exit(1)
 
@@ -237,8 +244,7 @@ _WATCHDOG: threading.Timer | None = None
 
 def set_process_name(name: str) -> None:
     """Set ``/proc/self/comm`` (what ``ps -o comm`` and ``top`` show; 15 bytes at most)."""
-    if _LIBC is not None and hasattr(_LIBC, "prctl"):
-        _LIBC.prctl(_PR_SET_NAME, ctypes.c_char_p(name.encode()[:15]), 0, 0, 0)
+    _prctl(_PR_SET_NAME, ctypes.c_char_p(name.encode()[:15]))
 
 
 # -- migrate ---------------------------------------------------------------------------------
@@ -501,11 +507,9 @@ def _spawn(args: Sequence[str]) -> subprocess.Popen[bytes]:
     parent = os.getpid()
 
     def setup() -> None:
-        # Runs in the child between fork and exec.
-        if _LIBC is not None and hasattr(_LIBC, "prctl"):
-            _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent:
-            os._exit(1)
+        # Runs in the child between fork and exec; the parent's pid is taken before the fork,
+        # so that a parent gone before the fork returned is seen too.
+        die_with_parent(signal.SIGTERM, parent=parent)
 
     return subprocess.Popen(
         child_command(args),
