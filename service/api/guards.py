@@ -36,11 +36,11 @@ from __future__ import annotations
 import ipaddress
 import json
 from collections.abc import Iterable
-from typing import Any
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from service.api.problems import PROBLEM_BASE, PROBLEM_MEDIA_TYPE
+from service.errors import BadRequest, Forbidden, NotFound, ServiceError
 from service.settings import Settings
 
 UNSAFE_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
@@ -146,50 +146,32 @@ class RequestGuards:
             return
         refusal = self.refusal(scope)
         if refusal is not None:
-            await _send_problem(send, scope, *refusal)
+            await _send_problem(send, scope, refusal)
             return
         await self.app(scope, receive, _with_headers(send))
 
-    def refusal(self, scope: Scope) -> tuple[int, str, str, str, dict[str, Any]] | None:
-        """``(status, slug, title, detail, extensions)`` of a refused request, or None."""
+    def refusal(self, scope: Scope) -> ServiceError | None:
+        """The problem a refused request is answered with, or None."""
         path: str = scope.get("path", "")
         if any(c in _CONTROL for c in path):
-            return (
-                404,
-                "not-found",
-                "Not found",
-                "no such resource: the path holds a control character",
-                {},
-            )
+            return NotFound("no such resource: the path holds a control character")
         headers = _headers(scope)
         host = headers.get("host")
         if host is None:
             if self.allowed_hosts is not None:
-                return (
-                    400,
-                    "bad-request",
-                    "Malformed request",
-                    "the Host header is required",
-                    {"field": "Host"},
-                )
+                return BadRequest("the Host header is required", field="Host")
         elif not host_allowed(host, self.allowed_hosts):
-            return (
-                400,
-                "bad-request",
-                "Malformed request",
+            return BadRequest(
                 f"this service does not answer for the host {host[:100]!r} (see "
                 "OVERTURE_ALLOWED_HOSTS)",
-                {"field": "Host"},
+                field="Host",
             )
         if scope.get("method", "GET") in UNSAFE_METHODS and not self.origin_allowed(scope, headers):
             origin = headers.get("origin")
             whence = f"the origin {origin[:100]!r}" if origin else "another site"
-            return (
-                403,
-                "forbidden",
-                "Forbidden",
+            return Forbidden(
                 f"a {scope['method']} from {whence} is not allowed (see OVERTURE_ALLOWED_ORIGINS)",
-                {"field": "Origin"},
+                field="Origin",
             )
         return None
 
@@ -232,28 +214,22 @@ def _with_headers(send: Send) -> Send:
     return sending
 
 
-async def _send_problem(
-    send: Send,
-    scope: Scope,
-    status: int,
-    slug: str,
-    title: str,
-    detail: str,
-    extensions: dict[str, Any],
-) -> None:
+async def _send_problem(send: Send, scope: Scope, error: ServiceError) -> None:
+    # Outside the application (and its handler): written here, with the headers the guards
+    # add to every other answer.
     body = {
-        "type": PROBLEM_BASE + slug,
-        "title": title,
-        "status": status,
-        "detail": detail,
+        "type": PROBLEM_BASE + error.slug,
+        "title": error.title,
+        "status": error.status,
+        "detail": error.detail,
         "instance": scope.get("path", "").encode("utf-8", "backslashreplace").decode(),
-        **extensions,
+        **error.extensions,
     }
     payload = json.dumps(body, ensure_ascii=True).encode()
     await send(
         {
             "type": "http.response.start",
-            "status": status,
+            "status": error.status,
             "headers": [
                 (b"content-type", PROBLEM_MEDIA_TYPE.encode()),
                 (b"content-length", str(len(payload)).encode()),
