@@ -8,6 +8,10 @@ overrides its setting.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from service.settings import Settings
 
 # service.runner and service.settings (huey, redis, SQLAlchemy, pydantic-settings) are imported
 # by the handlers: building the parser for ``overture render`` must not pay for them.
@@ -106,13 +110,20 @@ def add_parsers(commands: argparse._SubParsersAction) -> None:  # type: ignore[t
     migrate.set_defaults(handler=_migrate, parser=migrate)
 
 
-def _serve(args: argparse.Namespace) -> int:
+def _settings() -> Settings:
+    """The settings, with logging configured: what every handler here begins with."""
     from service import runner
     from service.settings import get_settings
 
     runner.configure_logging()
+    return get_settings()
+
+
+def _serve(args: argparse.Namespace) -> int:
+    from service import runner
+
     return runner.serve(
-        get_settings(),
+        _settings(),
         host=args.host,
         port=args.port,
         workers=args.workers,
@@ -122,11 +133,9 @@ def _serve(args: argparse.Namespace) -> int:
 
 def _api(args: argparse.Namespace) -> int:
     from service import runner
-    from service.settings import get_settings
 
-    runner.configure_logging()
     return runner.run_api(
-        get_settings(),
+        _settings(),
         host=args.host,
         port=args.port,
         migrate=args.migrate,
@@ -136,17 +145,13 @@ def _api(args: argparse.Namespace) -> int:
 
 def _worker(args: argparse.Namespace) -> int:
     from service import runner
-    from service.settings import get_settings
 
-    runner.configure_logging()
-    return runner.run_worker(get_settings(), workers=args.workers, migrate=args.migrate)
+    return runner.run_worker(_settings(), workers=args.workers, migrate=args.migrate)
 
 
 def _migrate(args: argparse.Namespace) -> int:
     from service import runner
-    from service.settings import get_settings
 
-    runner.configure_logging()
-    revision = runner.migrate_database(get_settings())
+    revision = runner.migrate_database(_settings())
     print(f"job table at revision {revision}")
     return 0
