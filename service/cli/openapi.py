@@ -16,7 +16,7 @@ STALE = 1
 
 def add_parser(commands: Any) -> argparse.ArgumentParser:
     """Add ``openapi`` to ``commands`` (its handler is :func:`run`)."""
-    parser = commands.add_parser(
+    parser: argparse.ArgumentParser = commands.add_parser(
         "openapi",
         allow_abbrev=False,
         help="write openapi/openapi.json (or check it with --check)",
