@@ -204,8 +204,8 @@ class StorageFull(ServiceError):
 
 
 def as_service_error(exc: BaseException, *, field: str | None = None) -> ServiceError:
-    """What ``exc`` means to a user, as a :class:`ServiceError`; ``field`` names the input it
-    concerns when the exception names none (the upload's part, say).
+    """What ``exc`` means to a user, as a :class:`ServiceError`. ``field`` names the input it
+    concerns (the upload's part, say); without it, the engine error's own ``field``.
 
     ======================  ======================  ===========================================
     exception               slug (HTTP status)      a failed job's sentence (``job_detail``)
@@ -216,9 +216,9 @@ def as_service_error(exc: BaseException, *, field: str | None = None) -> Service
     other ImageError        invalid-image (422)     the image could not be read
     SpecError, OutputFor..  validation-error (422)  the engine's own sentence about the field
     other EngineError       render-failed (422)     the engine's own sentence
-    MemoryError             resources-exhausted     more memory than a worker may use
-    OSError ENOSPC/EDQUOT   storage-full (507)      the service's storage is full
-    OperationalError        service-unavailable     the job database could not be reached
+    MemoryError             resources-exh.. (503)   more memory than a worker may use
+    OSError ENOSPC/EDQUOT   storage-full (507)      the service's storage is full (a cause too)
+    OperationalError        service-unav.. (503)    the job database could not be reached
     anything else           internal-error (500)    an internal error, logged
     ======================  ======================  ===========================================
     """
