@@ -21,6 +21,7 @@ A :class:`ServiceError` is a problem type: its class decides the stable slug (th
     │   └── QueueFull                 queue-full (429): too many queued jobs, with Retry-After
     ├── ServiceUnavailable            service-unavailable (503): database or queue down
     ├── ResourcesExhausted            resources-exhausted (503): more memory than a process may use
+    ├── WorkerLost                    worker-lost (a job's only): its worker died on every attempt
     └── StorageFull                   storage-full (507): no room for the files
 
 :func:`as_service_error` is the one table from other exceptions to these (the engine's errors,
@@ -194,6 +195,12 @@ class ServiceUnavailable(ServiceError):
 
 class ResourcesExhausted(ServiceError):
     slug, status, title = "resources-exhausted", 503, "Not enough memory"
+
+
+class WorkerLost(ServiceError):
+    """A job's failure, written by the sweeper: no exception of the job's own caused it."""
+
+    slug, title = "worker-lost", "The worker was lost"
 
 
 class StorageFull(ServiceError):

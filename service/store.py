@@ -30,6 +30,8 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection, Engine
 
+from service.errors import WorkerLost
+
 STATUSES: tuple[str, ...] = ("queued", "running", "succeeded", "failed", "canceled")
 FINAL_STATUSES: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
 
@@ -606,11 +608,10 @@ class JobStore:
                     jobs.c.lease_expires_at < now,
                 ]
                 if attempts >= max_attempts:
-                    error = {
-                        "type": "worker-lost",
-                        "detail": f"the worker stopped answering during each of {attempts} "
-                        "attempts (it crashed or was killed)",
-                    }
+                    error = WorkerLost(
+                        f"the worker stopped answering during each of {attempts} attempts (it "
+                        "crashed or was killed)"
+                    ).job_error()
                     done = conn.execute(
                         jobs.update()
                         .where(*lost)
