@@ -30,6 +30,8 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection, Engine
 
+from service.errors import WorkerLost
+
 STATUSES: tuple[str, ...] = ("queued", "running", "succeeded", "failed", "canceled")
 FINAL_STATUSES: frozenset[str] = frozenset({"succeeded", "failed", "canceled"})
 
@@ -208,6 +210,23 @@ class JobStore:
     def __init__(self, engine: Engine, *, clock: Any = time.time) -> None:
         self.engine = engine
         self._clock = clock
+
+    @property
+    def reads_inline(self) -> bool:
+        """Whether an async caller should run :meth:`get` inline rather than in a thread.
+
+        True for SQLite: one indexed row from a local WAL file takes ~0.1 ms and never waits
+        for a writer, and handing it to a thread costs more than that (measured: a quarter of
+        GET /v1/jobs/{id}'s throughput under load, from the GIL hand-offs). A networked
+        database can take a round trip or a pool wait, which must not block the event loop.
+        """
+        return self.embedded
+
+    @property
+    def embedded(self) -> bool:
+        """Whether the job table is a local SQLite file: no server, and nobody else to bring
+        its schema up to date, so the API does that itself as it starts."""
+        return self.engine.dialect.name == "sqlite"
 
     @classmethod
     def from_url(cls, url: str) -> JobStore:
@@ -589,11 +608,10 @@ class JobStore:
                     jobs.c.lease_expires_at < now,
                 ]
                 if attempts >= max_attempts:
-                    error = {
-                        "type": "worker-lost",
-                        "detail": f"the worker stopped answering during each of {attempts} "
-                        "attempts (it crashed or was killed)",
-                    }
+                    error = WorkerLost(
+                        f"the worker stopped answering during each of {attempts} attempts (it "
+                        "crashed or was killed)"
+                    ).job_error()
                     done = conn.execute(
                         jobs.update()
                         .where(*lost)
