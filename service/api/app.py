@@ -20,7 +20,7 @@ from starlette.concurrency import run_in_threadpool
 from service.api import health, jobs, outputs, web
 from service.api.guards import RequestGuards
 from service.api.openapi import api_routes, build_openapi
-from service.errors import install_error_handler
+from service.api.problems import install_error_handler
 from service.migrate import upgrade
 from service.queue import JobQueue
 from service.settings import Settings, get_settings
@@ -42,7 +42,7 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     """The job store (migrated, for the embedded SQLite default) and the queue."""
     settings.ensure_dirs()
     store = JobStore.from_url(settings.resolved_database_url)
-    if store.engine.dialect.name == "sqlite":
+    if store.embedded:
         try:
             upgrade(store.engine)
         except OperationalError:
@@ -115,9 +115,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(web.router)
     add_head_routes(app)
-    mount_static = getattr(web, "mount_static", None)
-    if callable(mount_static):
-        mount_static(app)
     app.openapi = lambda: build_openapi(app)  # type: ignore[method-assign]
     # The guards (Host, Origin, nosniff, Cache-Control) wrap the whole stack, outside even
     # Starlette's ServerErrorMiddleware, so that a 500 gets their headers too; add_middleware
