@@ -23,7 +23,8 @@ import numpy as np
 def _div255(x: np.ndarray) -> np.ndarray:
     """Round ``x / 255`` for ``0 <= x <= 255 * 255`` (uint32 in, uint8 out)."""
     x = x + 128
-    return ((x + (x >> 8)) >> 8).astype(np.uint8)
+    out: np.ndarray = ((x + (x >> 8)) >> 8).astype(np.uint8)
+    return out
 
 
 def premultiply(rgba: np.ndarray) -> np.ndarray:
@@ -53,4 +54,5 @@ def composite_paper_xor(foreground: np.ndarray, background: np.ndarray) -> np.nd
     fg = foreground[..., :3]
     mask = np.logical_xor(background != 0, fg != 0)
     total = background.astype(np.uint16) * mask + fg
-    return np.minimum(total, 255).astype(np.uint8)
+    image: np.ndarray = np.minimum(total, 255).astype(np.uint8)
+    return image

@@ -229,6 +229,7 @@ def _frames(renderer: FrameRenderer, spec: OvertureSpec) -> Iterator[np.ndarray]
         frame = None if key is None else stills.get(key)
         if frame is None:
             if step.kind == "skew":
+                assert step.angle is not None  # a skew step always has its angle
                 frame = renderer.render(step.angle)
             else:
                 frame = renderer.hold() if step.kind == "hold" else renderer.lead()

@@ -188,7 +188,7 @@ def ffmpeg_exe() -> str:
     command-line render; its wheel's binary (:func:`bundled_ffmpeg`) is taken as it is when it
     is there.
     """
-    import imageio_ffmpeg  # type: ignore[import-untyped]
+    import imageio_ffmpeg
 
     if not os.environ.get("IMAGEIO_FFMPEG_EXE"):
         bundled = bundled_ffmpeg()

@@ -17,7 +17,7 @@ decoded format, never from the client's file name.
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import AsyncGenerator
 
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
@@ -25,15 +25,14 @@ from starlette.datastructures import UploadFile
 from starlette.formparsers import MultiPartException, MultiPartParser
 from starlette.requests import ClientDisconnect
 
-from engine.errors import ImageDecodeError, ImageTooLargeError
+from engine.errors import EngineError
 from engine.media import probe_image
 from service.errors import (
     BadRequest,
-    InvalidImage,
-    LimitExceeded,
     PayloadTooLarge,
     UnsupportedMediaType,
     ValidationFailed,
+    as_service_error,
 )
 from service.submit import ImageUpload, JobForm
 
@@ -85,7 +84,7 @@ class _CountedBody:
         self.max_bytes = max_bytes
         self.received = 0
 
-    async def stream(self) -> AsyncIterator[bytes]:
+    async def stream(self) -> AsyncGenerator[bytes, None]:
         try:
             async for chunk in self.request.stream():
                 self.received += len(chunk)
@@ -180,13 +179,6 @@ async def _image(part: object, role: str, max_pixels: int) -> ImageUpload | None
         return None
     try:
         info = await run_in_threadpool(probe_image, data, max_pixels)
-    except ImageTooLargeError as exc:
-        raise LimitExceeded(
-            f"the {role} image has {exc.pixels} pixels, over the limit of {exc.limit}",
-            limit="max_image_pixels",
-            limit_value=exc.limit,
-            field=role,
-        ) from None
-    except ImageDecodeError as exc:
-        raise InvalidImage(f"the {role} is not a usable image: {exc.message}", field=role) from None
+    except EngineError as exc:  # too many pixels (limit-exceeded), not an image (invalid-image)
+        raise as_service_error(exc, field=role) from None
     return ImageUpload(role=role, data=data, info=info)

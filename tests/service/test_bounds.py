@@ -16,10 +16,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from _api_fixtures import (  # client_fixture: the fixture "client"
+from api_helpers import (
     api_client,
     assert_problem,
-    client_fixture,  # noqa: F401
     image_bytes,
     make_settings,
     run_worker,
@@ -30,9 +29,9 @@ from waiting import wait_for
 
 from engine.media import ffmpeg_exe
 from engine.spec import MAX_SIDE
+from service.errors import job_error
 from service.files import JobFiles
 from service.settings import Settings
-from service.worker import error_of
 
 REPO = Path(__file__).resolve().parents[2]
 # What a user must never read in error.detail: Python class names, ffmpeg's own text, paths.
@@ -205,7 +204,7 @@ def test_a_full_disk_is_storage_full() -> None:
     with pytest.raises(OSError) as caught, open("/dev/full", "wb", buffering=0) as full:
         full.write(b"x")
     assert caught.value.errno == errno.ENOSPC
-    error = error_of(caught.value)
+    error = job_error(caught.value)
     assert error["type"] == "storage-full"
     assert not INTERNALS.search(error["detail"]), error
 
@@ -213,7 +212,7 @@ def test_a_full_disk_is_storage_full() -> None:
 def test_a_spec_the_engine_refuses_is_its_sentence() -> None:
     from engine.errors import SpecError
 
-    error = error_of(SpecError("fps must be at most 50 for gif, got 60", field="fps", value=60))
+    error = job_error(SpecError("fps must be at most 50 for gif, got 60", field="fps", value=60))
     assert error == {
         "type": "validation-error",
         "detail": "The spec cannot be rendered: fps must be at most 50 for gif, got 60.",

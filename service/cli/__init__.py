@@ -1,8 +1,13 @@
 """The ``overture`` command line: parses arguments and hands them to plain functions.
 
-Subcommands: ``render`` (engine only, see :mod:`service.render_cli`) and ``serve``, ``api``,
-``worker``, ``migrate`` (the service, see :mod:`service.serve_cli`). Exit status 2 is a usage
-error or bad input, 1 an unexpected failure.
+Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``serve``, ``api``,
+``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi`` (the HTTP
+API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or bad input,
+1 an unexpected failure (or, for ``openapi --check``, a stale document).
+
+``python -m service.cli`` (:mod:`service.cli.__main__`) is how the service starts its child
+processes; each subcommand's module imports what it runs only in its handler, so that building
+the parser costs no numpy, FastAPI or SQLAlchemy.
 
 Every mistake in a subcommand's arguments is reported by that subcommand's parser: its usage,
 then one line ``overture <command>: error: ...``. No parser takes abbreviations (``--frame``
@@ -16,16 +21,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-if __name__ == "__main__" and not __package__:
-    # Run as a file, ``python .../service/cli.py``: how huey's consumer re-executes itself on
-    # SIGHUP when it was started as ``python -m service.cli worker``. Python then puts
-    # service/ first on sys.path, where queue.py would shadow the standard library's queue;
-    # the project's folder is what belongs there.
-    sys.path[0] = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-
 
 def build_parser() -> argparse.ArgumentParser:
-    from service import render_cli, serve_cli
+    from service.cli import openapi, render, serve
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -33,8 +31,9 @@ def build_parser() -> argparse.ArgumentParser:
         allow_abbrev=False,
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    render_cli.add_parser(commands)
-    serve_cli.add_parsers(commands)
+    render.add_parser(commands)
+    serve.add_parsers(commands)
+    openapi.add_parser(commands)
     return parser
 
 
@@ -60,7 +59,3 @@ def main(argv: Sequence[str] | None = None, *, exit_when_rendered: bool = False)
 def entry() -> int:
     """The ``overture`` console script."""
     return main(exit_when_rendered=True)
-
-
-if __name__ == "__main__":
-    sys.exit(entry())
