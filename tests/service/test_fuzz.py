@@ -21,6 +21,7 @@ Run alone (prints the case count and the time)::
 
 from __future__ import annotations
 
+import json
 import shutil
 import tempfile
 import time
@@ -29,10 +30,12 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import jsonschema_rs
 import pytest
 import schemathesis
 from api_helpers import make_settings
 from hypothesis import HealthCheck, settings
+from schemathesis.specs.openapi.checks import negative_data_rejection
 
 from service.api.app import create_app, open_backends
 
@@ -123,6 +126,8 @@ def test_api_conforms_to_its_openapi_document(case: Any) -> None:
     if case.operation.definition.raw.get("operationId") == "job_events":
         kwargs["timeout"] = EVENTS_TIMEOUT_SECONDS
     _unique_idempotency_key(case)
+    if _negative_body_that_is_valid(case):
+        kwargs["excluded_checks"] = [negative_data_rejection]
     response = case.call_and_validate(**kwargs)
     calls[case.operation.label] += 1
     statuses[response.status_code] += 1
@@ -139,3 +144,38 @@ def _unique_idempotency_key(case: Any) -> None:
     if isinstance(key, str) and 1 <= len(key) <= 240:
         headers["Idempotency-Key"] = f"{key}~{sum(calls.values())}"
         case.headers = headers
+
+
+def _submit_body_validator() -> Any:
+    document = APP.openapi()
+    schema = dict(
+        document["paths"]["/v1/jobs"]["post"]["requestBody"]["content"]["multipart/form-data"][
+            "schema"
+        ]
+    )
+    schema["components"] = document["components"]  # where its $ref points
+    return jsonschema_rs.Draft202012Validator(schema)
+
+
+SUBMIT_BODY = _submit_body_validator()
+
+
+def _negative_body_that_is_valid(case: Any) -> bool:
+    """A POST body schemathesis labels schema-violating whose instance the schema accepts: its
+    mutation did not take (seen: ``angles`` items made strings while ``angles`` came out
+    null). Accepting it is right, so the negative-data check is not asked of that one case;
+    every other check still is, and a truly invalid body is still required to be refused."""
+    if case.operation.definition.raw.get("operationId") != "create_job":
+        return False
+    meta = getattr(case, "meta", None)
+    components = getattr(meta, "components", {}) if meta is not None else {}
+    body_negative = any(
+        str(getattr(location, "value", location)) == "body" and info.mode.is_negative
+        for location, info in components.items()
+    )
+    if not body_negative or not isinstance(case.body, dict):
+        return False
+    # Plain JSON values for the validator: a file part (bytes, or schemathesis's Binary) is a
+    # string to the schema.
+    instance = json.loads(json.dumps(case.body, default=lambda _file: "file"))
+    return bool(SUBMIT_BODY.is_valid(instance))
