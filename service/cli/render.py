@@ -24,19 +24,14 @@ from engine.errors import EngineError
 from engine.imagefiles import PrefetchedImage
 from engine.media.formats import output_format
 from engine.output_spec import OutputSpec
-from engine.spec import AXES, COMPOSITES, DIRECTIONS, EASINGS, FITS, INTERPOLATIONS, OvertureSpec
+from engine.spec import OvertureSpec
+from service.cli.options import add_overture_options, spec_fields
 
 if TYPE_CHECKING:
     from engine.pipeline import RenderResult
 
 USAGE_ERROR = 2
 FAILURE = 1
-
-_SPEC_OPTIONS = (
-    "axis", "direction", "frames", "hold", "lead", "fps", "interpolation", "composite",
-    "background_color", "fit", "width", "height", "edge", "sign", "angles", "easing",
-)  # fmt: skip
-
 
 # What an OSError while writing the output means when it is the caller's mistake (a path
 # under a file, a folder not allowed, a read-only place): a usage error, not a failure.
@@ -48,7 +43,6 @@ _PATH_MISTAKES = frozenset(
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``render`` subcommand to ``subparsers`` (its handler is :func:`run`)."""
-    default = OvertureSpec()
     parser = subparsers.add_parser(
         "render",
         allow_abbrev=False,
@@ -65,82 +59,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="OUT",
         help="output file (.mp4 .webm .avi .gif .zip) or folder of PNG frames",
     )
-    behind = parser.add_mutually_exclusive_group()
-    behind.add_argument("--background", metavar="IMAGE", help="image behind the foreground")
-    behind.add_argument(
-        "--background-color", metavar="COLOR", help="#rrggbb, a CSS name or r,g,b (default: black)"
-    )
-    parser.add_argument("--axis", choices=AXES, help=f"skew axis (default: {default.axis})")
-    parser.add_argument(
-        "--direction",
-        choices=DIRECTIONS,
-        help=f"in: the image forms, out: it leaves (default: {default.direction})",
-    )
-    parser.add_argument(
-        "--frames",
-        type=int,
-        metavar="N",
-        help=f"skew frames, the paper's N1, at least 2 (default: {default.frames})",
-    )
-    parser.add_argument(
-        "--hold",
-        type=int,
-        metavar="N",
-        help=f"still frames of the full image, N2 (default: {default.hold})",
-    )
-    parser.add_argument(
-        "--lead",
-        type=int,
-        metavar="N",
-        help=f"frames of the background alone (default: {default.lead})",
-    )
-    parser.add_argument(
-        "--fps", type=float, metavar="F", help=f"frames per second (default: {default.fps:g})"
-    )
-    parser.add_argument(
-        "--interpolation",
-        choices=INTERPOLATIONS,
-        help=f"(default: {default.interpolation}, the paper's)",
-    )
-    parser.add_argument(
-        "--composite",
-        choices=COMPOSITES,
-        help=f"how the foreground meets a background image (default: {default.composite})",
-    )
-    parser.add_argument(
-        "--fit", choices=FITS, help=f"fitting a foreground of another size (default: {default.fit})"
-    )
-    parser.add_argument("--width", type=int, metavar="W", help="output width (with --height)")
-    parser.add_argument("--height", type=int, metavar="H", help="output height (with --width)")
-    parser.add_argument(
-        "--edge",
-        choices=("left", "right", "top", "bottom"),
-        help="the edge that stays fixed (default: left / top, the paper's)",
-    )
-    parser.add_argument(
-        "--sign",
-        type=int,
-        choices=(1, -1),
-        help=f"shear direction (default: {default.sign}, the paper's)",
-    )
-    parser.add_argument(
-        "--angles",
-        type=_angles,
-        metavar="A,B,...",
-        help="explicit skew angles in degrees, e.g. 90,60,30,0",
-    )
-    parser.add_argument("--easing", choices=EASINGS, help=f"(default: {default.easing})")
+    add_overture_options(parser)
     parser.add_argument(
         "--thumbnails",
         type=Path,
         metavar="DIR",
         help="also write a thumbnail per frame and sprite.jpg into DIR",
-    )
-    parser.add_argument(
-        "--thumbnail-width",
-        type=int,
-        metavar="W",
-        help=f"thumbnail width in pixels (default: {OutputSpec().thumbnail_width})",
     )
     parser.set_defaults(handler=run, parser=parser)
     return parser
@@ -159,9 +83,7 @@ def run(args: argparse.Namespace) -> int:
     # imports before this line are numpy-free): 50 ms of a 1080p PNG off every render.
     foreground = PrefetchedImage(args.foreground)
     background = None if args.background is None else PrefetchedImage(args.background)
-    fields = {
-        name: getattr(args, name) for name in _SPEC_OPTIONS if getattr(args, name) is not None
-    }
+    fields = spec_fields(args)
     try:
         spec = OvertureSpec.from_mapping(fields)
         # --thumbnail-width counts only with --thumbnails (as it always has).
@@ -248,15 +170,6 @@ class _ProgressBar:
         if self.drawn:
             self.stream.write("\n")
             self.stream.flush()
-
-
-def _angles(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(part) for part in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"angles must be degrees separated by commas, e.g. 90,60,30,0; got {text!r}"
-        ) from None
 
 
 def output_path_problem(path: str | os.PathLike[str], *, folder: bool = False) -> str | None:
