@@ -28,6 +28,20 @@ def is_job_id(text: str) -> bool:
 DISK_FULL_ERRNOS: frozenset[int] = frozenset({errno.ENOSPC, errno.EDQUOT})
 
 
+def job_prefix(job_id: str) -> str:
+    """The storage key prefix of a job's inputs and outputs (``ab/abcd.../``): the job's
+    folder under the files folder, or its objects under the bucket's prefix."""
+    if not is_job_id(job_id):
+        raise ValueError(f"not a job id: {job_id!r}")
+    return f"{job_id[:2]}/{job_id}/"
+
+
+def job_key(job_id: str, name: str) -> str:
+    """The storage key of ``name`` (a path relative to the job's folder, as the job row holds
+    them: ``inputs/foreground.png``, ``overture.mp4``, ``thumbnails/00003.jpg``)."""
+    return job_prefix(job_id) + name
+
+
 @dataclass(frozen=True)
 class JobFiles:
     """The folder of one job and the names inside it."""

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import urllib.parse
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -36,6 +37,37 @@ class Settings(BaseSettings):
         default=None, description="Inputs, videos and thumbnails; default <data_dir>/files."
     )
     queue_name: str = Field(default="overture", description="huey's name: prefixes its keys.")
+
+    # Where inputs and outputs are kept (service/storage/): the local folder, or objects.
+    storage_url: str | None = Field(
+        default=None,
+        description="Unset or file://<folder>: local files (files_dir); s3://bucket/prefix: "
+        "objects in an S3-compatible bucket (credentials from the standard AWS variables).",
+    )
+    s3_endpoint_url: str | None = Field(
+        default=None,
+        description="The S3 API's URL for MinIO, R2 and others; unset: AWS S3.",
+    )
+    s3_public_endpoint_url: str | None = Field(
+        default=None,
+        description="The S3 endpoint that browsers and clients reach, used in presigned URLs; "
+        "default s3_endpoint_url.",
+    )
+    s3_proxy: bool = Field(
+        default=False,
+        description="Stream objects through the API instead of redirecting (307) to a "
+        "presigned URL.",
+    )
+    signed_url_seconds: float = Field(
+        default=3600.0,
+        gt=0,
+        description="How long a signed link (and a presigned storage URL) stays valid.",
+    )
+    scratch_dir: Path | None = Field(
+        default=None,
+        description="Local scratch space of this process (uploads being checked, renders); "
+        "default <data_dir>/scratch. Never shared between hosts.",
+    )
     host: str = "127.0.0.1"
     port: int = 8000
     workers: int | None = Field(
@@ -109,9 +141,38 @@ class Settings(BaseSettings):
             return [name.strip() for name in text.split(",") if name.strip()]
         return value
 
+    @field_validator("storage_url")
+    @classmethod
+    def _storage_url(cls, value: str | None) -> str | None:
+        """``file://<folder>`` or ``s3://bucket[/prefix]``; anything else is refused at start."""
+        if value is None or not value.strip():
+            return None
+        parts = urllib.parse.urlsplit(value.strip())
+        if parts.scheme == "file":
+            if not (parts.netloc + parts.path):
+                raise ValueError("file:// needs a folder, e.g. file:///srv/overture/files")
+        elif parts.scheme == "s3":
+            if not parts.netloc:
+                raise ValueError("s3:// needs a bucket, e.g. s3://overture/prod")
+        else:
+            raise ValueError(f"storage_url must be file://... or s3://..., not {value!r}")
+        return value.strip()
+
+    @property
+    def storage_kind(self) -> str:
+        """``file`` (the local folder) or ``s3``."""
+        return "s3" if self.storage_url and self.storage_url.startswith("s3://") else "file"
+
     @property
     def files_path(self) -> Path:
+        if self.storage_url and self.storage_url.startswith("file://"):
+            parts = urllib.parse.urlsplit(self.storage_url)
+            return Path(urllib.parse.unquote(parts.netloc + parts.path))
         return self.files_dir if self.files_dir is not None else self.data_dir / "files"
+
+    @property
+    def scratch_path(self) -> Path:
+        return self.scratch_dir if self.scratch_dir is not None else self.data_dir / "scratch"
 
     @property
     def resolved_database_url(self) -> str:
@@ -132,7 +193,9 @@ class Settings(BaseSettings):
     def ensure_dirs(self) -> None:
         """Create the data and files folders (the embedded default's only set-up)."""
         self.data_dir.mkdir(parents=True, exist_ok=True)
-        self.files_path.mkdir(parents=True, exist_ok=True)
+        if self.storage_kind == "file":
+            self.files_path.mkdir(parents=True, exist_ok=True)
+        self.scratch_path.mkdir(parents=True, exist_ok=True)
 
 
 def get_settings(**overrides: object) -> Settings:
