@@ -48,6 +48,7 @@ from engine.errors import (
     SpecError,
 )
 from service.files import DISK_FULL_ERRNOS
+from service.storage.base import ObjectMissing, StorageUnavailable
 
 # How long a client should wait before retrying after a 429 / 503.
 RETRY_AFTER_SECONDS = 5
@@ -226,6 +227,8 @@ def as_service_error(exc: BaseException, *, field: str | None = None) -> Service
     MemoryError             resources-exh.. (503)   more memory than a worker may use
     OSError ENOSPC/EDQUOT   storage-full (507)      the service's storage is full (a cause too)
     OperationalError        service-unav.. (503)    the job database could not be reached
+    ObjectMissing           invalid-image (422)     an input could not be read
+    StorageUnavailable      service-unav.. (503)    the storage could not be reached
     anything else           internal-error (500)    an internal error, logged
     ======================  ======================  ===========================================
     """
@@ -243,6 +246,18 @@ def as_service_error(exc: BaseException, *, field: str | None = None) -> Service
         return StorageFull(
             "the service's storage is full; retry later",
             job_detail="The render stopped because the service's storage is full; submit the job "
+            "again later.",
+        )
+    if isinstance(exc, ObjectMissing):  # a job's input gone from the storage
+        return InvalidImage(
+            "an input image of the job is missing from the storage",
+            field=field or "foreground",
+            job_detail="An input image of the job could not be read.",
+        )
+    if isinstance(exc, StorageUnavailable):
+        return ServiceUnavailable(
+            "the storage of inputs and outputs cannot be reached; retry shortly",
+            job_detail="The storage of inputs and outputs could not be reached; submit the job "
             "again later.",
         )
     if isinstance(exc, OperationalError):

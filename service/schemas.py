@@ -15,9 +15,10 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from engine.media.formats import FILE_FORMATS, OUTPUT_FORMATS
+from engine.media.formats import FILE_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
+from service.media_types import video_filename
 from service.settings import Settings
 from service.store import JobRecord
 
@@ -172,10 +173,6 @@ def job_links(job_id: str) -> JobLinks:
         sprite=f"{base}/sprite.jpg",
         vtt=f"{base}/thumbnails.vtt",
     )
-
-
-def video_filename(job_id: str, format: str) -> str:
-    return f"overture-{job_id}{OUTPUT_FORMATS[format].suffix}"
 
 
 def _time(seconds: float | None) -> datetime | None:

@@ -444,6 +444,14 @@ class JobStore:
         with self.engine.connect() as conn:
             return int(conn.execute(query).scalar_one())
 
+    def oldest_queued_age(self) -> float | None:
+        """Seconds since the oldest queued job was submitted (None: none queued), by the
+        status index (for /metrics: what an autoscaler on queue depth also watches)."""
+        query = sa.select(sa.func.min(jobs.c.created_at)).where(jobs.c.status == "queued")
+        with self.engine.connect() as conn:
+            oldest = conn.execute(query).scalar_one()
+        return None if oldest is None else max(0.0, self._clock() - float(oldest))
+
     def render_seconds_total(self) -> tuple[float, int]:
         """Sum and count of render times of succeeded jobs (for /metrics)."""
         query = sa.select(

@@ -18,6 +18,7 @@ import math
 import shutil
 import uuid
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from sqlalchemy.exc import OperationalError
@@ -35,9 +36,10 @@ from service.errors import (
     UnknownSpecField,
     ValidationFailed,
 )
-from service.files import DISK_FULL_ERRNOS, JobFiles
+from service.files import DISK_FULL_ERRNOS, job_key, job_prefix
 from service.jobspec import JOB_SPEC_FIELDS, JobRequest
 from service.settings import Settings
+from service.storage import Storage
 from service.store import (
     Idempotency,
     IdempotencyConflict,
@@ -56,11 +58,18 @@ _EXTENSIONS: dict[str, str] = {"JPEG": ".jpg", "TIFF": ".tif", "MPO": ".jpg"}
 
 @dataclass(frozen=True)
 class ImageUpload:
-    """One validated image: its bytes, what decoding found, and the extension to store it as."""
+    """One validated image: a file in the API's scratch folder (until the storage takes it),
+    its length in bytes and sha256, what decoding found, and the extension to store it as."""
 
     role: str
-    data: bytes
+    path: Path
+    length: int
+    sha256: str
     info: ImageInfo
+
+    def discard(self) -> None:
+        """Remove the scratch file (gone already once the storage took it)."""
+        self.path.unlink(missing_ok=True)
 
     @property
     def extension(self) -> str:
@@ -77,6 +86,15 @@ class JobForm:
     foreground: ImageUpload
     background: ImageUpload | None
     spec_text: str | None
+
+    @property
+    def uploads(self) -> list[ImageUpload]:
+        return [u for u in (self.foreground, self.background) if u is not None]
+
+    def discard(self) -> None:
+        """Remove what is left of the uploads in the scratch folder."""
+        for upload in self.uploads:
+            upload.discard()
 
 
 # The spec is flat but for two lists (angles, background_color); a few more levels leave room
@@ -285,7 +303,7 @@ def fingerprint(request: JobRequest, form: JobForm) -> str:
     count: the same pictures with the same spec are the same job."""
 
     def digest(upload: ImageUpload | None) -> str | None:
-        return hashlib.sha256(upload.data).hexdigest() if upload is not None else None
+        return upload.sha256 if upload is not None else None
 
     canonical = json.dumps(
         {
@@ -353,25 +371,26 @@ def _queue_full(queued: int, settings: Settings) -> QueueFull:
 
 def store_job(
     store: JobStore,
+    storage: Storage,
     settings: Settings,
     request: JobRequest,
     form: JobForm,
     *,
     idempotency: Idempotency | None,
 ) -> tuple[JobRecord, bool]:
-    """Write the inputs under a new job's folder, then insert its row (blocking; run it in a
-    thread). Returns ``(job, created)``; a concurrent request with the same idempotency key
-    and request that won the race gives its job and ``created=False``, and this one's files
-    are removed. The queue limit is checked with the insert, atomically (429
-    ``queue-full``); a key that meanwhile went to another request is 422."""
-    uploads = [u for u in (form.foreground, form.background) if u is not None]
-    check_free_space(settings, need=sum(len(u.data) for u in uploads))
+    """Hand the inputs to the storage under a new job's prefix, then insert its row
+    (blocking; run it in a thread). Returns ``(job, created)``; a concurrent request with the
+    same idempotency key and request that won the race gives its job and ``created=False``,
+    and this one's inputs are removed. The queue limit is checked with the insert, atomically
+    (429 ``queue-full``); a key that meanwhile went to another request is 422."""
+    uploads = form.uploads
+    check_free_space(settings, need=sum(u.length for u in uploads))
     job_id = uuid.uuid4().hex
-    files = JobFiles(settings.files_path, job_id)
+    files = _JobInputs(storage, job_id)
     inputs: dict[str, str | None] = {"foreground": None, "background": None}
     try:
         for upload in uploads:
-            inputs[upload.role] = _write_input(files, upload)
+            inputs[upload.role] = _write_input(storage, job_id, upload)
         job, created = store.create(
             request.to_mapping(),
             inputs,
@@ -390,13 +409,13 @@ def store_job(
     except OSError as exc:
         files.remove()  # a half-written input must not stay, nor count as a job's
         if exc.errno in DISK_FULL_ERRNOS:
-            raise _storage_full(settings) from None
+            raise storage_full(settings) from None
         raise
     except OperationalError as exc:
         files.remove()
         # SQLite's SQLITE_FULL: the job table shares the full disk. Not "database down".
         if "disk is full" in str(exc.orig):
-            raise _storage_full(settings) from None
+            raise storage_full(settings) from None
         raise
     except BaseException:
         files.remove()
@@ -407,18 +426,21 @@ def store_job(
 
 
 def free_bytes(settings: Settings) -> int:
-    """Free space (for an unprivileged writer) on the file system of the files folder."""
-    return shutil.disk_usage(settings.files_path).free
+    """Free space (for an unprivileged writer) on the file system of the files folder, or
+    with objects in a bucket, of the scratch folder (where uploads are checked and renders
+    written)."""
+    folder = settings.files_path if settings.storage_kind == "file" else settings.scratch_path
+    return shutil.disk_usage(folder).free
 
 
 def check_free_space(settings: Settings, *, need: int = 0) -> None:
     """507 ``storage-full`` unless ``need`` bytes fit with ``min_free_bytes`` to spare: the
     room the service keeps for the videos of jobs already accepted."""
     if free_bytes(settings) - need < settings.min_free_bytes:
-        raise _storage_full(settings)
+        raise storage_full(settings)
 
 
-def _storage_full(settings: Settings) -> StorageFull:
+def storage_full(settings: Settings) -> StorageFull:
     return StorageFull(
         "the service has no room to store new jobs right now; retry later",
         limit="min_free_bytes",
@@ -426,8 +448,24 @@ def _storage_full(settings: Settings) -> StorageFull:
     )
 
 
-def _write_input(files: JobFiles, upload: ImageUpload) -> str:
-    path = files.input_path(upload.role, upload.extension)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(upload.data)
-    return path.relative_to(files.folder).as_posix()
+class _JobInputs:
+    """What :func:`store_job` removes when the job is not created: the job's prefix."""
+
+    def __init__(self, storage: Storage, job_id: str) -> None:
+        self.storage = storage
+        self.job_id = job_id
+
+    def remove(self) -> None:
+        try:
+            self.storage.delete_prefix(job_prefix(self.job_id))
+        except Exception:
+            # Leftover inputs of a job that does not exist cost room, not correctness.
+            log.exception("could not remove the inputs of job %s", self.job_id)
+
+
+def _write_input(storage: Storage, job_id: str, upload: ImageUpload) -> str:
+    """Move the checked upload into the storage; returns its name relative to the job."""
+    name = f"inputs/{upload.role}{upload.extension}"
+    content_type = f"image/{upload.info.format.lower() or 'octet-stream'}"
+    storage.put_file(job_key(job_id, name), upload.path, content_type=content_type, move=True)
+    return name

@@ -8,8 +8,14 @@ The job table carries the delivery guarantee (huey forgets a task once a worker 
    :attr:`JobFiles.work_dir`, while a heartbeat thread renews the lease and writes progress.
    ``should_stop`` asks the table (cheaply, at most every :data:`STOP_CHECK_SECONDS`) whether
    the lease is still ours, so a cancel stops the render within a frame or two.
-3. **Publish** by renaming the video and the thumbnails into place, then mark the job
-   succeeded with its ``output``; the API never sees ``succeeded`` before the files exist.
+3. **Publish** by handing every output to the storage (:mod:`service.storage`: renamed into
+   the files folder, or uploaded to the bucket with its Content-Type and Content-Disposition),
+   then mark the job succeeded with its ``output``; the API never sees ``succeeded`` before
+   every object exists whole.
+
+With objects in a bucket (``Settings.storage_url`` ``s3://...``) an attempt works in the
+process's own scratch folder (``Settings.scratch_dir``): the inputs are copied there first,
+and nothing is shared with other hosts but the bucket.
 
 A render that raises ends the job failed with ``{"type", "detail"}``
 (:func:`service.errors.job_error`: the slug and a sentence for the user); it never stays
@@ -32,6 +38,7 @@ import threading
 import time
 import uuid
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -39,11 +46,14 @@ import sqlalchemy as sa
 
 from engine.errors import EngineError, RenderCanceled
 from service.errors import job_error
-from service.files import JobFiles
+from service.files import JobFiles, job_key, job_prefix
 from service.jobspec import JobRequest
+from service.media_types import content_disposition, media_type_of, video_filename
 from service.queue import JobQueue
 from service.settings import Settings
+from service.storage import Storage, open_storage
 from service.store import JobRecord, JobStore
+from service.webvtt import VTT_NAME, track_of
 
 if TYPE_CHECKING:
     from engine.pipeline import RenderResult
@@ -67,6 +77,12 @@ TRANSIENT_DB_ERRORS: tuple[type[Exception], ...] = (
     sa.exc.InterfaceError,
     sa.exc.TimeoutError,
 )
+
+
+# An attempt's copies of the inputs, under its folder (never published).
+INPUTS = "inputs"
+# Uploads of one job's outputs at once, to a bucket.
+UPLOAD_THREADS = 8
 
 
 def worker_name() -> str:
@@ -197,6 +213,7 @@ class JobRunner:
         self.settings = settings
         self._store = store
         self._queue = queue
+        self._storage: Storage | None = None
         self._pid = os.getpid()
         # job id -> lease owner of the attempt running here (read by on_interrupted).
         self.running: dict[str, str] = {}
@@ -208,6 +225,7 @@ class JobRunner:
             self._pid = os.getpid()
             self._store = None
             self._queue = None
+            self._storage = None
             self.running = {}
 
     @property
@@ -223,6 +241,13 @@ class JobRunner:
         if self._queue is None:
             self._queue = JobQueue(self.settings)
         return self._queue
+
+    @property
+    def storage(self) -> Storage:
+        self._fresh()
+        if self._storage is None:
+            self._storage = open_storage(self.settings)
+        return self._storage
 
     # -- one job ----------------------------------------------------------------------------
 
@@ -254,7 +279,13 @@ class JobRunner:
         from engine.pipeline import render_overture
 
         files = JobFiles(self.settings.files_path, job.id)
-        attempt = files.work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
+        storage = self.storage
+        # Local files: the attempt beside the job's folder, so publishing is a rename. Objects:
+        # this process's own scratch folder.
+        work_dir = (
+            self.settings.scratch_path / "jobs" / job.id if storage.remote else files.work_dir
+        )
+        attempt = work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
         heartbeat = Heartbeat(self.store, job.id, owner, self.settings)
         stop = _StopCheck(self.store, job.id, owner, heartbeat)
         started = time.monotonic()
@@ -262,23 +293,27 @@ class JobRunner:
         heartbeat.start()
         try:
             # Leftovers of an attempt whose worker was killed: nobody else holds this job now.
-            shutil.rmtree(files.work_dir, ignore_errors=True)
+            shutil.rmtree(work_dir, ignore_errors=True)
             attempt.mkdir(parents=True)
             request = JobRequest.from_mapping(job.spec)
-            background = job.inputs.get("background")
+            inputs = {
+                role: storage.fetch(job_key(job.id, name), attempt / INPUTS / Path(name).name)
+                for role, name in job.inputs.items()
+                if name
+            }
             video = attempt / files.video_path(request.output.format).name
             result = render_overture(
-                files.folder / job.inputs["foreground"],
+                inputs["foreground"],
                 video,
                 request.spec,
                 request.output,
-                background=files.folder / background if background else None,
+                background=inputs.get("background"),
                 thumbnails=attempt / files.thumbnails_dir.name,
                 on_progress=heartbeat.progress,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )
-            output = self._publish(files, attempt, result)
+            output = self._publish(job.id, attempt, result)
             published = True
             render_seconds = time.monotonic() - started
             done = self._record(
@@ -292,9 +327,9 @@ class JobRunner:
             if done:
                 logger.info("job %s succeeded in %.2fs", job.id, render_seconds)
                 return "succeeded"
-            return self._stopped(job.id, files, published=True)
+            return self._stopped(job.id)
         except RenderCanceled:
-            return self._stopped(job.id, files, published=False)
+            return self._stopped(job.id)
         except Exception as exc:
             if published:
                 # The outputs are in place: such a job is never marked failed. Whatever went
@@ -320,7 +355,7 @@ class JobRunner:
         finally:
             heartbeat.stop()
             shutil.rmtree(attempt, ignore_errors=True)
-            _remove_if_empty(files.work_dir)
+            _remove_if_empty(work_dir)
 
     def _record(
         self, job_id: str, heartbeat: Heartbeat, what: str, write: Callable[[], bool]
@@ -360,26 +395,64 @@ class JobRunner:
                 logger.info("job %s: %s recorded after %d tries", job_id, what, tries)
             return done
 
-    def _publish(self, files: JobFiles, attempt: Path, result: RenderResult) -> dict[str, Any]:
-        """Rename the attempt's outputs into the job folder; return the job's ``output``: the
-        render's :meth:`~engine.pipeline.RenderResult.to_mapping` (its paths relative to the
-        job folder, where they are now) and the video's size in bytes."""
-        output = result.to_mapping(relative_to=attempt)
-        video = files.folder / output["video"]
-        os.replace(result.output, video)
-        if files.thumbnails_dir.exists():
-            shutil.rmtree(files.thumbnails_dir)
-        os.replace(attempt / files.thumbnails_dir.name, files.thumbnails_dir)
-        return {**output, "bytes": video.stat().st_size}
+    def _publish(self, job_id: str, attempt: Path, result: RenderResult) -> dict[str, Any]:
+        """Hand the attempt's outputs to the storage under the job's keys; return the job's
+        ``output``: the render's :meth:`~engine.pipeline.RenderResult.to_mapping` (its paths
+        relative to the job folder, as they are now stored) and the video's size in bytes.
 
-    def _stopped(self, job_id: str, files: JobFiles, *, published: bool) -> str:
+        Every file the render wrote goes, whatever it is (video, thumbnails, sprite, poster),
+        each with the Content-Type of its name; the video with ``attachment`` and its download
+        name. With objects, the sprite's WebVTT track is stored too (the API redirects to it
+        like to the other files). Uploads run a few at a time: a job has a thumbnail a
+        frame."""
+        output = result.to_mapping(relative_to=attempt)
+        size = Path(result.output).stat().st_size
+        storage = self.storage
+        if storage.remote:
+            track = track_of(job_id, output)
+            if track is not None:
+                (attempt / VTT_NAME).write_text(track, encoding="utf-8")
+        video_name = output["video"]
+        outputs = sorted(
+            path
+            for path in attempt.rglob("*")
+            if path.is_file() and path.relative_to(attempt).parts[0] != INPUTS
+        )
+
+        def put(path: Path) -> None:
+            name = path.relative_to(attempt).as_posix()
+            disposition = (
+                content_disposition("attachment", video_filename(job_id, output["format"]))
+                if name == video_name
+                else "inline"
+            )
+            storage.put_file(
+                job_key(job_id, name),
+                path,
+                content_type=media_type_of(name, output["format"] if name == video_name else None),
+                disposition=disposition,
+                move=True,
+            )
+
+        if storage.remote:
+            with ThreadPoolExecutor(UPLOAD_THREADS, thread_name_prefix="upload") as pool:
+                list(pool.map(put, outputs))
+        else:
+            for path in outputs:
+                put(path)
+        return {**output, "bytes": size}
+
+    def _stopped(self, job_id: str) -> str:
         """The lease is no longer ours: canceled, or taken over after it expired."""
         job = self.store.get(job_id)
         if job is not None and job.status == "canceled":
-            logger.info("job %s canceled; its partial files are removed", job_id)
-            if published:
-                files.video_path(JobRequest.from_mapping(job.spec).format).unlink(missing_ok=True)
-                shutil.rmtree(files.thumbnails_dir, ignore_errors=True)
+            # A canceled job never runs again: every object of it goes (the API removed the
+            # inputs already; what this attempt published meanwhile goes now).
+            logger.info("job %s canceled; its files are removed", job_id)
+            try:
+                self.storage.delete_prefix(job_prefix(job_id))
+            except Exception:
+                logger.exception("could not remove the objects of canceled job %s", job_id)
             return "canceled"
         logger.warning("job %s: lease lost to another worker; stopping this attempt", job_id)
         return "lost"

@@ -14,6 +14,7 @@ import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 from PIL import ExifTags, Image, ImageOps
@@ -38,13 +39,16 @@ class ImageInfo:
     mode: str
 
 
-def probe_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
+def probe_image(
+    data: bytes | str | os.PathLike[str], max_pixels: int | None = None
+) -> ImageInfo:
     """Decode ``data`` completely and describe it.
 
     Parameters
     ----------
-    data : bytes
-        The file's bytes.
+    data : bytes or path
+        The file's bytes, or the file (read from disk as Pillow decodes it, so an upload
+        being checked is never held in memory whole; only its pixels are).
     max_pixels : int or None
         Refuse images with more than ``width * height`` pixels (the decompression-bomb guard).
         The header's size is checked before any pixel is decoded. Pillow's own hard ceiling,
@@ -57,7 +61,16 @@ def probe_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
     ImageTooLargeError
         More pixels than ``max_pixels`` (``.pixels``, ``.limit``).
     """
-    with _open(data, max_pixels) as im:
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        with _open(data, max_pixels) as im:
+            return _info(im)
+    try:
+        handle = open(data, "rb")  # noqa: SIM115 - closed below, after Pillow is done
+    except OSError as exc:
+        raise ImageError(
+            f"cannot read {os.fspath(data)!r}: {exc.strerror}", value=os.fspath(data)
+        ) from None
+    with handle, _open(handle, max_pixels) as im:
         return _info(im)
 
 
@@ -128,14 +141,20 @@ def read_source(source: str | os.PathLike[str] | bytes | PrefetchedImage) -> byt
 
 
 def _open(
-    data: bytes, max_pixels: int | None, *, load: bool = True, decoded: Image.Image | None = None
+    data: bytes | BinaryIO,
+    max_pixels: int | None,
+    *,
+    load: bool = True,
+    decoded: Image.Image | None = None,
 ) -> Image.Image:
-    if not data:
+    """Open (and with ``load`` decode) the image in ``data``: its bytes, or an open file."""
+    if _is_empty(data):
         raise ImageDecodeError("the image file is empty", value=0)
     if decoded is not None and decoded.format in INPUT_FORMATS and load:
         return _checked(decoded, data, max_pixels)
     try:
-        im = Image.open(io.BytesIO(data), formats=list(INPUT_FORMATS))
+        source = io.BytesIO(data) if isinstance(data, (bytes, bytearray, memoryview)) else data
+        im = Image.open(source, formats=list(INPUT_FORMATS))
     except (Image.DecompressionBombError, Image.DecompressionBombWarning) as exc:
         # Pillow's own ceiling, hit before we could read the size ourselves.
         match = _BOMB_PIXELS.search(str(exc))
@@ -146,7 +165,8 @@ def _open(
         raise _too_large(pixels, limit) from None
     except Exception as exc:
         # Pillow names the in-memory file object in its message; the reason is all we keep.
-        reason = re.sub(r"\s*<_io\.BytesIO object at 0x[0-9a-f]+>", "", str(exc)).strip()
+        reason = re.sub(r"\s*<_io\.\w+ (object at 0x[0-9a-f]+|name=[^>]*)>", "", str(exc))
+        reason = reason.strip()
         raise ImageDecodeError(
             f"not a supported image ({', '.join(INPUT_FORMATS)}): {reason}", value=_head(data)
         ) from None
@@ -169,14 +189,14 @@ def _open(
 
 
 def _checked(
-    im: Image.Image, data: bytes, max_pixels: int | None, *, loaded: bool = True
+    im: Image.Image, data: bytes | BinaryIO, max_pixels: int | None, *, loaded: bool = True
 ) -> Image.Image:
     """``im`` (opened from ``data``) within ``max_pixels`` and, once loaded, not truncated."""
     pixels = im.width * im.height
     if max_pixels is not None and pixels > max_pixels:
         im.close()
         raise _too_large(pixels, max_pixels, (im.width, im.height))
-    if loaded and im.format == "PNG" and _PNG_END not in data:
+    if loaded and im.format == "PNG" and not _contains(data, _PNG_END):
         # Pillow accepts a PNG cut off after its last image data; the file is still truncated.
         im.close()
         raise ImageDecodeError("truncated PNG image: no IEND chunk", value=im.format)
@@ -190,8 +210,35 @@ def _too_large(pixels: int, limit: int, size: Size | None = None) -> ImageTooLar
     )
 
 
-def _head(data: bytes) -> str:
-    return repr(bytes(data[:16]))
+def _head(data: bytes | BinaryIO) -> str:
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return repr(bytes(data[:16]))
+    data.seek(0)
+    return repr(data.read(16))
+
+
+def _is_empty(data: bytes | BinaryIO) -> bool:
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return not data
+    return os.fstat(data.fileno()).st_size == 0
+
+
+# How much of a file :func:`_contains` reads at a time.
+_SCAN_BYTES = 1024 * 1024
+
+
+def _contains(data: bytes | BinaryIO, needle: bytes) -> bool:
+    """Whether ``needle`` occurs in ``data`` (bytes, or a file read in chunks that overlap by
+    ``len(needle) - 1`` bytes, so a needle across two chunks is found)."""
+    if isinstance(data, (bytes, bytearray, memoryview)):
+        return needle in data
+    data.seek(0)
+    tail = b""
+    while chunk := data.read(_SCAN_BYTES):
+        if needle in tail + chunk:
+            return True
+        tail = chunk[-(len(needle) - 1) :]
+    return False
 
 
 def _info(im: Image.Image, *, loaded: bool = True) -> ImageInfo:

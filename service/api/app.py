@@ -1,7 +1,8 @@
 """The application factory: ``create_app(settings)`` -> FastAPI.
 
 Nothing is built at import time. ``create_app`` wires the routers and the one error handler;
-the job store and the queue are opened in the lifespan (so generating the OpenAPI document
+the job store and the queue are opened in the lifespan, the storage (which connects only
+when used) with the app, (so generating the OpenAPI document
 touches no database) and closed at shutdown. With the embedded SQLite default, the lifespan
 also brings the job table's schema to head, which is a no-op once it is there.
 
@@ -24,6 +25,7 @@ from service.api.problems import install_error_handler
 from service.migrate import upgrade
 from service.queue import JobQueue
 from service.settings import Settings, get_settings
+from service.storage import open_storage
 from service.store import JobStore
 
 DESCRIPTION = """Skew-transition ("overture") videos from still images, after Nuruzzaman,
@@ -97,6 +99,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         finally:
             queue.close()
             store.close()
+            storage.close()
 
     app = FastAPI(
         title="Overture",
@@ -108,7 +111,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url=None,
         redoc_url=None,
     )
+    # Built here, not in the lifespan: it opens no connection until used, and the page's
+    # Content-Security-Policy names its origin.
+    storage = open_storage(settings)
     app.state.settings = settings
+    app.state.storage = storage
     install_error_handler(app)
     app.include_router(jobs.router)
     app.include_router(outputs.router)

@@ -1,9 +1,10 @@
 """Dependencies of the routes, as ``Annotated`` aliases.
 
-The settings, job store and queue are built once by :func:`service.api.app.create_app` (in its
-lifespan) and kept on ``app.state``; these functions only hand them out. :data:`JobDep` loads
-the job named by the path, so no handler repeats the 404 check. The trivial ones are ``async``
-so that FastAPI does not send them through the thread pool.
+The settings, job store, storage and queue are built once by
+:func:`service.api.app.create_app` (the store and queue in its lifespan) and kept on
+``app.state``; these functions only hand them out. :data:`JobDep` loads the job named by the
+path, so no handler repeats the 404 check. The trivial ones are ``async`` so that FastAPI does
+not send them through the thread pool.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from starlette.concurrency import run_in_threadpool
 from service.errors import NotFound
 from service.files import is_job_id
 from service.settings import Settings
+from service.storage import Storage
 from service.store import JobRecord, JobStore
 
 
@@ -41,9 +43,14 @@ async def get_queue(request: Request) -> Queue:
     return request.app.state.queue
 
 
+async def get_storage(request: Request) -> Storage:
+    return request.app.state.storage
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
 QueueDep = Annotated[Queue, Depends(get_queue)]
+StorageDep = Annotated[Storage, Depends(get_storage)]
 
 
 async def get_job(

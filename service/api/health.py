@@ -1,8 +1,9 @@
 """Liveness, readiness and Prometheus metrics.
 
 ``/healthz`` answers as long as the process serves requests; ``/readyz`` also reaches the
-database and the queue, and finds at least ``OVERTURE_MIN_FREE_BYTES`` free on the files
-folder (503 problem whose ``checks`` name what failed: ``database``, ``queue``, ``storage``),
+database, the queue and (objects) the bucket, and finds at least ``OVERTURE_MIN_FREE_BYTES``
+free on the files folder (objects: on the scratch folder; 503 problem whose ``checks`` name
+what failed: ``database``, ``queue``, ``storage``),
 so that a load balancer stops sending uploads to an API whose disk is full; ``/metrics`` is
 the Prometheus text exposition format (version 0.0.4), written by hand: three metric
 families do not need a client library.
@@ -15,7 +16,7 @@ import logging
 from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
-from service.api.deps import Queue, QueueDep, SettingsDep, StoreDep
+from service.api.deps import Queue, QueueDep, SettingsDep, StorageDep, StoreDep
 from service.api.problems import problems
 from service.errors import ServiceUnavailable
 from service.schemas import Health
@@ -42,19 +43,24 @@ async def healthz() -> Health:
     responses=problems(503),
     summary="Database and queue reachable, room on the files folder",
 )
-async def readyz(store: StoreDep, queue: QueueDep, settings: SettingsDep) -> Health:
+async def readyz(
+    store: StoreDep, queue: QueueDep, storage: StorageDep, settings: SettingsDep
+) -> Health:
     failed: dict[str, str] = {}
-    for name, ping in (("database", store.ping), ("queue", queue.ping)):
+    pings = [("database", store.ping), ("queue", queue.ping)]
+    if storage.remote:
+        pings.append(("storage", storage.check))
+    for name, ping in pings:
         try:
             await run_in_threadpool(ping)
         except Exception as exc:
             log.warning("readiness: %s unreachable: %s", name, exc)
             failed[name] = type(exc).__name__
     problems_seen = [f"{name} unreachable" for name in failed]
-    storage = _storage_problem(settings)
-    if storage is not None:
-        log.warning("readiness: %s", storage)
-        failed["storage"] = storage
+    full = _storage_problem(settings) if "storage" not in failed else None
+    if full is not None:
+        log.warning("readiness: %s", full)
+        failed["storage"] = full
         problems_seen.append("storage full")
     if failed:
         raise ServiceUnavailable(f"not ready: {', '.join(problems_seen)}", checks=failed)
@@ -62,14 +68,16 @@ async def readyz(store: StoreDep, queue: QueueDep, settings: SettingsDep) -> Hea
 
 
 def _storage_problem(settings: Settings) -> str | None:
-    """Why the files folder cannot take new jobs, or None (a stat: cheap for a probe)."""
+    """Why the files folder (with objects: the scratch folder, where uploads are checked)
+    cannot take new jobs, or None (a stat: cheap for a probe)."""
+    folder = "files folder" if settings.storage_kind == "file" else "scratch folder"
     try:
         free = free_bytes(settings)
     except OSError as exc:  # the folder is gone, or its network mount is
-        return f"the files folder cannot be read: {exc.strerror or exc}"
+        return f"the {folder} cannot be read: {exc.strerror or exc}"
     if free < settings.min_free_bytes:
         return (
-            f"{free} bytes free on the files folder, under OVERTURE_MIN_FREE_BYTES "
+            f"{free} bytes free on the {folder}, under OVERTURE_MIN_FREE_BYTES "
             f"({settings.min_free_bytes})"
         )
     return None
@@ -78,10 +86,23 @@ def _storage_problem(settings: Settings) -> str | None:
 def _collect(store: JobStore, queue: Queue) -> str:
     counts = store.count_by_status()
     render_sum, render_count = store.render_seconds_total()
+    age = store.oldest_queued_age() or 0.0
     lines = [
         "# HELP overture_jobs Jobs in the job table by status.",
         "# TYPE overture_jobs gauge",
         *(f'overture_jobs{{status="{status}"}} {n}' for status, n in counts.items()),
+        # The autoscaler's inputs (KEDA, an HPA on external metrics): from the job table, the
+        # truth, so every API process gives the cluster's answer.
+        "# HELP overture_jobs_queued Jobs waiting for a worker (the job table).",
+        "# TYPE overture_jobs_queued gauge",
+        f"overture_jobs_queued {counts.get('queued', 0)}",
+        "# HELP overture_jobs_running Jobs being rendered (the job table).",
+        "# TYPE overture_jobs_running gauge",
+        f"overture_jobs_running {counts.get('running', 0)}",
+        "# HELP overture_oldest_queued_job_age_seconds How long the oldest queued job has "
+        "waited since it was submitted (0 with none queued).",
+        "# TYPE overture_oldest_queued_job_age_seconds gauge",
+        f"overture_oldest_queued_job_age_seconds {age:.3f}",
         "# HELP overture_render_seconds Render time of succeeded jobs.",
         "# TYPE overture_render_seconds summary",
         f"overture_render_seconds_sum {render_sum!r}",

@@ -15,13 +15,14 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from service import submit
-from service.api.deps import JobDep, QueueDep, SettingsDep, StoreDep
+from service.api.deps import JobDep, QueueDep, SettingsDep, StorageDep, StoreDep
 from service.api.problems import problems
 from service.api.sse import job_events
 from service.api.uploads import read_job_form
 from service.errors import NotFound, ValidationFailed
-from service.files import JobFiles
+from service.files import DISK_FULL_ERRNOS, job_prefix
 from service.schemas import CURSOR_PATTERN, Job, JobList, JobStatus, job_from_record
+from service.storage import Storage
 from service.store import JobRecord
 
 log = logging.getLogger(__name__)
@@ -98,6 +99,7 @@ async def create_job(
     request: Request,
     settings: SettingsDep,
     store: StoreDep,
+    storage: StorageDep,
     queue: QueueDep,
     idempotency_key: Annotated[
         str | None,
@@ -121,19 +123,30 @@ async def create_job(
     normalised spec and the files' sha256) is remembered with the key for
     ``idempotency_key_seconds``: the same request again gets the first job (200) before the
     limits are checked, another request 422 ``idempotency-key-reused``."""
-    form = await read_job_form(
-        request, max_bytes=settings.max_upload_bytes, max_pixels=settings.max_image_pixels
-    )
-    job_request = submit.parse_spec(form.spec_text)
-    idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings)
-    existing = await run_in_threadpool(submit.remembered_job, store, idempotency)
-    if existing is not None:
-        return _job_response(existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
-    submit.check_limits(job_request, form, settings)
-    await run_in_threadpool(submit.check_queue, store, settings)
-    record, created = await run_in_threadpool(
-        submit.store_job, store, settings, job_request, form, idempotency=idempotency
-    )
+    try:
+        form = await read_job_form(
+            request,
+            max_bytes=settings.max_upload_bytes,
+            max_pixels=settings.max_image_pixels,
+            scratch=settings.scratch_path,
+        )
+    except OSError as exc:
+        if exc.errno in DISK_FULL_ERRNOS:  # the scratch copy of the upload did not fit
+            raise submit.storage_full(settings) from None
+        raise
+    try:
+        job_request = submit.parse_spec(form.spec_text)
+        idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings)
+        existing = await run_in_threadpool(submit.remembered_job, store, idempotency)
+        if existing is not None:
+            return _job_response(existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
+        submit.check_limits(job_request, form, settings)
+        await run_in_threadpool(submit.check_queue, store, settings)
+        record, created = await run_in_threadpool(
+            submit.store_job, store, storage, settings, job_request, form, idempotency=idempotency
+        )
+    finally:
+        form.discard()
     location = {"Location": f"/v1/jobs/{record.id}"}
     if not created:
         return _job_response(record, 200, location)
@@ -219,13 +232,27 @@ async def events(request: Request, store: StoreDep, job: JobDep) -> StreamingRes
     },
     summary="Cancel a queued or running job (202), delete a finished one (204)",
 )
-async def delete_job(job: JobDep, store: StoreDep, settings: SettingsDep) -> Response:
+async def delete_job(job: JobDep, store: StoreDep, storage: StorageDep) -> Response:
+    """A canceled job's inputs are removed at once (it never runs again; a worker that was
+    rendering it removes what it wrote when it sees the cancel); a deleted job's row and
+    every object go."""
     if not job.is_final and await run_in_threadpool(store.cancel, job.id):
+        await run_in_threadpool(remove_job_objects, storage, job.id)
         canceled = await run_in_threadpool(store.get, job.id)
         if canceled is not None:
             return _job_response(canceled, 202)
     # Finished (perhaps between our read and the cancel): delete it with its files.
     if not await run_in_threadpool(store.delete, job.id):
         raise NotFound(f"no job {job.id!r}")
-    await run_in_threadpool(JobFiles(settings.files_path, job.id).remove)
+    await run_in_threadpool(remove_job_objects, storage, job.id)
     return Response(status_code=204)
+
+
+def remove_job_objects(storage: Storage, job_id: str) -> None:
+    """Every object of the job (inputs, outputs, an attempt's scratch in the files folder).
+    The row is already gone or canceled: a storage that fails here leaves orphans, logged,
+    never an error to the client."""
+    try:
+        storage.delete_prefix(job_prefix(job_id))
+    except Exception:
+        log.exception("could not remove the objects of job %s", job_id)

@@ -1,10 +1,11 @@
 """The outputs of a succeeded job: the video, its thumbnails, the sprite sheet and the WebVTT
 track that maps time ranges to the sprite's tiles (what players use for scrubbing previews).
 
-Files are served by Starlette's ``FileResponse``, which does ``Accept-Ranges``, single and
-multiple ``Range`` requests and ``If-Range``; :mod:`service.api.http_headers` adds what it
+Local files are served by Starlette's ``FileResponse``, which does ``Accept-Ranges``, single
+and multiple ``Range`` requests and ``If-Range``; :mod:`service.api.http_headers` adds what it
 leaves out: ``If-None-Match`` / ``If-Modified-Since`` (304) and problem+json for a bad or
-unsatisfiable range (Starlette answers those in plain text).
+unsatisfiable range (Starlette answers those in plain text). Objects in a bucket are a 307 to
+a presigned URL, or streamed through the API with ``OVERTURE_S3_PROXY`` (:mod:`.objects`).
 """
 
 from __future__ import annotations
@@ -18,23 +19,26 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 
-from engine.media import FILE_FORMATS, OUTPUT_FORMATS, THUMBNAIL_FORMATS, SpriteSheet
-from service.api.deps import JobDep, SettingsDep
+from engine.media import THUMBNAIL_FORMATS
+from service.api.deps import JobDep, SettingsDep, StorageDep
 from service.api.http_headers import byte_ranges, not_modified
+from service.api.objects import object_response
 from service.api.problems import problems
 from service.errors import JobNotDone, NotFound
-from service.files import JobFiles
-from service.schemas import ThumbnailList, video_filename
+from service.files import job_key
+from service.media_types import MEDIA_TYPES, content_disposition, video_filename
+from service.schemas import ThumbnailList
+from service.settings import Settings
+from service.storage import Storage
 from service.store import JobRecord
+from service.webvtt import VTT_NAME, track_of
+
+# The thumbnails' folder in a job's outputs (the engine writes them there, the sprite too).
+THUMBNAILS = "thumbnails"
+VTT_MEDIA_TYPE = "text/vtt; charset=utf-8"
 
 router = APIRouter(prefix="/v1/jobs", tags=["outputs"])
 
-# Each one-file format's media type, from the format table.
-MEDIA_TYPES: dict[str, str] = {
-    name: media_type
-    for name in FILE_FORMATS
-    if (media_type := OUTPUT_FORMATS[name].media_type) is not None
-}
 # Outputs never change once a job succeeded; a client still revalidates with the ETag, since
 # a deleted job's id could in principle be reused.
 _CACHE_CONTROL = "private, max-age=0, must-revalidate"
@@ -84,12 +88,45 @@ async def file_response(
     return response
 
 
+async def stored_file(
+    request: Request,
+    storage: Storage,
+    settings: Settings,
+    job_id: str,
+    name: str,
+    media_type: str,
+    *,
+    filename: str | None = None,
+    disposition: str = "attachment",
+) -> Response:
+    """The job's stored file ``name``: served from the files folder, or (objects) a redirect
+    to it or its bytes proxied (:func:`service.api.objects.object_response`)."""
+    key = job_key(job_id, name)
+    path = storage.local_path(key)
+    if path is not None:
+        return await file_response(
+            request, path, media_type, filename=filename, disposition=disposition
+        )
+    kind = disposition if filename is not None else "inline"
+    return await object_response(
+        request, storage, settings, key, media_type, content_disposition(kind, filename)
+    )
+
+
+_REDIRECT = {
+    "description": "With objects in a bucket: a presigned URL of the file, valid for "
+    "signed_url_seconds (the bytes come from the storage).",
+    "headers": {"Location": {"schema": {"type": "string", "format": "uri"}}},
+}
+
+
 def _file_responses(*media_types: str) -> dict[int | str, dict[str, Any]]:
     content = {t: {"schema": {"type": "string", "format": "binary"}} for t in media_types}
     return {
         200: {"description": "The file.", "content": content},
         206: {"description": "The requested byte range.", "content": content},
         304: {"description": "Not modified (If-None-Match / If-Modified-Since)."},
+        307: _REDIRECT,
         **problems(404, 409, 416, 503),
     }
 
@@ -105,13 +142,16 @@ async def video(
     request: Request,
     job: JobDep,
     settings: SettingsDep,
+    storage: StorageDep,
     inline: Annotated[bool, Query(description="inline instead of attachment")] = False,
 ) -> Response:
     output = _output(job)
-    folder = JobFiles(settings.files_path, job.id).folder
-    return await file_response(
+    return await stored_file(
         request,
-        folder / output["video"],
+        storage,
+        settings,
+        job.id,
+        output["video"],
         MEDIA_TYPES[output["format"]],
         filename=video_filename(job.id, output["format"]),
         disposition="inline" if inline else "attachment",
@@ -147,6 +187,7 @@ async def thumbnail(
     request: Request,
     job: JobDep,
     settings: SettingsDep,
+    storage: StorageDep,
     k: Annotated[
         str,
         # Digits only, no leading zero: a bare int would also take " 1", "1\n", "+1", "1_0" and
@@ -164,9 +205,8 @@ async def thumbnail(
     if not 0 <= index < count:
         raise NotFound(f"job {job.id} has {count} thumbnails (0..{count - 1}); no {k}")
     fmt = output["thumbnails"]["format"]
-    files = JobFiles(settings.files_path, job.id)
-    path = files.thumbnails_dir / f"{index:05d}.{THUMBNAIL_FORMATS[fmt]}"
-    return await file_response(request, path, f"image/{fmt}")
+    name = f"{THUMBNAILS}/{index:05d}.{THUMBNAIL_FORMATS[fmt]}"
+    return await stored_file(request, storage, settings, job.id, name, f"image/{fmt}")
 
 
 def _sprite(job: JobRecord) -> dict[str, Any]:
@@ -183,38 +223,11 @@ def _sprite(job: JobRecord) -> dict[str, Any]:
     responses=_file_responses("image/jpeg"),
     summary="All thumbnails on one sheet, row by row",
 )
-async def sprite(request: Request, job: JobDep, settings: SettingsDep) -> Response:
-    path = JobFiles(settings.files_path, job.id).folder / _sprite(job)["path"]
-    return await file_response(request, path, "image/jpeg")
-
-
-def _timestamp(seconds: float) -> str:
-    millis = round(seconds * 1000)
-    hours, millis = divmod(millis, 3_600_000)
-    minutes, millis = divmod(millis, 60_000)
-    secs, millis = divmod(millis, 1000)
-    return f"{hours:02d}:{minutes:02d}:{secs:02d}.{millis:03d}"
-
-
-def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
-    """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite (the
-    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping)."""
-    sheet = SpriteSheet(
-        Path(sprite["path"]),
-        sprite["columns"],
-        sprite["rows"],
-        sprite["tile_width"],
-        sprite["tile_height"],
-    )
-    lines = ["WEBVTT", ""]
-    for k in range(frames):
-        x, y, w, h = sheet.tile(k)
-        lines += [
-            f"{_timestamp(k / fps)} --> {_timestamp((k + 1) / fps)}",
-            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{w},{h}",
-            "",
-        ]
-    return "\n".join(lines)
+async def sprite(
+    request: Request, job: JobDep, settings: SettingsDep, storage: StorageDep
+) -> Response:
+    name = _sprite(job)["path"]
+    return await stored_file(request, storage, settings, job.id, name, "image/jpeg")
 
 
 @router.get(
@@ -226,16 +239,23 @@ def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
             "description": "WebVTT: frame k covers k/fps .. (k+1)/fps.",
             "content": {"text/vtt": {"schema": {"type": "string"}}},
         },
+        307: _REDIRECT,
         **problems(404, 409, 503),
     },
     summary="WebVTT track of sprite tiles, for scrubbing previews",
 )
-async def thumbnails_vtt(job: JobDep) -> Response:
-    sprite_info = _sprite(job)
+async def thumbnails_vtt(
+    request: Request, job: JobDep, settings: SettingsDep, storage: StorageDep
+) -> Response:
+    _sprite(job)
     output = _output(job)
-    frames = _thumbnail_count(output) or int(output["frames"])
-    text = webvtt(job.id, frames, float(output["fps"]), sprite_info)
-    return Response(text, media_type="text/vtt; charset=utf-8")
+    if storage.remote:
+        # The worker stored the track beside the sprite: the same text, from the storage.
+        return await object_response(
+            request, storage, settings, job_key(job.id, VTT_NAME), VTT_MEDIA_TYPE, "inline"
+        )
+    text = track_of(job.id, output)
+    return Response(text, media_type=VTT_MEDIA_TYPE)
 
 
 # HEAD on the files, answered by FileResponse with the GET's headers and no body (a player

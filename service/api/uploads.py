@@ -3,8 +3,11 @@
 The body is counted while it streams in: a declared ``Content-Length`` over
 ``Settings.max_upload_bytes`` is refused before anything is read, and a body that turns out
 longer (chunked, or lying about its length) is cut off as soon as it passes the limit. File
-parts are spooled by Starlette's parser (memory up to 1 MB, then a temporary file), so memory
-stays bounded whatever is sent.
+parts are spooled by Starlette's parser (memory up to 1 MB, then a temporary file), then
+copied in chunks to a named file in the process's scratch folder (hashed on the way, for the
+Idempotency-Key's fingerprint), which the decode check reads from disk and the storage then
+takes (renamed into the files folder, or uploaded to the bucket in parts): memory stays
+bounded whatever is sent, and no upload is ever held in memory whole.
 
 A body must also arrive whole before anything of it is used: as many bytes as its
 ``Content-Length``, the multipart closing boundary at the end, the client still there. A cut
@@ -17,8 +20,14 @@ decoded format, never from the client's file name.
 
 from __future__ import annotations
 
+import hashlib
+import os
+import uuid
 from collections.abc import AsyncGenerator
+from pathlib import Path
+from typing import BinaryIO
 
+import anyio
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
@@ -109,8 +118,12 @@ class _WholeBodyParser(MultiPartParser):
         self.closed = True
 
 
-async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) -> JobForm:
+async def read_job_form(
+    request: Request, *, max_bytes: int, max_pixels: int, scratch: Path
+) -> JobForm:
     """Parse and check ``POST /v1/jobs``'s body: the images decoded, the spec still text.
+    The images are left as files in ``scratch`` (:meth:`JobForm.discard` removes them; an
+    error here removes them itself).
 
     A body that did not arrive whole (fewer or more bytes than its ``Content-Length``, no
     closing boundary, the client gone) is a 400 before any part of it is looked at."""
@@ -156,29 +169,72 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
                 f"form field(s) sent more than once: {', '.join(repeated)}",
                 errors=[{"field": name, "message": "sent more than once"} for name in repeated],
             )
-        foreground = await _image(form.get("foreground"), "foreground", max_pixels)
-        if foreground is None:
-            raise ValidationFailed("the foreground image is required", field="foreground")
-        background = await _image(form.get("background"), "background", max_pixels)
         spec = form.get("spec")
         if spec is not None and not isinstance(spec, str):
             raise ValidationFailed("spec must be a text field holding JSON", field="spec")
+        uploads: list[ImageUpload] = []
+        try:
+            foreground = await _image(form.get("foreground"), "foreground", max_pixels, scratch)
+            if foreground is not None:
+                uploads.append(foreground)
+            else:
+                raise ValidationFailed("the foreground image is required", field="foreground")
+            background = await _image(form.get("background"), "background", max_pixels, scratch)
+            if background is not None:
+                uploads.append(background)
+        except BaseException:
+            for upload in uploads:
+                upload.discard()
+            raise
         return JobForm(foreground=foreground, background=background, spec_text=spec)
     finally:
         await form.close()
 
 
-async def _image(part: object, role: str, max_pixels: int) -> ImageUpload | None:
+# At most this many uploads are decoded at once by one API process: a decode is CPU-bound
+# (more at once than cores gains nothing) and holds the image's pixels, so this is what bounds
+# the API's memory when many clients upload at once (bench/storage.py measures it).
+DECODE_SLOTS = max(2, os.cpu_count() or 1)
+_decoding = anyio.CapacityLimiter(DECODE_SLOTS)
+# Copying a part to the scratch folder: reads of this size, never the part at once.
+SPOOL_CHUNK_BYTES = 1024 * 1024
+
+
+def spool(source: BinaryIO, target: Path) -> tuple[int, str]:
+    """Copy ``source`` (from its start) to ``target`` in chunks; returns its size and sha256.
+    A partial file is removed if the copy fails (a full disk)."""
+    digest = hashlib.sha256()
+    size = 0
+    source.seek(0)
+    try:
+        with target.open("wb") as out:
+            while chunk := source.read(SPOOL_CHUNK_BYTES):
+                digest.update(chunk)
+                size += len(chunk)
+                out.write(chunk)
+    except BaseException:
+        target.unlink(missing_ok=True)
+        raise
+    return size, digest.hexdigest()
+
+
+async def _image(part: object, role: str, max_pixels: int, scratch: Path) -> ImageUpload | None:
     if part is None:
         return None
     if not isinstance(part, UploadFile):
         raise ValidationFailed(f"{role} must be a file", field=role)
-    data = await part.read()
-    if not data and not part.filename:
+    if not part.size and not part.filename:
         # A browser form with no file chosen sends an empty, unnamed part: no file.
         return None
+    path = scratch / f"upload-{uuid.uuid4().hex}-{role}"
+    size, sha256 = await run_in_threadpool(spool, part.file, path)
     try:
-        info = await run_in_threadpool(probe_image, data, max_pixels)
+        async with _decoding:
+            info = await run_in_threadpool(probe_image, path, max_pixels)
     except EngineError as exc:  # too many pixels (limit-exceeded), not an image (invalid-image)
+        path.unlink(missing_ok=True)
         raise as_service_error(exc, field=role) from None
-    return ImageUpload(role=role, data=data, info=info)
+    except BaseException:
+        path.unlink(missing_ok=True)
+        raise
+    return ImageUpload(role=role, path=path, length=size, sha256=sha256, info=info)

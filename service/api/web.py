@@ -29,12 +29,28 @@ _MEDIA_TYPES = {
     ".ico": "image/x-icon",
 }
 
-# The page may talk to its own origin only; blob: is for the previews of the chosen files.
-_CSP = (
-    "default-src 'self'; img-src 'self' blob: data:; media-src 'self' blob:; "
-    "style-src 'self'; script-src 'self'; connect-src 'self'; object-src 'none'; "
-    "base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
-)
+
+def content_security_policy(storage_origin: str | None = None) -> str:
+    """The page's CSP: it may talk to its own origin only (blob: is for the previews of the
+    chosen files), and to ``storage_origin`` when the outputs are redirected there (presigned
+    URLs of a bucket: the video, thumbnails and sprite it shows, the WebVTT it fetches)."""
+    extra = f" {storage_origin}" if storage_origin else ""
+    return (
+        f"default-src 'self'; img-src 'self' blob: data:{extra}; media-src 'self' blob:{extra}; "
+        f"style-src 'self'; script-src 'self'; connect-src 'self'{extra}; object-src 'none'; "
+        "base-uri 'none'; form-action 'self'; frame-ancestors 'none'"
+    )
+
+
+def _storage_origin(request: Request) -> str | None:
+    """The origin of the storage's presigned URLs, when the downloads redirect there."""
+    settings = request.app.state.settings
+    storage = getattr(request.app.state, "storage", None)
+    if storage is None or settings.s3_proxy:
+        return None
+    origin: str | None = storage.public_origin
+    return origin
+
 
 router = APIRouter(include_in_schema=False)
 
@@ -56,7 +72,7 @@ def _static_response(request: Request, path: Path) -> Response:
 def index(request: Request) -> Response:
     """The single page of the front end."""
     response = _static_response(request, STATIC_DIR / "index.html")
-    response.headers["Content-Security-Policy"] = _CSP
+    response.headers["Content-Security-Policy"] = content_security_policy(_storage_origin(request))
     return response
 
 

@@ -9,7 +9,13 @@ input and output; only :mod:`service.storage.s3` imports boto3.
 from __future__ import annotations
 
 from service.settings import Settings
-from service.storage.base import CHUNK_BYTES, ObjectMissing, Storage, StoredObject
+from service.storage.base import (
+    CHUNK_BYTES,
+    ObjectMissing,
+    Storage,
+    StorageUnavailable,
+    StoredObject,
+)
 from service.storage.local import LocalStorage
 
 __all__ = [
@@ -17,6 +23,7 @@ __all__ = [
     "LocalStorage",
     "ObjectMissing",
     "Storage",
+    "StorageUnavailable",
     "StoredObject",
     "open_storage",
 ]

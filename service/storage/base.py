@@ -11,7 +11,8 @@ Guarantees every implementation keeps:
   part of one (a rename into place; S3's PUT and CompleteMultipartUpload are atomic);
 - nothing reads a whole object into memory: files are copied, uploaded and served in
   chunks;
-- a missing key is :class:`ObjectMissing`, whatever the backend's own error.
+- a missing key is :class:`ObjectMissing`, whatever the backend's own error; a storage that
+  cannot be reached is :class:`StorageUnavailable`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,11 @@ class ObjectMissing(KeyError):
 
     def __str__(self) -> str:
         return f"no stored object {self.key!r}"
+
+
+class StorageUnavailable(Exception):
+    """The storage did not answer, or refused the service (its endpoint down, credentials
+    wrong, the bucket gone): the request or the job may succeed later (503)."""
 
 
 @dataclass(frozen=True)
@@ -124,4 +130,3 @@ class Storage(abc.ABC):
 
     def close(self) -> None:  # noqa: B027 - most backends hold nothing to close
         """Release connections (the process is done with the storage)."""
-

@@ -13,6 +13,7 @@ Content-Type and Content-Disposition; and it reads credentials the standard way
 
 from __future__ import annotations
 
+import contextlib
 import urllib.parse
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,9 +22,15 @@ from typing import TYPE_CHECKING, Any
 import boto3
 from boto3.s3.transfer import TransferConfig
 from botocore.config import Config
-from botocore.exceptions import ClientError
+from botocore.exceptions import BotoCoreError, ClientError
 
-from service.storage.base import CHUNK_BYTES, ObjectMissing, Storage, StoredObject
+from service.storage.base import (
+    CHUNK_BYTES,
+    ObjectMissing,
+    Storage,
+    StorageUnavailable,
+    StoredObject,
+)
 
 if TYPE_CHECKING:
     from mypy_boto3_s3 import S3Client
@@ -54,6 +61,20 @@ def _origin(url: str) -> str:
 
 def _missing(exc: ClientError) -> bool:
     return str(exc.response.get("Error", {}).get("Code")) in _MISSING
+
+
+@contextlib.contextmanager
+def _answers(key: str) -> Iterator[None]:
+    """boto3's errors as the interface's: ObjectMissing for a missing key (a 404, or the
+    transfer manager's ClientError for one), StorageUnavailable for the rest."""
+    try:
+        yield
+    except ClientError as exc:
+        if _missing(exc):
+            raise ObjectMissing(key) from None
+        raise StorageUnavailable(f"the storage refused {key!r}: {exc}") from exc
+    except BotoCoreError as exc:
+        raise StorageUnavailable(f"the storage cannot be reached: {exc}") from exc
 
 
 class S3Storage(Storage):
@@ -124,31 +145,24 @@ class S3Storage(Storage):
         extra: dict[str, Any] = {"ContentType": content_type}
         if disposition:
             extra["ContentDisposition"] = disposition
-        self.client.upload_file(
-            str(path), self.bucket, self.object_key(key), ExtraArgs=extra, Config=self.transfer
-        )
+        with _answers(key):
+            self.client.upload_file(
+                str(path), self.bucket, self.object_key(key), ExtraArgs=extra, Config=self.transfer
+            )
         if move:
             path.unlink(missing_ok=True)
 
     def fetch(self, key: str, destination: Path) -> Path:
         destination.parent.mkdir(parents=True, exist_ok=True)
-        try:
+        with _answers(key):
             self.client.download_file(
                 self.bucket, self.object_key(key), str(destination), Config=self.transfer
             )
-        except ClientError as exc:
-            if _missing(exc):
-                raise ObjectMissing(key) from None
-            raise
         return destination
 
     def stat(self, key: str) -> StoredObject:
-        try:
+        with _answers(key):
             head = self.client.head_object(Bucket=self.bucket, Key=self.object_key(key))
-        except ClientError as exc:
-            if _missing(exc):
-                raise ObjectMissing(key) from None
-            raise
         return StoredObject(
             key,
             int(head["ContentLength"]),
@@ -163,25 +177,22 @@ class S3Storage(Storage):
         params: dict[str, Any] = {"Bucket": self.bucket, "Key": self.object_key(key)}
         if start or stop is not None:
             params["Range"] = f"bytes={start}-{'' if stop is None else stop - 1}"
-        try:
+        with _answers(key):
             body = self.client.get_object(**params)["Body"]
-        except ClientError as exc:
-            if _missing(exc):
-                raise ObjectMissing(key) from None
-            raise
-        try:
-            yield from body.iter_chunks(CHUNK_BYTES)
-        finally:
-            body.close()
+            try:
+                yield from body.iter_chunks(CHUNK_BYTES)
+            finally:
+                body.close()
 
     def keys(self, prefix: str) -> list[str]:
         strip = len(self.object_key(""))
         found: list[str] = []
-        pages = self.client.get_paginator("list_objects_v2").paginate(
-            Bucket=self.bucket, Prefix=self.object_key(prefix)
-        )
-        for page in pages:
-            found.extend(item["Key"][strip:] for item in page.get("Contents", []))
+        with _answers(prefix):
+            pages = self.client.get_paginator("list_objects_v2").paginate(
+                Bucket=self.bucket, Prefix=self.object_key(prefix)
+            )
+            for page in pages:
+                found.extend(item["Key"][strip:] for item in page.get("Contents", []))
         return sorted(found)
 
     def delete_prefix(self, prefix: str) -> int:
@@ -190,13 +201,15 @@ class S3Storage(Storage):
             batch: list[ObjectIdentifierTypeDef] = [
                 {"Key": self.object_key(k)} for k in keys[first : first + 1000]
             ]
-            self.client.delete_objects(
-                Bucket=self.bucket, Delete={"Objects": batch, "Quiet": True}
-            )
+            with _answers(prefix):
+                self.client.delete_objects(
+                    Bucket=self.bucket, Delete={"Objects": batch, "Quiet": True}
+                )
         return len(keys)
 
     def check(self) -> None:
-        self.client.head_bucket(Bucket=self.bucket)
+        with _answers(self.bucket):
+            self.client.head_bucket(Bucket=self.bucket)
 
     def presign(
         self,

@@ -310,13 +310,16 @@ def test_failed_job_carries_its_error(client) -> None:
 
 
 def test_delete_cancels_a_queued_job_then_deletes_it(client) -> None:
+    """A canceled job never runs again: its inputs go at once (issue 12: cancel removes the
+    objects), its row stays canceled until the second DELETE."""
     job_id = submit(client).json()["id"]
     folder = JobFiles(client.settings.files_path, job_id).folder
+    assert (folder / "inputs").is_dir()
     response = client.delete(f"/v1/jobs/{job_id}")
     assert response.status_code == 202
     assert response.json()["status"] == "canceled"
     assert client.get(f"/v1/jobs/{job_id}").json()["status"] == "canceled"
-    assert folder.exists()
+    assert not folder.exists()
     assert client.delete(f"/v1/jobs/{job_id}").status_code == 204
     assert not folder.exists()
     assert_problem(client.get(f"/v1/jobs/{job_id}"), 404, "not-found")

@@ -1,0 +1,52 @@
+"""What a stored file is to HTTP: its Content-Type and Content-Disposition, one table for the
+API (which serves or redirects to the files) and the worker (which stores them with these
+headers, so that a presigned download answers with them too)."""
+
+from __future__ import annotations
+
+import mimetypes
+from pathlib import PurePosixPath
+
+from engine.media import FILE_FORMATS, OUTPUT_FORMATS
+
+# Each one-file format's media type, from the format table.
+MEDIA_TYPES: dict[str, str] = {
+    name: media_type
+    for name in FILE_FORMATS
+    if (media_type := OUTPUT_FORMATS[name].media_type) is not None
+}
+# By suffix, for the other outputs (thumbnails, sprite, poster, WebVTT), set here rather than
+# read from the machine's mime.types, which differs between hosts.
+_BY_SUFFIX: dict[str, str] = {
+    ".jpg": "image/jpeg",
+    ".jpeg": "image/jpeg",
+    ".png": "image/png",
+    ".webp": "image/webp",
+    ".gif": "image/gif",
+    ".vtt": "text/vtt; charset=utf-8",
+}
+OCTET_STREAM = "application/octet-stream"
+
+
+def video_filename(job_id: str, format: str) -> str:
+    """The download name of a job's video: ``overture-<id>`` and the format's suffix."""
+    return f"overture-{job_id}{OUTPUT_FORMATS[format].suffix}"
+
+
+def media_type_of(name: str, format: str | None = None) -> str:
+    """The Content-Type of a stored output: the format's (the video, ``format`` given), else
+    by the name's suffix."""
+    if format is not None and format in MEDIA_TYPES:
+        return MEDIA_TYPES[format]
+    suffix = PurePosixPath(name).suffix.lower()
+    return _BY_SUFFIX.get(suffix) or mimetypes.guess_type(name)[0] or OCTET_STREAM
+
+
+def content_disposition(kind: str, filename: str | None = None) -> str:
+    """``attachment`` / ``inline`` with an ASCII file name (ours always are: a job id and a
+    suffix), quoted as RFC 6266 asks."""
+    if filename is None:
+        return kind
+    if not filename.isascii() or any(c in filename for c in '"\\\r\n'):
+        raise ValueError(f"not a plain download name: {filename!r}")
+    return f'{kind}; filename="{filename}"'
