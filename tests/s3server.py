@@ -90,8 +90,13 @@ def start_s3_server(log: Path) -> S3Server:
         return httpx.get(f"{server.endpoint}/moto-api/", timeout=2).status_code < 500
 
     try:
-        wait_for(answering, timeout=60, interval=0.1, what="moto's S3 server to answer",
-                 retry_on=(httpx.HTTPError,))
+        wait_for(
+            answering,
+            timeout=60,
+            interval=0.1,
+            what="moto's S3 server to answer",
+            retry_on=(httpx.HTTPError,),
+        )
     except BaseException:
         stop_s3_server(server)
         raise
@@ -151,4 +156,3 @@ def s3_env(s3_server: S3Server, s3_bucket: str) -> dict[str, str]:
 def without_aws(env: dict[str, str]) -> dict[str, str]:
     """``env`` without the machine's AWS variables (a process started for a test)."""
     return {k: v for k, v in env.items() if k not in AWS_NAMES}
-

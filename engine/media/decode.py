@@ -39,9 +39,7 @@ class ImageInfo:
     mode: str
 
 
-def probe_image(
-    data: bytes | str | os.PathLike[str], max_pixels: int | None = None
-) -> ImageInfo:
+def probe_image(data: bytes | str | os.PathLike[str], max_pixels: int | None = None) -> ImageInfo:
     """Decode ``data`` completely and describe it.
 
     Parameters
