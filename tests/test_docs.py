@@ -48,7 +48,7 @@ def test_design_layout_names_every_module_in_its_folder() -> None:
 def test_readme_settings_table_lists_every_setting() -> None:
     text = (REPO / "README.md").read_text()
     section = text.split("## Settings", 1)[1].split("\n## ", 1)[0]
-    documented = set(re.findall(r"^\| `(OVERTURE_[A-Z_]+)` \|", section, re.MULTILINE))
+    documented = set(re.findall(r"^\| `(OVERTURE_[A-Z0-9_]+)` \|", section, re.MULTILINE))
     settings = {f"OVERTURE_{name.upper()}" for name in Settings.model_fields}
     assert sorted(settings - documented) == [], "settings missing from the README's table"
     assert sorted(documented - settings) == [], "the README's table names unknown settings"
