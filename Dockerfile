@@ -32,7 +32,7 @@ FROM python:3.11-slim AS runtime
 RUN groupadd --system --gid 10001 overture \
  && useradd --system --uid 10001 --gid overture --home-dir /home/overture --create-home \
         --shell /usr/sbin/nologin overture \
- && mkdir -p /data/files \
+ && mkdir -p /data/files /data/scratch \
  && chown -R overture:overture /data
 
 COPY --from=build /opt/overture /opt/overture

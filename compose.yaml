@@ -1,5 +1,6 @@
 # Overture scaled out on one Docker host: API and workers as separate containers sharing a
-# PostgreSQL job table, a Redis queue and one files volume. See "Scaling out" in README.md.
+# PostgreSQL job table, a Redis queue and a MinIO bucket (S3), and no folder: each container
+# has its own scratch space. See "Scaling out" in README.md.
 #
 #   docker compose up --build -d
 #   docker compose up -d --scale worker=4
@@ -12,7 +13,15 @@ x-overture-env: &overture-env
   OVERTURE_DATABASE_URL: postgresql+psycopg://overture:overture@postgres:5432/overture
   OVERTURE_QUEUE_URL: redis://redis:6379/0
   OVERTURE_DATA_DIR: /data
-  OVERTURE_FILES_DIR: /data/files
+  # Inputs and outputs are objects in MinIO's bucket (created by minio-init); downloads are
+  # redirected to presigned URLs, which name the endpoint as a browser on this host reaches it.
+  OVERTURE_STORAGE_URL: s3://overture/jobs
+  OVERTURE_S3_ENDPOINT_URL: http://minio:9000
+  OVERTURE_S3_PUBLIC_ENDPOINT_URL: http://localhost:9000
+  OVERTURE_SCRATCH_DIR: /data/scratch
+  AWS_ACCESS_KEY_ID: overture
+  AWS_SECRET_ACCESS_KEY: overture-secret
+  AWS_REGION: us-east-1
   OVERTURE_LEASE_SECONDS: "20"
   OVERTURE_HEARTBEAT_SECONDS: "2"
   OVERTURE_MAX_ATTEMPTS: "3"
@@ -21,8 +30,6 @@ x-overture: &overture
   image: overture:latest
   build: .
   restart: unless-stopped
-  volumes:
-    - files:/data/files
 
 services:
   postgres:
@@ -39,6 +46,36 @@ services:
       timeout: 3s
       retries: 20
     restart: unless-stopped
+
+  # S3-compatible object storage: every input, video, thumbnail and sprite. Port 9000 is
+  # published so that the presigned URLs the API hands out work from this host's browser.
+  minio:
+    image: minio/minio
+    command: ["server", "/data", "--console-address", ":9001"]
+    environment:
+      MINIO_ROOT_USER: overture
+      MINIO_ROOT_PASSWORD: overture-secret
+    ports:
+      - "9000:9000"
+    volumes:
+      - objects:/data
+    healthcheck:
+      test: ["CMD", "mc", "ready", "local"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+    restart: unless-stopped
+
+  # Creates the bucket once MinIO answers, then exits (safe to run again: --ignore-existing).
+  minio-init:
+    image: minio/mc
+    entrypoint: ["/bin/sh", "-c"]
+    command:
+      - mc alias set store http://minio:9000 overture overture-secret && mc mb --ignore-existing store/overture
+    restart: "no"
+    depends_on:
+      minio:
+        condition: service_healthy
 
   redis:
     image: redis:7
@@ -87,6 +124,8 @@ services:
         condition: service_healthy
       redis:
         condition: service_healthy
+      minio-init:
+        condition: service_completed_successfully
       migrate:
         condition: service_completed_successfully
 
@@ -101,12 +140,12 @@ services:
       OVERTURE_WORKERS: "2"
     stop_grace_period: 30s
     healthcheck:
-      # A worker serves no HTTP: healthy means it reaches the job table and the queue.
+      # A worker serves no HTTP: healthy means it reaches the job table, the queue and the bucket.
       test:
         - CMD
         - python
         - -c
-        - "from service.settings import get_settings; from service.store import JobStore; from service.queue import JobQueue; s = get_settings(); JobStore.from_url(s.resolved_database_url).ping(); JobQueue(s).ping()"
+        - "from service.settings import get_settings; from service.store import JobStore; from service.queue import JobQueue; from service.storage import open_storage; s = get_settings(); JobStore.from_url(s.resolved_database_url).ping(); JobQueue(s).ping(); open_storage(s).check()"
       interval: 15s
       timeout: 10s
       start_period: 30s
@@ -116,11 +155,12 @@ services:
         condition: service_healthy
       redis:
         condition: service_healthy
+      minio-init:
+        condition: service_completed_successfully
       migrate:
         condition: service_completed_successfully
 
 volumes:
-  # Inputs, videos and thumbnails, shared by api and worker. On several hosts, back it with a
-  # network file system (NFS, EFS, CephFS...) mounted at the same path.
-  files:
+  # MinIO's objects (inputs, videos, thumbnails); api and worker share nothing else on disk.
+  objects:
   pgdata:

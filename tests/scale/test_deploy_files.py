@@ -319,31 +319,50 @@ def test_compose_variables_are_settings_fields(monkeypatch: pytest.MonkeyPatch) 
         assert (queue.scheme, queue.hostname, queue.port) == ("redis", "redis", 6379)
 
 
-def test_compose_files_volume_is_where_api_and_worker_look(
+def test_compose_storage_is_the_minio_bucket_and_nothing_else_is_shared(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
+    """api and worker keep inputs and outputs in the bucket minio-init creates, reach MinIO by
+    its service name with the credentials MinIO is given, hand out presigned URLs on the port
+    MinIO publishes, and share no volume: each has its own scratch folder in the image."""
     spec = compose()
-    mounted: dict[str, str] = {}
+    services = spec["services"]
+    minio = services["minio"]
+    assert minio["image"].split(":")[0] == "minio/minio"
+    init = services["minio-init"]
+    assert init["image"].split(":")[0] == "minio/mc"
+    assert init["depends_on"]["minio"]["condition"] == "service_healthy"
+    script = " ".join(init["command"]) if isinstance(init["command"], list) else init["command"]
+    (alias_url, user, password) = re.search(r"mc alias set \S+ (\S+) (\S+) (\S+)", script).groups()
+    buckets = re.findall(r"mc mb (?:--ignore-existing )?\S+?/(\S+)", script)
+    assert buckets, script
+    root = minio["environment"]
+    assert (user, password) == (root["MINIO_ROOT_USER"], root["MINIO_ROOT_PASSWORD"])
+    minio_port = 9000  # `minio server` listens on :9000 unless --address says otherwise
+    assert "--address" not in minio["command"]
+    assert urllib.parse.urlsplit(alias_url).port == minio_port
+    published = {str(p).split(":")[-1]: str(p).split(":")[0] for p in minio["ports"]}
     for service in APP_SERVICES:
-        files_path = str(settings_for(service_env(service), monkeypatch).files_path)
-        volumes = spec["services"][service].get("volumes", [])
-        names = [
-            v.split(":")[0]
-            for v in volumes
-            if isinstance(v, str) and v.split(":")[1].rstrip("/") in _parents(files_path)
-        ]
-        assert names, f"{service}: nothing is mounted at {files_path} (OVERTURE_FILES_DIR)"
-        mounted[service] = names[0]
-    assert mounted["api"] == mounted["worker"], "API and workers must share one files volume"
-    assert mounted["api"] in spec["volumes"], "a named volume, declared at the top level"
-    # The image makes the folder (owned by its user) so a fresh named volume is writable.
-    run = " ".join(i.args for i in final_stage() if i.keyword == "RUN")
-    assert str(settings_for(service_env("api"), monkeypatch).files_path) in run
-
-
-def _parents(path: str) -> set[str]:
-    p = Path(path)
-    return {str(p), *(str(q) for q in p.parents if str(q) != "/")}
+        env = service_env(service)
+        settings = settings_for(env, monkeypatch)
+        assert settings.storage_kind == "s3", service
+        assert settings.storage_url is not None
+        bucket = urllib.parse.urlsplit(settings.storage_url).netloc
+        assert bucket in buckets, f"{service} uses {bucket!r}, minio-init creates {buckets}"
+        endpoint = urllib.parse.urlsplit(settings.s3_endpoint_url or "")
+        assert (endpoint.hostname, endpoint.port) == ("minio", minio_port)
+        assert (env["AWS_ACCESS_KEY_ID"], env["AWS_SECRET_ACCESS_KEY"]) == (user, password)
+        public = urllib.parse.urlsplit(settings.s3_public_endpoint_url or "")
+        assert public.hostname == "localhost" and published.get(str(minio_port)) == str(
+            public.port
+        ), "presigned URLs name the port MinIO publishes"
+        depends = services[service]["depends_on"]
+        assert depends["minio-init"]["condition"] == "service_completed_successfully"
+        assert not services[service].get("volumes"), f"{service} shares no folder"
+        # The image makes the scratch folder (owned by its user).
+        run = " ".join(i.args for i in final_stage() if i.keyword == "RUN")
+        assert str(settings.scratch_path) in run
+    assert "objects" in spec["volumes"] and "objects:/data" in minio["volumes"]
 
 
 def test_compose_waits_for_healthy_dependencies() -> None:
@@ -362,6 +381,7 @@ def test_compose_waits_for_healthy_dependencies() -> None:
                 dep
                 for dep, rule in depends.items()
                 if rule["condition"] == "service_completed_successfully"
+                and str(services[dep].get("image", "")).startswith("overture")
                 and parse(overture_command(dep)).command == "migrate"
             ]
             assert migrators, f"{name} skips migrations but waits for no `overture migrate`"
@@ -369,10 +389,11 @@ def test_compose_waits_for_healthy_dependencies() -> None:
 
 @pytest.mark.scale
 def test_worker_health_check_passes_against_real_servers_and_fails_without(
-    pg_schema: Any, queue_name: str, redis_client: Any
+    pg_schema: Any, queue_name: str, redis_client: Any, s3_env: dict[str, str]
 ) -> None:
-    """The worker's probe is real code: run it against this machine's servers, then against
-    a port where nothing listens."""
+    """The worker's probe is real code: run it against this machine's servers (and moto's S3
+    server for MinIO), then against a port where nothing listens: the queue's, then the
+    storage's."""
     test = compose()["services"]["worker"]["healthcheck"]["test"]
     assert test[:3] == ["CMD", "python", "-c"], test
     env = {k: v for k, v in os.environ.items() if not k.startswith(PREFIX)}
@@ -381,14 +402,20 @@ def test_worker_health_check_passes_against_real_servers_and_fails_without(
         OVERTURE_DATABASE_URL=pg_schema.sqlalchemy_url(),
         OVERTURE_QUEUE_URL=f"redis://{REDIS_HOST}:{REDIS_PORT}/0",
         OVERTURE_QUEUE_NAME=queue_name,
+        **s3_env,
     )
     # In the image `python` is the venv's; here it is this interpreter.
     probe = [sys.executable, *test[2:]]
     ok = subprocess.run(probe, env=env, cwd=REPO, capture_output=True, timeout=60)
     assert ok.returncode == 0, ok.stderr.decode(errors="replace")
+    queue_url = env["OVERTURE_QUEUE_URL"]
     env["OVERTURE_QUEUE_URL"] = f"redis://127.0.0.1:{free_port()}/0"
     down = subprocess.run(probe, env=env, cwd=REPO, capture_output=True, timeout=60)
     assert down.returncode != 0, "the probe must fail when the queue is unreachable"
+    env["OVERTURE_QUEUE_URL"] = queue_url
+    env["OVERTURE_S3_ENDPOINT_URL"] = f"http://127.0.0.1:{free_port()}"
+    gone = subprocess.run(probe, env=env, cwd=REPO, capture_output=True, timeout=60)
+    assert gone.returncode != 0, "the probe must fail when the storage is unreachable"
 
 
 # -- README ----------------------------------------------------------------------------------
