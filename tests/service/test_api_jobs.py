@@ -489,6 +489,34 @@ def test_metrics_count_jobs_render_time_and_queue_depth(client) -> None:
     assert samples["overture_queue_depth"] == 3
 
 
+def test_metrics_give_the_autoscaler_queued_running_and_the_oldest_wait(client) -> None:
+    """What KEDA or an HPA scales on, from the job table: queued and running jobs and how
+    long the oldest queued one has waited since it was submitted (0 when none waits)."""
+    from service.store import jobs
+
+    ids = [submit(client, {"frames": 3, "hold": 0}).json()["id"] for _ in range(4)]
+    store = worker_store(client)
+    try:
+        assert store.claim(ids[3], "w:1:a", 60) is not None
+        # The oldest queued job was submitted two minutes ago (set in the row, as the API
+        # would have written it then).
+        with store.engine.begin() as conn:
+            conn.execute(
+                jobs.update().where(jobs.c.id == ids[1]).values(created_at=time.time() - 120)
+            )
+        samples = _metrics(client)
+        assert samples["overture_jobs_queued"] == 3
+        assert samples["overture_jobs_running"] == 1
+        assert 120 <= samples["overture_oldest_queued_job_age_seconds"] < 180
+        for job_id in ids[:3]:
+            client.delete(f"/v1/jobs/{job_id}")
+        samples = _metrics(client)
+        assert samples["overture_jobs_queued"] == 0
+        assert samples["overture_oldest_queued_job_age_seconds"] == 0
+    finally:
+        store.close()
+
+
 def test_the_store_decides_whether_a_job_is_read_in_the_thread_pool(
     client, monkeypatch: pytest.MonkeyPatch
 ) -> None:
