@@ -122,7 +122,11 @@ class Proc:
 
 @dataclass
 class Cluster:
-    """API and worker processes sharing one environment, like hosts sharing a deployment."""
+    """API and worker processes sharing one environment, like hosts sharing a deployment.
+
+    With objects in a bucket (``OVERTURE_STORAGE_URL=s3://...``) the hosts share no folder:
+    each process gets its own data, files and scratch folders (:attr:`isolated`), so the
+    bucket, PostgreSQL and the queue are all they have in common."""
 
     env: dict[str, str]
     logs: Path
@@ -154,12 +158,13 @@ class Cluster:
         log = self.logs / f"{name}.log"
         handle = log.open("ab")
         argv = OVERTURE + args
+        env = {**self.host_dirs(name), **(env or {})}
         if gate is not None:
             argv = ["sh", "-c", f'read _ < /dev/fd/{gate}; exec "$0" "$@"', *argv]
             popen["pass_fds"] = (gate,)
         popen_proc = subprocess.Popen(
             argv,
-            env={**self.env, **(env or {})},
+            env={**self.env, **env},
             cwd=REPO,
             stdin=subprocess.DEVNULL,
             stdout=handle,
@@ -171,6 +176,26 @@ class Cluster:
         proc = Proc(name=name, args=args, popen=popen_proc, log=log)
         self.procs.append(proc)
         return proc
+
+    @property
+    def isolated(self) -> bool:
+        return self.env.get("OVERTURE_STORAGE_URL", "").startswith("s3://")
+
+    def host_dirs(self, name: str) -> dict[str, str]:
+        """A host's own folders when the hosts share none (:attr:`isolated`)."""
+        if not self.isolated:
+            return {}
+        root = self.logs.parent / "hosts" / name
+        return {
+            "OVERTURE_DATA_DIR": str(root / "data"),
+            "OVERTURE_FILES_DIR": str(root / "files"),
+            "OVERTURE_SCRATCH_DIR": str(root / "scratch"),
+        }
+
+    def host_files(self) -> list[Path]:
+        """Every file left in the hosts' own folders (isolated: logs and SQLite aside)."""
+        root = self.logs.parent / "hosts"
+        return sorted(p for p in root.rglob("*") if p.is_file()) if root.exists() else []
 
     def migrate(self) -> None:
         result = subprocess.run(
@@ -301,6 +326,38 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]) ->
 @pytest.fixture(params=["redis", "postgres"])
 def queue_kind(request: pytest.FixtureRequest) -> str:
     return str(request.param)
+
+
+@pytest.fixture(params=["files", "s3"])
+def storage_env(request: pytest.FixtureRequest) -> dict[str, str]:
+    """Where the cluster keeps inputs and outputs: the shared folder (files), or a bucket of
+    moto's S3 server with nothing else shared (s3: the hosts get their own folders)."""
+    if request.param == "files":
+        return {}
+    return dict(request.getfixturevalue("s3_env"))
+
+
+def stored_outputs(cluster: Cluster, pattern: str = "overture.*") -> list[str]:
+    """The job outputs named ``pattern`` the cluster stored: in the shared folder, or as
+    objects of its bucket (read with boto3, not through our code)."""
+    import fnmatch
+    import urllib.parse
+
+    import boto3
+
+    url = cluster.env.get("OVERTURE_STORAGE_URL", "")
+    if not url.startswith("s3://"):
+        files = Path(cluster.env["OVERTURE_FILES_DIR"])
+        return sorted(p.relative_to(files).as_posix() for p in files.glob(f"*/*/{pattern}"))
+    bucket = urllib.parse.urlsplit(url).netloc
+    client = boto3.client("s3", endpoint_url=cluster.env["OVERTURE_S3_ENDPOINT_URL"])
+    keys = [
+        item["Key"]
+        for page in client.get_paginator("list_objects_v2").paginate(Bucket=bucket)
+        for item in page.get("Contents", [])
+    ]
+    client.close()
+    return sorted(k for k in keys if fnmatch.fnmatch(k.rsplit("/", 1)[-1], pattern))
 
 
 @pytest.fixture

@@ -37,6 +37,7 @@ from .conftest import (
     free_port,
     get_job,
     png_bytes,
+    stored_outputs,
     submit,
     wait_for,
 )
@@ -72,7 +73,7 @@ def wait_final(api_url: str, job_id: str, timeout: float = 120) -> dict[str, Any
 
 def video_frames(api_url: str, job_id: str, tmp_path: Path) -> int:
     """Download the video through the API and count its frames with ffmpeg."""
-    response = httpx.get(f"{api_url}/v1/jobs/{job_id}/video", timeout=30)
+    response = httpx.get(f"{api_url}/v1/jobs/{job_id}/video", timeout=30, follow_redirects=True)
     assert response.status_code == 200, response.text
     path = tmp_path / f"{job_id}.mp4"
     path.write_bytes(response.content)
@@ -106,9 +107,15 @@ def redis_env(pg_schema: PgSchema, queue_name: str) -> dict[str, str]:
 
 
 def test_worker_killed_mid_job_is_redone_by_another_worker(
-    redis_env: dict[str, str], pg_schema: PgSchema, make_cluster: Any, tmp_path: Path
+    redis_env: dict[str, str],
+    storage_env: dict[str, str],
+    pg_schema: PgSchema,
+    make_cluster: Any,
+    tmp_path: Path,
 ) -> None:
-    cluster = make_cluster(**redis_env)
+    """On the shared folder and on a bucket with nothing else shared (the survivor fetches
+    the inputs into its own scratch folder and uploads the outputs)."""
+    cluster = make_cluster(**redis_env, **storage_env)
     cluster.migrate()
     api = cluster.api(migrate=False)
     workers = [cluster.worker(f"worker-{n}", migrate=False) for n in (1, 2)]
@@ -134,9 +141,13 @@ def test_worker_killed_mid_job_is_redone_by_another_worker(
 
 
 def test_all_workers_killed_and_restarted_lose_nothing(
-    redis_env: dict[str, str], pg_schema: PgSchema, make_cluster: Any, tmp_path: Path
+    redis_env: dict[str, str],
+    storage_env: dict[str, str],
+    pg_schema: PgSchema,
+    make_cluster: Any,
+    tmp_path: Path,
 ) -> None:
-    cluster = make_cluster(**redis_env)
+    cluster = make_cluster(**redis_env, **storage_env)
     cluster.migrate()
     api = cluster.api(migrate=False)
     first = [cluster.worker(f"worker-{n}", migrate=False) for n in (1, 2)]
@@ -161,8 +172,7 @@ def test_all_workers_killed_and_restarted_lose_nothing(
         expected = 2 if job["id"] in interrupted else 1
         assert job["attempts"] == expected, (job["id"], job["attempts"], interrupted)
         assert video_frames(api.url, job["id"], tmp_path) == spec["frames"]
-    videos = list(Path(cluster.env["OVERTURE_FILES_DIR"]).glob("*/*/overture.mp4"))
-    assert len(videos) == len(ids)
+    assert len(stored_outputs(cluster, "overture.mp4")) == len(ids)
 
 
 # -- Redis restarted -------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from .conftest import (
     PgSchema,
     get_job,
     png_bytes,
+    stored_outputs,
     submit,
     wait_for,
 )
@@ -112,6 +113,28 @@ def test_two_apis_three_workers_render_every_job_exactly_once(
 ) -> None:
     # Leases far longer than any render here: a second attempt can only mean a bug.
     cluster = make_cluster(**scaled_env, OVERTURE_LEASE_SECONDS="30")
+    every_job_rendered_exactly_once(cluster, pg_schema, queue_kind)
+
+
+def test_two_apis_three_workers_sharing_only_a_bucket_render_every_job_exactly_once(
+    pg_schema: PgSchema, queue_name: str, s3_env: dict[str, str], make_cluster: Any
+) -> None:
+    """No shared folder: each of the five processes has its own data, files and scratch
+    folders; inputs and outputs live in the bucket (moto's S3 server), downloads redirect."""
+    cluster = make_cluster(
+        OVERTURE_DATABASE_URL=pg_schema.sqlalchemy_url(),
+        OVERTURE_QUEUE_URL=f"redis://{REDIS_HOST}:{REDIS_PORT}/0",
+        OVERTURE_QUEUE_NAME=queue_name,
+        OVERTURE_LEASE_SECONDS="30",
+        **s3_env,
+    )
+    assert cluster.isolated
+    every_job_rendered_exactly_once(cluster, pg_schema, "redis")
+
+
+def every_job_rendered_exactly_once(cluster: Cluster, pg_schema: PgSchema, queue_kind: str) -> None:
+    """30 jobs through two APIs and three workers: each rendered once, by one worker, served
+    by both APIs alike."""
     cluster.migrate()
     apis = [cluster.api(f"api-{n}", wait=False, migrate=False) for n in (1, 2)]
     for n in (1, 2, 3):
@@ -163,10 +186,13 @@ def test_two_apis_three_workers_render_every_job_exactly_once(
         seen = [get_job(api.url, job_id) for api in apis]
         assert seen[0] == seen[1]
         assert seen[0]["status"] == "succeeded" and seen[0]["attempts"] == 1
-        # The output is served by the API that did not accept the upload: shared files.
+        # The output is served by the API that did not accept the upload: shared files, or
+        # (a bucket) a redirect to it.
         other = apis[(index + 1) % 2]
-        video = httpx.get(f"{other.url}/v1/jobs/{job_id}/video", timeout=30)
+        video = httpx.get(f"{other.url}/v1/jobs/{job_id}/video", timeout=30, follow_redirects=True)
         assert video.status_code == 200
+        if cluster.isolated:
+            assert video.history and video.history[0].status_code == 307
         sizes = zip_frames(video.content)
         assert len(sizes) == seen[0]["output"]["frames"] == 5
         width = 48 + 2 * (index % 4)
@@ -187,8 +213,13 @@ def test_two_apis_three_workers_render_every_job_exactly_once(
             ).fetchall()
         assert ("huey_task",) in tables, tables
 
-    # One output per job in the shared folder, and no attempt's scratch space left behind.
+    # One output per job in the shared folder or the bucket, and no attempt's scratch space
+    # left behind (nor, with a bucket, any file in a host's own folders).
+    assert len(stored_outputs(cluster)) == JOBS
     files = Path(cluster.env["OVERTURE_FILES_DIR"])
-    videos = sorted(files.glob("*/*/overture.*"))
-    assert len(videos) == JOBS
-    assert not list(files.glob("*/*/work"))
+    if cluster.isolated:
+        assert not files.exists(), "no shared folder"
+        kept = [p for p in cluster.host_files() if {"scratch", "files"} & set(p.parts)]
+        assert kept == [], kept
+    else:
+        assert not list(files.glob("*/*/work"))
