@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import importlib
 import logging
 import os
 import signal
@@ -358,6 +359,9 @@ def _worker_started() -> None:
     started = time.monotonic()
     try:
         warm_up()
+        if get_settings().storage_kind == "s3":
+            # boto3 and botocore take most of a second to import: not on the first job.
+            importlib.import_module("service.storage.s3")
     except Exception:
         # A job would meet the same problem and fail with its reason; nothing to stop for.
         logger.exception("engine warm-up failed")

@@ -561,3 +561,35 @@ def test_every_public_name_of_the_package_loads_from_its_module() -> None:
         value = getattr(media, name)
         module = importlib.import_module(f"engine.media.{media._EXPORTS[name]}")
         assert value is getattr(module, name)
+
+
+def test_probe_reads_a_file_from_disk_with_the_same_checks_as_its_bytes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """An upload is checked from its scratch file (never read into memory whole): the same
+    answer as for its bytes, and the same refusals (truncated, empty, too many pixels, not an
+    image). The PNG end marker is found across the scan's chunk boundary too."""
+    import engine.media.decode as decode
+
+    good = tmp_path / "good.png"
+    good.write_bytes(PNG)
+    assert probe_image(good) == probe_image(PNG) == ImageInfo(64, 48, "PNG", "RGB")
+    # The IEND chunk straddles two reads of the scan.
+    monkeypatch.setattr(decode, "_SCAN_BYTES", len(PNG) - 5)
+    assert probe_image(good) == ImageInfo(64, 48, "PNG", "RGB")
+    cases = {
+        "cut.png": (PNG[: len(PNG) // 2], ImageDecodeError),
+        "no-end.png": (PNG[: PNG.rindex(b"IEND") - 4], ImageDecodeError),
+        "empty.png": (b"", ImageDecodeError),
+        "page.png": (b"<!doctype html><html></html>", ImageDecodeError),
+    }
+    for name, (data, error) in cases.items():
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(error) as raised:
+            probe_image(path)
+        assert str(tmp_path) not in str(raised.value), "no path in the message"
+    with pytest.raises(ImageTooLargeError):
+        probe_image(good, max_pixels=100)
+    with pytest.raises(ImageError):
+        probe_image(tmp_path / "missing.png")
