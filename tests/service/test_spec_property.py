@@ -10,6 +10,7 @@ derandomized and bounded (12 examples per format, a few seconds) so that CI is s
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import tempfile
@@ -43,7 +44,14 @@ def image(width: int, height: int, seed: int, alpha: bool) -> bytes:
 
 
 def upload(role: str, data: bytes) -> ImageUpload:
-    return ImageUpload(role=role, data=data, info=probe_image(data, SETTINGS.max_image_pixels))
+    # check_limits reads what decoding found; the scratch file is the API's (never read here).
+    return ImageUpload(
+        role=role,
+        path=Path(tempfile.gettempdir()) / "not-stored",
+        length=len(data),
+        sha256=hashlib.sha256(data).hexdigest(),
+        info=probe_image(data, SETTINGS.max_image_pixels),
+    )
 
 
 sides = st.integers(1, 13)
