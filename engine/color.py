@@ -9,9 +9,23 @@ from PIL import ImageColor
 from engine.errors import ColorError
 
 RGB = tuple[int, int, int]
+#: The background colour that is none: the frames keep an alpha channel.
+TRANSPARENT = "transparent"
 
 _TRIPLET = re.compile(r"^\s*(\d{1,3})\s*,\s*(\d{1,3})\s*,\s*(\d{1,3})\s*$")
 _HEX = re.compile(r"^#(?:[0-9a-fA-F]{3}|[0-9a-fA-F]{6})$")
+
+
+def parse_background(text: str | RGB | list[int]) -> RGB | str:
+    """A background colour: :func:`parse_color`'s triple, or :data:`TRANSPARENT` for
+    ``transparent`` (any case, spaces around)."""
+    if isinstance(text, str) and text.strip().lower() == TRANSPARENT:
+        return TRANSPARENT
+    try:
+        return parse_color(text)
+    except ColorError as exc:
+        message = exc.message.replace("or r,g,b", "r,g,b or transparent")
+        raise ColorError(message, value=exc.value) from None
 
 
 def parse_color(text: str | RGB | list[int]) -> RGB:

@@ -110,7 +110,7 @@ class FrameRenderer:
                     value=bg.shape,
                 )
             bg = _in_order(bg, channels)
-        red, green, blue = spec.background_color
+        red, green, blue = spec.fill
         self._color = (blue, green, red) if channels == "bgr" else (red, green, blue)
         self.spec = spec
         self.shape = (rows, cols, 3)

@@ -71,6 +71,7 @@ class RenderResult:
     thumbnail_height: int = 0
     thumbnail_format: str | None = None
     poster: int = 0
+    poster_path: Path | None = None
 
     @property
     def duration(self) -> float:
@@ -95,6 +96,7 @@ class RenderResult:
             "fps": self.fps,
             "duration": self.duration,
             "poster": self.poster,
+            "poster_path": None if self.poster_path is None else name(self.poster_path),
             "video": name(self.output),
             "thumbnails": None
             if self.thumbnail_format is None
@@ -141,6 +143,7 @@ def render_overture(
     *,
     background: Source | None = None,
     thumbnails: str | os.PathLike[str] | None = None,
+    poster: str | os.PathLike[str] | None = None,
     on_progress: ProgressCallback | None = None,
     should_stop: StopCallback | None = None,
     max_image_pixels: int | None = None,
@@ -164,6 +167,11 @@ def render_overture(
     thumbnails : path, optional
         The folder to write a thumbnail per frame into, ``{k:05d}.jpg`` (or ``.webp``), and
         the sprite sheet ``sprite.jpg`` (as ``output_spec`` says); None writes none.
+    poster : path, optional
+        Where to write the poster, the frame :func:`poster_frame` names (the first that shows
+        the whole image): JPEG, or PNG with its alpha for a transparent overture
+        (:func:`engine.media.poster_format`); None writes none. Removed with the rest on a
+        failure.
     on_progress : callable(frames_done, frames_total), optional
         Called after each frame is handed to the encoder.
     should_stop : callable() -> bool, optional
@@ -209,6 +217,9 @@ def render_overture(
 
     writer = media.open_writer(output, width, height, spec.fps, repeats=repeats, format=fmt)
     sheet: media.ThumbnailWriter | None = None
+    poster_path = None if poster is None else Path(poster)
+    poster_index = poster_frame(spec)
+    wrote_poster: Path | None = None
     done = 0
     try:
         # One input decoded at a time, each fitted to the frame before the next is decoded: the
@@ -222,7 +233,7 @@ def render_overture(
             width, height, writer = _resized(
                 writer, (width, height), fg_info, bg_size, spec, output, fmt
             )
-            bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.background_color)
+            bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.fill)
         fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
         del fg_data  # its pixels are decoded: the bytes can go before the frames are made
         width, height, writer = _resized(
@@ -255,6 +266,8 @@ def render_overture(
             writer.write(frame)
             if sheet is not None:
                 sheet.add(done, frame)
+            if poster_path is not None and done == poster_index:
+                wrote_poster = media.write_poster(poster_path, frame, bgr=bgr)
             done += 1
             if on_progress is not None:
                 on_progress(done, total)
@@ -264,6 +277,8 @@ def render_overture(
         writer.abort()
         if sheet is not None:
             sheet.abort()
+        if wrote_poster is not None:
+            wrote_poster.unlink(missing_ok=True)
         raise
     encoded_w, encoded_h = media.encoded_size(fmt, width, height)
     return RenderResult(
@@ -280,7 +295,8 @@ def render_overture(
         thumbnail_width=sheet.tile_w if sheet is not None else 0,
         thumbnail_height=sheet.tile_h if sheet is not None else 0,
         thumbnail_format=output_spec.thumbnail_format if sheet is not None else None,
-        poster=poster_frame(spec),
+        poster=poster_index,
+        poster_path=wrote_poster,
     )
 
 

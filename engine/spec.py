@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Any, Literal, TypeVar
 
-from engine.color import RGB, parse_color
+from engine.color import RGB, TRANSPARENT, parse_background
 from engine.errors import SpecError
 
 Axis = Literal["vertical", "horizontal"]
@@ -73,8 +73,11 @@ class OvertureSpec:
     composite : {'mask', 'paper-xor'}
         How the skewed foreground meets an image background. ``mask``: the warp's coverage
         (times the foreground's alpha) decides. ``paper-xor``: r2 (x) xor(r2, r1) + r1.
-    background_color : (r, g, b)
-        Fill of the uncovered region when there is no background image.
+    background_color : (r, g, b) or 'transparent'
+        Fill of the uncovered region when there is no background image. ``'transparent'``
+        renders RGBA frames whose alpha is the skewed foreground's coverage (times its own
+        alpha), for the formats that keep alpha (:func:`engine.output_spec.check_format`);
+        a background image then keeps its own alpha too.
     fit : {'contain', 'cover', 'stretch'}
         How a foreground of another size is fitted to the output frame.
     width, height : int or None
@@ -99,7 +102,7 @@ class OvertureSpec:
     fps: float = 24.0
     interpolation: Interpolation = "nearest"
     composite: Composite = "mask"
-    background_color: RGB = (0, 0, 0)
+    background_color: RGB | Literal["transparent"] = (0, 0, 0)
     fit: Fit = "contain"
     width: int | None = None
     height: int | None = None
@@ -151,7 +154,7 @@ class OvertureSpec:
                 value=self.edge,
             )
         try:
-            object.__setattr__(self, "background_color", parse_color(self.background_color))
+            object.__setattr__(self, "background_color", parse_background(self.background_color))
         except SpecError as exc:
             raise SpecError(exc.message, field="background_color", value=exc.value) from None
         if self.angles is not None:
@@ -169,6 +172,18 @@ class OvertureSpec:
                     value=self.angles,
                 )
             object.__setattr__(self, "angles", tuple(float(a) for a in angles))
+
+    @property
+    def transparent(self) -> bool:
+        """The frames are RGBA over transparency (``background_color='transparent'``)."""
+        return self.background_color == TRANSPARENT
+
+    @property
+    def fill(self) -> RGB:
+        """The colour of the uncovered region as RGB: ``background_color``, or black (0, 0, 0)
+        under transparency (the colour a transparent pixel carries)."""
+        color = self.background_color
+        return (0, 0, 0) if isinstance(color, str) else color
 
     @property
     def fixed_edge(self) -> str:
@@ -200,7 +215,7 @@ class OvertureSpec:
             if f.name.startswith("_"):
                 continue
             value = getattr(self, f.name)
-            if f.name == "background_color":
+            if f.name == "background_color" and not isinstance(value, str):
                 value = format_color(value)
             elif f.name == "angles" and value is not None:
                 value = list(value)

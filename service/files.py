@@ -12,7 +12,7 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-from engine.media.formats import OUTPUT_FORMATS
+from engine.media.formats import OUTPUT_FORMATS, POSTER_FORMATS
 
 # fullmatch, not match with "$": "$" also matches before a final newline.
 _JOB_ID = re.compile(r"[0-9a-f]{32}")
@@ -44,11 +44,21 @@ class JobFiles:
         # Two levels of fan-out keep any one folder small with many jobs.
         return self.root / self.job_id[:2] / self.job_id
 
-    def input_path(self, role: str, extension: str) -> Path:
-        """``role`` is 'foreground' or 'background'; ``extension`` like '.png'."""
+    def input_path(self, role: str, extension: str, index: int = 0) -> Path:
+        """``role`` is 'foreground' or 'background'; ``extension`` like '.png'. ``index``: the
+        foreground's place in a sequence, from 0 (``foreground.png``, then
+        ``foreground-01.png``, ``foreground-02.png``, ...)."""
         if role not in ("foreground", "background"):
             raise ValueError(f"unknown input role {role!r}")
-        return self.folder / "inputs" / f"{role}{extension}"
+        if index < 0 or (index and role != "foreground"):
+            raise ValueError(f"no {role} input number {index}")
+        name = role if index == 0 else f"{role}-{index:02d}"
+        return self.folder / "inputs" / f"{name}{extension}"
+
+    def poster_path(self, format: str) -> Path:
+        """The job's poster: ``poster.jpg`` (``jpeg``) or ``poster.png`` (``png``, for a
+        transparent overture)."""
+        return self.folder / f"poster.{POSTER_FORMATS[format]}"
 
     def video_path(self, format: str) -> Path:
         """The job's output in ``format``: ``overture`` with the format table's suffix."""

@@ -108,6 +108,7 @@ class JobLinks(BaseModel):
     thumbnails: str
     sprite: str
     vtt: str
+    poster: str
 
 
 class Job(BaseModel):
@@ -171,6 +172,7 @@ def job_links(job_id: str) -> JobLinks:
         thumbnails=f"{base}/thumbnails",
         sprite=f"{base}/sprite.jpg",
         vtt=f"{base}/thumbnails.vtt",
+        poster=f"{base}/poster",
     )
 
 

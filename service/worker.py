@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import sqlalchemy as sa
 
 from engine.errors import EngineError, RenderCanceled
+from engine.media.formats import POSTER_FORMATS, poster_format
 from service.errors import job_error
 from service.files import JobFiles
 from service.jobspec import JobRequest
@@ -274,6 +275,7 @@ class JobRunner:
                 request.output,
                 background=files.folder / background if background else None,
                 thumbnails=attempt / files.thumbnails_dir.name,
+                poster=attempt / files.poster_path(poster_format(request.spec.transparent)).name,
                 on_progress=heartbeat.progress,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
@@ -370,6 +372,8 @@ class JobRunner:
         if files.thumbnails_dir.exists():
             shutil.rmtree(files.thumbnails_dir)
         os.replace(attempt / files.thumbnails_dir.name, files.thumbnails_dir)
+        if result.poster_path is not None:
+            os.replace(result.poster_path, files.folder / output["poster_path"])
         return {**output, "bytes": video.stat().st_size}
 
     def _stopped(self, job_id: str, files: JobFiles, *, published: bool) -> str:
@@ -380,6 +384,8 @@ class JobRunner:
             if published:
                 files.video_path(JobRequest.from_mapping(job.spec).format).unlink(missing_ok=True)
                 shutil.rmtree(files.thumbnails_dir, ignore_errors=True)
+                for fmt in POSTER_FORMATS:
+                    files.poster_path(fmt).unlink(missing_ok=True)
             return "canceled"
         logger.warning("job %s: lease lost to another worker; stopping this attempt", job_id)
         return "lost"

@@ -60,11 +60,13 @@ if TYPE_CHECKING:
     from engine.media.formats import FILE_FORMATS as FILE_FORMATS
     from engine.media.formats import FORMATS as FORMATS
     from engine.media.formats import OUTPUT_FORMATS as OUTPUT_FORMATS
+    from engine.media.formats import POSTER_FORMATS as POSTER_FORMATS
     from engine.media.formats import THUMBNAIL_FORMATS as THUMBNAIL_FORMATS
     from engine.media.formats import OutputFormat as OutputFormat
     from engine.media.formats import encoded_size as encoded_size
     from engine.media.formats import format_info as format_info
     from engine.media.formats import output_format as output_format
+    from engine.media.formats import poster_format as poster_format
     from engine.media.thumbnails import SPRITE_MAX_PIXELS as SPRITE_MAX_PIXELS
     from engine.media.thumbnails import THUMBNAIL_MAX_ASPECT as THUMBNAIL_MAX_ASPECT
     from engine.media.thumbnails import SpriteSheet as SpriteSheet
@@ -74,6 +76,7 @@ if TYPE_CHECKING:
     from engine.media.thumbnails import shrink as shrink
     from engine.media.thumbnails import sprite_size as sprite_size
     from engine.media.thumbnails import thumbnail_size as thumbnail_size
+    from engine.media.thumbnails import write_poster as write_poster
     from engine.media.writers import PngWriter as PngWriter
     from engine.media.writers import ThreadedWriter as ThreadedWriter
     from engine.media.writers import open_writer as open_writer
@@ -104,7 +107,10 @@ _EXPORTS: dict[str, str] = {
     "encoded_size": "formats",
     "format_info": "formats",
     "output_format": "formats",
+    "POSTER_FORMATS": "formats",
     "SPRITE_MAX_PIXELS": "thumbnails",
+    "poster_format": "formats",
+    "write_poster": "thumbnails",
     "THUMBNAIL_FORMATS": "formats",
     "THUMBNAIL_MAX_ASPECT": "thumbnails",
     "SpriteSheet": "thumbnails",

@@ -74,6 +74,15 @@ OUTPUT_FORMATS: dict[str, OutputFormat] = {
 }
 #: How thumbnails (and the sprite sheet, always JPEG) can be encoded: format -> file suffix.
 THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}
+#: How a poster can be encoded: format -> file suffix (JPEG, or PNG with its alpha).
+POSTER_FORMATS: dict[str, str] = {"jpeg": "jpg", "png": "png"}
+
+
+def poster_format(transparent: bool) -> str:
+    """``'png'`` for a transparent overture's poster (it keeps the alpha), else ``'jpeg'``."""
+    return "png" if transparent else "jpeg"
+
+
 #: The formats written as one file (the ones a job of the service can ask for).
 FILE_FORMATS: tuple[str, ...] = tuple(f.name for f in OUTPUT_FORMATS.values() if f.is_file)
 #: Output formats by path suffix; a path without one is a folder of PNG files (``frames``).

@@ -43,6 +43,23 @@ def encode_image(image: Image.Image, format: str = "jpeg", quality: int = 80) ->
     return out.getvalue()
 
 
+def write_poster(path: Path, frame: np.ndarray, *, bgr: bool = False) -> Path:
+    """Write ``frame`` as the video's poster at ``path``: PNG when it has an alpha channel
+    (or ``path`` ends in ``.png``), else JPEG (quality 90); ``bgr`` frames are swapped back
+    to RGB. Written under a temporary name and renamed, so a poster is never half there."""
+    image = frame[..., ::-1] if bgr and frame.shape[2] == 3 else frame
+    picture = Image.fromarray(np.ascontiguousarray(image))
+    out = io.BytesIO()
+    if frame.shape[2] == 4 or Path(path).suffix.lower() == ".png":
+        picture.save(out, format="PNG", compress_level=6)
+    else:
+        picture.save(out, format="JPEG", quality=90)
+    partial = Path(path).with_name(f".{Path(path).name}.part")
+    partial.write_bytes(out.getvalue())
+    partial.replace(path)
+    return Path(path)
+
+
 #: A thumbnail fits in a box ``width x THUMBNAIL_MAX_ASPECT * width``: a frame taller than
 #: that gets a thumbnail of the box's height and a narrower width, so that no thumbnail (and
 #: no sprite tile) is larger than ``4 * width**2`` pixels, whatever the frame's aspect ratio.

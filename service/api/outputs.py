@@ -18,7 +18,13 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 
-from engine.media import FILE_FORMATS, OUTPUT_FORMATS, THUMBNAIL_FORMATS, SpriteSheet
+from engine.media import (
+    FILE_FORMATS,
+    OUTPUT_FORMATS,
+    POSTER_FORMATS,
+    THUMBNAIL_FORMATS,
+    SpriteSheet,
+)
 from service.api.deps import JobDep, SettingsDep
 from service.api.http_headers import byte_ranges, not_modified
 from service.api.problems import problems
@@ -188,6 +194,27 @@ async def sprite(request: Request, job: JobDep, settings: SettingsDep) -> Respon
     return await file_response(request, path, "image/jpeg")
 
 
+# The poster's media type by its file suffix.
+_POSTER_MEDIA_TYPES: dict[str, str] = {
+    f".{suffix}": f"image/{fmt}" for fmt, suffix in POSTER_FORMATS.items()
+}
+
+
+@router.get(
+    "/{job_id}/poster",
+    operation_id="get_poster",
+    response_class=FileResponse,
+    responses=_file_responses(*(f"image/{fmt}" for fmt in POSTER_FORMATS)),
+    summary="The poster: the first frame that shows the whole image (PNG when transparent)",
+)
+async def poster(request: Request, job: JobDep, settings: SettingsDep) -> Response:
+    name = _output(job).get("poster_path")
+    if not name:
+        raise NotFound(f"job {job.id} has no poster")
+    path = JobFiles(settings.files_path, job.id).folder / name
+    return await file_response(request, path, _POSTER_MEDIA_TYPES[Path(name).suffix])
+
+
 def _timestamp(seconds: float) -> str:
     millis = round(seconds * 1000)
     hours, millis = divmod(millis, 3_600_000)
@@ -245,5 +272,6 @@ for _path, _endpoint in (
     ("/{job_id}/video", video),
     ("/{job_id}/thumbnails/{k}", thumbnail),
     ("/{job_id}/sprite.jpg", sprite),
+    ("/{job_id}/poster", poster),
 ):
     router.add_api_route(_path, _endpoint, methods=["HEAD"], include_in_schema=False)

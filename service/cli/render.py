@@ -66,6 +66,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         metavar="DIR",
         help="also write a thumbnail per frame and sprite.jpg into DIR",
     )
+    parser.add_argument(
+        "--poster",
+        type=Path,
+        metavar="FILE",
+        help="also write the poster, the first frame of the whole image (JPEG; PNG with its "
+        "alpha when transparent)",
+    )
     parser.set_defaults(handler=run, parser=parser)
     return parser
 
@@ -75,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     parser: argparse.ArgumentParser = args.parser
     # Before any work: a path the output can never be written to is a mistake to report now,
     # not after the inputs were decoded (nor as "[Errno 17] File exists").
-    for place, folder in ((args.output, False), (args.thumbnails, True)):
+    for place, folder in ((args.output, False), (args.thumbnails, True), (args.poster, False)):
         problem = None if place is None else output_path_problem(place, folder=folder)
         if problem is not None:
             return usage_error(parser, problem)
@@ -98,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
             output,
             background=background,
             thumbnails=args.thumbnails,
+            poster=args.poster,
             progress=sys.stderr,
         )
     except EngineError as exc:
@@ -125,6 +133,7 @@ def render(
     *,
     background: str | Path | PrefetchedImage | None = None,
     thumbnails: str | Path | None = None,
+    poster: str | Path | None = None,
     progress: TextIO | None = None,
 ) -> RenderResult:
     """Render with a progress bar on ``progress`` when it is a terminal (silent otherwise);
@@ -143,6 +152,7 @@ def render(
             output_spec,
             background=background,
             thumbnails=thumbnails,
+            poster=poster,
             on_progress=bar,
         )
     finally:

@@ -4,6 +4,8 @@
 import { getJson, getText } from './api.js';
 
 const PLAYABLE = { mp4: 'video/mp4', webm: 'video/webm' };
+// Animations a browser shows as an image.
+const STILL_ANIMATIONS = new Set(['gif', 'apng', 'webp']);
 
 /** Parse 'hh:mm:ss.mmm' or 'mm:ss.mmm' into seconds. */
 export function parseTimestamp(text) {
@@ -90,8 +92,16 @@ export class Player {
     const playable = PLAYABLE[format] && this.video.canPlayType(PLAYABLE[format]) !== '';
     this.video.hidden = !playable;
     this.scrub.hidden = !playable;
-    this.gif.hidden = format !== 'gif';
-    this.note.hidden = playable || format === 'gif';
+    const still = STILL_ANIMATIONS.has(format);
+    this.gif.hidden = !still;
+    this.note.hidden = playable || still;
+    // A transparent overture plays over a checkerboard (app.css), as image editors show alpha.
+    const transparent = job.spec?.background_color === 'transparent';
+    this.video.classList.toggle('transparent', transparent);
+    this.gif.classList.toggle('transparent', transparent);
+    // The poster shows the whole image before play, never an empty first frame.
+    if (job.links.poster) this.video.poster = job.links.poster;
+    else this.video.removeAttribute('poster');
     if (playable) {
       this.video.src = `${video}?inline=1`;
       this.video.load();
@@ -99,7 +109,7 @@ export class Player {
       this.video.removeAttribute('src');
       this.video.load();
     }
-    if (format === 'gif') this.gif.src = `${video}?inline=1`;
+    if (still) this.gif.src = `${video}?inline=1`;
     else this.gif.removeAttribute('src');
     this.note.textContent =
       `A ${format} file does not play in the browser: download it, or browse its frames below.`;

@@ -101,6 +101,7 @@ def test_the_result_carries_what_the_service_stores(tmp_path: Path) -> None:
         spec,
         OutputSpec("mp4", thumbnail_width=16, sprite_columns=2),
         thumbnails=tmp_path / "thumbs",
+        poster=tmp_path / "poster.jpg",
     )
     mapping = result.to_mapping(relative_to=tmp_path)
     assert mapping == {
@@ -113,6 +114,7 @@ def test_the_result_carries_what_the_service_stores(tmp_path: Path) -> None:
         "fps": 24.0,
         "duration": 4 / 24,
         "poster": 2,
+        "poster_path": "poster.jpg",
         "video": "out.mp4",
         "thumbnails": {"count": 4, "width": 16, "height": 8, "format": "jpeg"},
         "sprite": {

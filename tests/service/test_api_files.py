@@ -84,7 +84,7 @@ def test_video_is_the_mp4_with_its_frames(finished: Finished) -> None:
     assert frames.shape[1:3] == (out["height"], out["width"])
 
 
-@pytest.mark.parametrize("path", ["/video", "/thumbnails/3", "/sprite.jpg"])
+@pytest.mark.parametrize("path", ["/video", "/thumbnails/3", "/sprite.jpg", "/poster"])
 def test_head_gives_the_get_headers_without_the_body(finished: Finished, path: str) -> None:
     got = finished.client.get(finished.base + path)
     head = finished.client.head(finished.base + path)
@@ -248,9 +248,41 @@ def test_sprite_revalidates_with_etag(finished: Finished) -> None:
     assert response.status_code == 304
 
 
+# -- the poster ----------------------------------------------------------------------------
+
+
+def test_poster_is_the_first_frame_of_the_whole_image_as_jpeg(finished: Finished) -> None:
+    assert finished.job["links"]["poster"] == finished.base + "/poster"
+    response = finished.client.get(finished.job["links"]["poster"])
+    assert response.status_code == 200
+    assert response.headers["content-type"] == "image/jpeg"
+    poster = _image(response.content)
+    # lead 1 + 5 skew frames: frame 5 (0 degrees) shows the whole foreground, full size.
+    assert poster.shape == (FG_SIZE[1], FG_SIZE[0], 3)
+    original = _image(image_bytes(*FG_SIZE))
+
+    # A JPEG of the very image (noise): its 16 x 16 block means survive the compression.
+    def blocks(a: np.ndarray) -> np.ndarray:
+        return a.reshape(2, 16, 3, 16, 3).mean(axis=(1, 3))
+
+    assert np.abs(blocks(poster) - blocks(original)).max() < 6
+    lead = _image(finished.client.get(finished.base + "/thumbnails/0").content)
+    assert lead.mean() < 8 and poster.mean() > 60
+
+
+def test_poster_revalidates_with_etag(finished: Finished) -> None:
+    first = finished.client.get(finished.base + "/poster")
+    again = finished.client.get(
+        finished.base + "/poster", headers={"If-None-Match": first.headers["etag"]}
+    )
+    assert again.status_code == 304
+
+
 # -- before success, and other formats -------------------------------------------------------
 
-OUTPUT_PATHS = ["/video", "/thumbnails", "/thumbnails/0", "/sprite.jpg", "/thumbnails.vtt"]
+OUTPUT_PATHS = [
+    "/video", "/thumbnails", "/thumbnails/0", "/sprite.jpg", "/thumbnails.vtt", "/poster"
+]  # fmt: skip
 
 
 @pytest.mark.parametrize("path", OUTPUT_PATHS)

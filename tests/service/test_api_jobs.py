@@ -77,6 +77,7 @@ def test_create_answers_202_with_location_and_the_queued_job(client) -> None:
         "thumbnails": f"{base}/thumbnails",
         "sprite": f"{base}/sprite.jpg",
         "vtt": f"{base}/thumbnails.vtt",
+        "poster": f"{base}/poster",
     }
     assert client.get(base).json() == job
 

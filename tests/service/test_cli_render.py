@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import imageio.v3 as iio
+import numpy as np
 import pytest
 from PIL import Image
 
@@ -40,6 +41,22 @@ def test_render_writes_a_video_and_thumbnails(tmp_path: Path, foreground: Path, 
     assert len(list(iio.imiter(out, plugin="FFMPEG"))) == 6
     thumbs = sorted((tmp_path / "thumbs").glob("0*.jpg"))
     assert len(thumbs) == 6 and Image.open(thumbs[0]).size == (32, 24)
+
+
+def test_poster_is_the_first_frame_of_the_whole_image(tmp_path: Path, foreground: Path, capsys):
+    poster = tmp_path / "poster.jpg"
+    frames = tmp_path / "frames"
+    status, _, stderr = run_cli(
+        capsys, str(foreground), "--frames", "3", "--hold", "2", "--lead", "1",
+        "--poster", str(poster), "-o", str(frames),
+    )  # fmt: skip
+    assert (status, stderr) == (0, "")
+    # lead 1, skew 90/45/0: frame 3 (0 degrees) is the whole image; PNG frames are exact
+    whole = np.asarray(Image.open(frames / "frame_00003.png"), dtype=np.int16)
+    with Image.open(poster) as image:
+        assert (image.format, image.size) == ("JPEG", (64, 48))
+        shown = np.asarray(image.convert("RGB"), dtype=np.int16)
+    assert np.abs(shown - whole).mean() < 4
 
 
 def test_options_reach_the_spec(tmp_path: Path, foreground: Path, background: Path, capsys):

@@ -29,6 +29,7 @@ OPERATIONS = {
     ("get", "/v1/jobs/{job_id}/thumbnails/{k}"): "get_thumbnail",
     ("get", "/v1/jobs/{job_id}/sprite.jpg"): "get_sprite",
     ("get", "/v1/jobs/{job_id}/thumbnails.vtt"): "get_thumbnails_vtt",
+    ("get", "/v1/jobs/{job_id}/poster"): "get_poster",
     ("get", "/healthz"): "healthz",
     ("get", "/readyz"): "readyz",
     ("get", "/metrics"): "metrics",

@@ -59,6 +59,7 @@ def test_job_runs_to_succeeded_with_outputs_in_place(
         "frame_width": 64,
         "frame_height": 48,
         "poster": 5,  # lead 1 + 5 skew frames: the last, at 0 degrees, is the whole image
+        "poster_path": "poster.jpg",
         "bytes": video.stat().st_size,
         "video": "overture.mp4",
         "thumbnails": {"count": 8, "width": 160, "height": 120, "format": "jpeg"},
@@ -71,6 +72,8 @@ def test_job_runs_to_succeeded_with_outputs_in_place(
         },
     }
     assert decode_video(video) == (8, (64, 48))
+    with Image.open(files.poster_path("jpeg")) as poster:
+        assert (poster.format, poster.size) == ("JPEG", (64, 48))
     names = sorted(p.name for p in files.thumbnails_dir.iterdir())
     assert names == [f"{k:05d}.jpg" for k in range(8)] + ["sprite.jpg"]
     with Image.open(files.thumbnails_dir / "00003.jpg") as thumb:
