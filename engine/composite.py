@@ -36,6 +36,46 @@ def premultiply(rgba: np.ndarray) -> np.ndarray:
     return out
 
 
+def opaque(rgb: np.ndarray) -> np.ndarray:
+    """An RGB image as RGBA with alpha 255 everywhere (a new array)."""
+    out = np.empty((*rgb.shape[:2], 4), dtype=np.uint8)
+    out[..., :3] = rgb[..., :3]
+    out[..., 3] = 255
+    return out
+
+
+def over_premultiplied(top: np.ndarray, below: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """Porter-Duff *over* of premultiplied RGBA images: ``out = top + below (1 - a_top)``
+    per channel, alpha included, rounded; written into ``out`` (may be ``top``)."""
+    keep = 255 - top[..., 3:4].astype(np.uint32)
+    out[...] = top + _div255(below.astype(np.uint32) * keep)
+    return out
+
+
+def over_alpha(top: np.ndarray, below: np.ndarray) -> np.ndarray:
+    """The alpha of *over*: ``a_top + a_below (1 - a_top)``, rounded (uint8 planes)."""
+    keep = 255 - top.astype(np.uint32)
+    out: np.ndarray = top + _div255(below.astype(np.uint32) * keep)
+    return out
+
+
+def unpremultiply(rgba: np.ndarray) -> np.ndarray:
+    """Premultiplied RGBA to straight alpha, in place: ``c = round(c 255 / a)`` (at most 255)
+    where ``0 < a < 255``; fully opaque and fully transparent pixels are left as they are
+    (a transparent one is all zeros already). Only the partly covered pixels are touched,
+    which for an opaque foreground are just the sheared edge."""
+    flat = rgba.reshape(-1, 4)
+    alpha = flat[:, 3]
+    partial = np.flatnonzero((alpha - np.uint8(1)) < 254)  # 1..254; uint8 wraps 0 to 255
+    if partial.size:
+        pixels = flat[partial]
+        a = pixels[:, 3:4].astype(np.uint32)
+        colour = (pixels[:, :3].astype(np.uint32) * 255 + a // 2) // a
+        pixels[:, :3] = np.minimum(colour, 255)
+        flat[partial] = pixels
+    return rgba
+
+
 def composite_paper_xor(foreground: np.ndarray, background: np.ndarray) -> np.ndarray:
     """The paper's ``r2 (x) xor(r2, r1) + r1`` per channel, as MATLAB evaluates it.
 

@@ -29,7 +29,14 @@ from typing import Literal
 import numpy as np
 
 from engine import kernels
-from engine.composite import composite_paper_xor, premultiply
+from engine.composite import (
+    composite_paper_xor,
+    opaque,
+    over_alpha,
+    over_premultiplied,
+    premultiply,
+    unpremultiply,
+)
 from engine.errors import EngineError, ImageError
 from engine.kernel_constants import TAPS
 from engine.plan import frame_plan, still_of
@@ -80,7 +87,8 @@ class FrameRenderer:
     foreground : (M, N, 3) or (M, N, 4) uint8
         Already fitted to the output size (by the media layer).
     background : (M, N, 3) uint8 or None
-        The background image, or None for ``spec.background_color``.
+        The background image, or None for ``spec.background_color``; (M, N, 4) RGBA too when
+        ``spec.transparent`` (its alpha is kept).
     spec : OvertureSpec
     channels : {'rgb', 'bgr'}
         The channel order of the frames rendered (the inputs and ``spec`` are RGB).
@@ -100,8 +108,9 @@ class FrameRenderer:
             )
         fg = _check_image("foreground", foreground, (3, 4))
         rows, cols = fg.shape[:2]
+        self.transparent = spec.transparent
         if background is not None:
-            bg = _check_image("background", background, (3,))
+            bg = _check_image("background", background, (4, 3) if self.transparent else (3,))
             if bg.shape[:2] != (rows, cols):
                 raise ImageError(
                     f"background is {bg.shape[1]}x{bg.shape[0]} but the foreground is "
@@ -110,6 +119,9 @@ class FrameRenderer:
                     value=bg.shape,
                 )
             bg = _in_order(bg, channels)
+        if self.transparent:
+            self._init_transparent(fg, None if background is None else bg, spec, channels)
+            return
         red, green, blue = spec.fill
         self._color = (blue, green, red) if channels == "bgr" else (red, green, blue)
         self.spec = spec
@@ -146,6 +158,31 @@ class FrameRenderer:
             else None
         )
 
+    def _init_transparent(
+        self, fg: np.ndarray, bg: np.ndarray | None, spec: OvertureSpec, channels: Channels
+    ) -> None:
+        rows, cols = fg.shape[:2]
+        self.spec = spec
+        self.shape = (rows, cols, 4)
+        self._color = (0, 0, 0)
+        self._vertical = spec.axis == "vertical"
+        extent_axis = cols if self._vertical else rows
+        self._fixed = 0 if spec.fixed_edge == EDGES_BY_AXIS[spec.axis][0] else extent_axis - 1
+        # Every channel skewed alike over transparent black: the kernel's plain path.
+        src = premultiply(fg) if fg.shape[2] == 4 else opaque(fg)
+        self._src = _in_order(src, channels, owned=True)
+        self._alpha = False
+        self._bg_rows = np.zeros((1, cols * 4), dtype=np.uint8)
+        self._bg_step = 0
+        self._xor = bg is not None and spec.composite == "paper-xor"
+        self._below: np.ndarray | None = None
+        self._background = None
+        if bg is not None:
+            straight = bg if bg.shape[2] == 4 else opaque(bg)
+            self._background = straight
+            self._below = premultiply(straight)
+        self._scratch = None
+
     def render(self, phi: float, *, out: np.ndarray | None = None) -> np.ndarray:
         """The frame skewed by ``phi`` degrees (0..90), composited; written into ``out``
         (a C-contiguous (M, N, 3) uint8 array) when given."""
@@ -177,9 +214,25 @@ class FrameRenderer:
             taps=TAPS[self.spec.interpolation],
             scratch=self._scratch,
         )
+        if self.transparent:
+            return self._finish_transparent(out)
         if self._xor:
             out[...] = composite_paper_xor(out, self._xor_bg)
         return out
+
+    def _finish_transparent(self, out: np.ndarray) -> np.ndarray:
+        below = self._below
+        if below is None:
+            return unpremultiply(out)
+        if self._xor:
+            # the paper's formula on the colour (the skewed foreground filled with 0), the
+            # alpha of "over"
+            alpha = over_alpha(out[..., 3], below[..., 3])
+            assert self._background is not None
+            out[..., :3] = composite_paper_xor(out[..., :3], self._background[..., :3])
+            out[..., 3] = alpha
+            return out
+        return unpremultiply(over_premultiplied(out, below, out))
 
     def hold(self) -> np.ndarray:
         """The still full image over the background (paper step 5)."""
@@ -189,6 +242,8 @@ class FrameRenderer:
         """The background alone."""
         if self._background is not None:
             return self._background.copy()
+        if self.transparent:
+            return np.zeros(self.shape, dtype=np.uint8)
         return np.broadcast_to(np.asarray(self._color, dtype=np.uint8), self.shape).copy()
 
 
@@ -213,7 +268,8 @@ def iter_frames(
 ) -> Iterator[np.ndarray]:
     """Yield the movie's ``spec.total_frames`` frames in plan order (paper steps 4-6).
 
-    Each frame is a read-only C-contiguous (M, N, 3) uint8 array, its channels in
+    Each frame is a read-only C-contiguous (M, N, 3) uint8 array ((M, N, 4) RGBA when
+    ``spec.transparent``), its channels in
     ``channels`` order (the inputs are RGB either way). Hold and lead repeats are the same
     array object yielded again, never recomputed. Inputs are checked before the first frame
     is asked for.

@@ -14,7 +14,7 @@ import importlib
 import os
 import sys
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +25,7 @@ import numpy as np
 from PIL import Image
 
 from engine import media
-from engine.errors import OutputFormatError, RenderCanceled
+from engine.errors import ImageError, OutputFormatError, RenderCanceled
 from engine.fit import output_size
 from engine.imagefiles import PrefetchedImage
 from engine.media import SPRITE_MAX_PIXELS, SpriteSheet, sprite_size
@@ -136,7 +136,7 @@ Source = str | os.PathLike[str] | bytes | PrefetchedImage
 
 
 def render_overture(
-    foreground: Source,
+    foreground: Source | list[Source] | tuple[Source, ...],
     output: str | os.PathLike[str],
     spec: OvertureSpec,
     output_spec: OutputSpec | None = None,
@@ -154,7 +154,12 @@ def render_overture(
     ----------
     foreground, background : path, bytes or :class:`engine.imagefiles.PrefetchedImage`
         Image files (see :func:`engine.media.load_image`). Without a background the uncovered
-        region is ``spec.background_color``.
+        region is ``spec.background_color``. A list (or tuple) of foregrounds is a sequence:
+        the first enters over the background as one overture would, and each later image
+        enters over the one before it (fitted by ``spec.fit`` and put over the background by
+        its alpha), exactly as an overture over a second image, with the spec's composite;
+        step k takes ``spec.step_spec(k)`` (:attr:`engine.spec.OvertureSpec.steps`). Each
+        image is decoded when its step starts, so memory does not grow with their number.
     output : path
         ``.mp4``, ``.webm``, ``.avi``, ``.gif``, ``.zip``, or a folder (an existing one, or a
         path without suffix) for ``frame_00000.png``, ... (:func:`engine.media.output_format`).
@@ -202,8 +207,13 @@ def render_overture(
             field="output",
             value=str(output),
         )
+    sources = list(foreground) if isinstance(foreground, (list, tuple)) else [foreground]
+    if not sources:
+        raise ImageError("a sequence needs at least one foreground", field="foreground")
+    steps = spec.step_specs(len(sources))
+    first, rest = sources[0], sources[1:]
     core = _import_core()
-    fg_data = media.read_source(foreground)
+    fg_data = media.read_source(first)
     bg_data = None if background is None else media.read_source(background)
     # The headers give the frame size, so the encoder starts while the pixels are decoded.
     fg_info = media.peek_image(fg_data, max_image_pixels)
@@ -213,12 +223,20 @@ def render_overture(
     check_frame_size((width, height))
     check_format(spec, fmt)
     # The lead and hold frames at the ends go to ffmpeg once each; it repeats them.
-    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
+    repeats = media.Repeats(
+        repeated_ends(steps[0])[0], repeated_ends(steps[-1])[1], spec.sequence_frames(len(steps))
+    )
+    encoding = output_spec.encoding(alpha=spec.transparent)
 
-    writer = media.open_writer(output, width, height, spec.fps, repeats=repeats, format=fmt)
+    def open_writer(width: int, height: int) -> media.FrameWriter:
+        return media.open_writer(
+            output, width, height, spec.fps, repeats=repeats, format=fmt, encoding=encoding
+        )
+
+    writer = open_writer(width, height)
     sheet: media.ThumbnailWriter | None = None
     poster_path = None if poster is None else Path(poster)
-    poster_index = poster_frame(spec)
+    poster_index = poster_frame(steps[0])
     wrote_poster: Path | None = None
     done = 0
     try:
@@ -231,19 +249,27 @@ def render_overture(
             bg_data = None
             bg_size = _size(bg)
             width, height, writer = _resized(
-                writer, (width, height), fg_info, bg_size, spec, output, fmt
+                writer, (width, height), fg_info, bg_size, spec, open_writer
             )
-            bg = media.flatten(media.fit_image(bg, (width, height), "cover"), spec.fill)
-        fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(foreground))[0]
+            bg = media.fit_image(bg, (width, height), "cover")
+            if not spec.transparent:  # under transparency it keeps its own alpha
+                bg = media.flatten(bg, spec.fill)
+        fg = media.decode_image(fg_data, max_image_pixels, decoded=_decoded(first))[0]
         del fg_data  # its pixels are decoded: the bytes can go before the frames are made
         width, height, writer = _resized(
-            writer, (width, height), _size(fg), bg_size, spec, output, fmt
+            writer, (width, height), _size(fg), bg_size, spec, open_writer
         )
         fg = media.fit_image(fg, (width, height), spec.fit)
         bgr = writer.channels == "bgr"
         frames_module = core.result()
         total = repeats.total
-        frames = frames_module.iter_frames(fg, bg, spec, channels="bgr" if bgr else "rgb")
+        channels = "bgr" if bgr else "rgb"
+        if rest:
+            frames = _sequence_frames(
+                frames_module, fg, bg, steps, rest, (width, height), channels, max_image_pixels
+            )
+        else:
+            frames = frames_module.iter_frames(fg, bg, spec, channels=channels)
         del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
             sheet = media.ThumbnailWriter(
@@ -300,14 +326,42 @@ def render_overture(
     )
 
 
+def _sequence_frames(
+    core: ModuleType,
+    fg: np.ndarray,
+    bg: np.ndarray | None,
+    steps: list[OvertureSpec],
+    rest: Sequence[Source],
+    size: tuple[int, int],
+    channels: str,
+    max_image_pixels: int | None,
+) -> Iterator[np.ndarray]:
+    """The frames of a sequence: step 1 over the background, then each later image entering
+    over the one before it (that image, fitted, over the background by its alpha: the first
+    frame that showed it whole under ``mask``). Each image is decoded as its step starts; at
+    most two are alive (the one entering and the one it enters over)."""
+    yield from core.iter_frames(fg, bg, steps[0], channels=channels)
+    under = steps[0].replace(composite="mask")
+    entered = [fg]  # the image the next one enters over; dropped before the next is decoded
+    del fg
+    for step, source in zip(steps[1:], rest, strict=True):
+        below = core.FrameRenderer(entered.pop(), bg, under).hold()
+        data = media.read_source(source)
+        image = media.decode_image(data, max_image_pixels, decoded=_decoded(source))[0]
+        del data
+        entered.append(media.fit_image(image, size, step.fit))
+        del image
+        yield from core.iter_frames(entered[0], below, step, channels=channels)
+        del below
+
+
 def _resized(
     writer: media.FrameWriter,
     size: tuple[int, int],
     fg: media.ImageInfo | tuple[int, int],
     bg_size: tuple[int, int] | None,
     spec: OvertureSpec,
-    output: Path,
-    fmt: str,
+    open_writer: Callable[[int, int], media.FrameWriter],
 ) -> tuple[int, int, media.FrameWriter]:
     """The frame size from the decoded sizes, and the writer for it: a new one when an
     orientation only found once the pixels were read (a PNG's late eXIf chunk) changed it."""
@@ -317,8 +371,7 @@ def _resized(
         return (*size, writer)
     check_frame_size(decoded)
     writer.abort()
-    repeats = media.Repeats(*repeated_ends(spec), spec.total_frames)
-    return (*decoded, media.open_writer(output, *decoded, spec.fps, repeats=repeats, format=fmt))
+    return (*decoded, open_writer(*decoded))
 
 
 def _decoded(source: Source | None) -> Image.Image | None:

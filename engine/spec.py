@@ -47,6 +47,32 @@ EDGES_BY_AXIS: dict[str, tuple[str, str]] = {
 }
 
 
+#: The fields a step of a sequence may set for itself (:class:`StepSpec`); the others are the
+#: sequence's, one for every step.
+STEP_FIELDS: tuple[str, ...] = ("axis", "direction", "edge", "sign", "frames", "hold", "easing")
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """One step of a sequence of overtures (image k entering over image k-1): the fields of
+    :data:`STEP_FIELDS` it sets for itself; None takes the sequence's (top-level) value.
+    Checked when the :class:`OvertureSpec` holding it is built."""
+
+    axis: Axis | None = None
+    direction: Direction | None = None
+    edge: Edge | None = None
+    sign: int | None = None
+    frames: int | None = None
+    hold: int | None = None
+    easing: Easing | None = None
+
+    def overrides(self) -> dict[str, Any]:
+        """The fields it sets, by name."""
+        return {
+            f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None
+        }
+
+
 @dataclass(frozen=True)
 class OvertureSpec:
     """What to render. Validated on construction; invalid fields raise :class:`SpecError`.
@@ -92,6 +118,11 @@ class OvertureSpec:
         Explicit skew angles in degrees (each 0..90) replacing the schedule.
     easing : {'linear', 'ease-in', 'ease-out', 'ease-in-out'}
         Reshapes the schedule's spacing; ``linear`` is the paper's 90/(N1-1) step.
+    steps : tuple of StepSpec or None
+        For a sequence of images (each entering over the one before): step k's own axis,
+        direction, edge, sign, frames, hold and easing (:class:`StepSpec`, or mappings of
+        them); a step without an entry, and every field an entry leaves out, takes the values
+        above. See :meth:`step_specs`.
     """
 
     axis: Axis = "vertical"
@@ -110,6 +141,7 @@ class OvertureSpec:
     sign: int = 1
     angles: tuple[float, ...] | None = None
     easing: Easing = "linear"
+    steps: tuple[StepSpec, ...] | None = None
 
     def __post_init__(self) -> None:
         check_choice("axis", self.axis, AXES)
@@ -173,6 +205,80 @@ class OvertureSpec:
                 )
             object.__setattr__(self, "angles", tuple(float(a) for a in angles))
 
+        self._check_steps()
+
+    def _check_steps(self) -> None:
+        if self.steps is None:
+            return
+        if not isinstance(self.steps, (list, tuple)):
+            raise SpecError(
+                "steps must be a list of objects, one per image of the sequence",
+                field="steps",
+                value=self.steps,
+            )
+        steps = []
+        for k, step in enumerate(self.steps):
+            if isinstance(step, dict):
+                try:
+                    step = build_from_mapping(StepSpec, step)
+                except SpecError as exc:
+                    allowed = ", ".join(STEP_FIELDS)
+                    raise SpecError(
+                        f"steps[{k}]: {exc.message} (a step may set {allowed})",
+                        field="steps",
+                        value=exc.value,
+                    ) from None
+            if not isinstance(step, StepSpec):
+                raise SpecError(
+                    f"steps[{k}] must be an object, got {step!r}", field="steps", value=step
+                )
+            steps.append(step)
+        object.__setattr__(self, "steps", tuple(steps) if steps else None)
+        for k in range(len(steps)):
+            try:
+                self.step_spec(k)
+            except SpecError as exc:
+                raise SpecError(
+                    f"steps[{k}]: {exc.message}", field="steps", value=exc.value
+                ) from None
+
+    def step_spec(self, k: int) -> OvertureSpec:
+        """The overture of step ``k`` (from 0) of a sequence: this spec with step ``k``'s own
+        fields (:attr:`steps`), without steps, and with the ``lead`` only in the first step.
+        A step that sets ``frames`` drops explicit ``angles``; one that changes the axis
+        without an ``edge`` takes the new axis's default edge when the sequence's edge does
+        not fit it."""
+        overrides = self.steps[k].overrides() if self.steps and k < len(self.steps) else {}
+        changes: dict[str, Any] = {"steps": None, **overrides}
+        if k > 0:
+            changes["lead"] = 0
+        if "frames" in overrides:
+            changes["angles"] = None
+        axis = overrides.get("axis", self.axis)
+        edge = self.edge
+        if "edge" not in overrides and edge is not None and edge not in EDGES_BY_AXIS[axis]:
+            changes["edge"] = None
+        return replace(self, **changes)
+
+    def step_specs(self, count: int) -> list[OvertureSpec]:
+        """The overtures of a sequence of ``count`` images (:meth:`step_spec` of each);
+        :class:`SpecError` on ``steps`` when it has more entries than images."""
+        if self.steps is not None and len(self.steps) > count:
+            raise SpecError(
+                f"steps has {len(self.steps)} entries but the sequence has {count} "
+                f"image{'s' if count != 1 else ''}",
+                field="steps",
+                value=len(self.steps),
+            )
+        if count == 1 and self.steps is None:
+            return [self]
+        return [self.step_spec(k) for k in range(count)]
+
+    def sequence_frames(self, count: int) -> int:
+        """Frames of the video of a sequence of ``count`` images: lead + the sum of each
+        step's skew frames and hold (:attr:`total_frames` for one image)."""
+        return sum(step.total_frames for step in self.step_specs(count))
+
     @property
     def transparent(self) -> bool:
         """The frames are RGBA over transparency (``background_color='transparent'``)."""
@@ -219,6 +325,8 @@ class OvertureSpec:
                 value = format_color(value)
             elif f.name == "angles" and value is not None:
                 value = list(value)
+            elif f.name == "steps" and value is not None:
+                value = [step.overrides() for step in value]
             out[f.name] = value
         return out
 

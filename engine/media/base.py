@@ -29,7 +29,8 @@ class Repeats(NamedTuple):
 
 
 class FrameWriter:
-    """Receives ``(H, W, 3)`` uint8 frames in order and writes them to one output.
+    """Receives ``(H, W, 3)`` uint8 frames (``(H, W, 4)`` RGBA for a transparent overture) in
+    order and writes them to one output.
 
     Use as a context manager, or call :meth:`close` after the last frame (which moves the
     output into place) or :meth:`abort` on failure (which removes everything written).
@@ -71,9 +72,11 @@ def partial_path(path: Path) -> Path:
     return path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.part")
 
 
-def check_frame(frame: np.ndarray, size: Size) -> None:
-    """Refuse a frame that is not ``(H, W, 3)`` uint8 of ``size`` = ``(W, H)``."""
-    if frame.dtype != np.uint8 or frame.shape != (size[1], size[0], 3):
+def check_frame(frame: np.ndarray, size: Size, channels: int = 3) -> None:
+    """Refuse a frame that is not ``(H, W, channels)`` uint8 of ``size`` = ``(W, H)`` (3:
+    RGB, 4: RGBA with straight alpha)."""
+    if frame.dtype != np.uint8 or frame.shape != (size[1], size[0], channels):
         raise ValueError(
-            f"frame must be ({size[1]}, {size[0]}, 3) uint8, got {frame.shape} {frame.dtype}"
+            f"frame must be ({size[1]}, {size[0]}, {channels}) uint8, got {frame.shape} "
+            f"{frame.dtype}"
         )

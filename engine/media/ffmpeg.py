@@ -24,7 +24,7 @@ import numpy as np
 from engine.errors import OutputFormatError, RenderCanceled
 from engine.kernels import rgb_to_yuv420
 from engine.media.base import FrameWriter, Repeats, check_frame, partial_path
-from engine.media.formats import OUTPUT_FORMATS
+from engine.media.formats import OUTPUT_FORMATS, Encoding
 from engine.yuv import yuv420_bytes, yuv420_size
 
 
@@ -34,25 +34,35 @@ def ffmpeg_output_args(
     height: int,
     repeats: Repeats | None = None,
     pixels: str = "rgb24",
+    encoding: Encoding | None = None,
 ) -> list[str]:
     """The ffmpeg encoder and muxer arguments used for ``fmt`` (after ``-i``).
 
-    ``mp4``: H.264 (libx264, preset veryfast, CRF 20), yuv420p with the BT.709 matrix and tags,
-    ``+faststart`` so browsers start playing before the download ends. ``webm``: VP9 (libvpx,
-    CRF 32, constant quality, ``-deadline good -cpu-used 4 -row-mt 1``), yuv420p. ``avi``:
-    uncompressed ``rawvideo`` bgr24, like the paper's movies. ``gif``: a palette per frame
-    (``palettegen=stats_mode=single`` / ``paletteuse=new=1``) so nothing is buffered.
+    ``mp4``: H.264 (libx264, preset veryfast, CRF 20), or HEVC (libx265, veryfast, CRF 24,
+    tagged ``hvc1``) or AV1 (SVT-AV1, preset 8, CRF 32), yuv420p with the BT.709 matrix and
+    tags, ``+faststart`` so browsers start playing before the download ends. ``webm``: VP9
+    (libvpx, CRF 32, constant quality, ``-deadline good -cpu-used 4 -row-mt 1``), yuv420p, or
+    yuva420p with ``-auto-alt-ref 0`` for alpha (libvpx keeps the alpha plane as a second
+    stream, which browsers read). ``avi``: uncompressed ``rawvideo`` bgr24, like the paper's
+    movies. ``gif``: a palette per frame (``palettegen=stats_mode=single`` /
+    ``paletteuse=new=1``) so nothing is buffered and photographs do not band; with alpha the
+    palette reserves a transparent entry and pixels under half opaque take it. ``mov``: ProRes
+    4444 (``prores_ks``, yuv444p10le, or yuva444p10le with 16-bit alpha). ``apng``: rgb24 or
+    rgba, lossless, looping. ``webp``: animated lossy WebP at quality 90, yuv420p or yuva420p.
+    ``encoding``: the codec, crf, preset and alpha (:class:`Encoding`; None: the defaults).
 
     ``pixels``: what the input frames are, ``rgb24`` (the colour conversion and the even-size
-    padding are ffmpeg's ``pad`` and ``scale`` filters) or ``yuv420p`` (:mod:`engine.yuv`, for
-    ``mp4`` and ``webm``: the frames arrive converted and padded, and no filter is needed).
+    padding are ffmpeg's ``pad`` and ``scale`` filters), ``rgba`` (straight alpha: a
+    transparent overture) or ``yuv420p`` (:mod:`engine.yuv`, for ``mp4`` and ``webm``: the
+    frames arrive converted and padded, and no filter is needed).
     ``repeats``: the frames at the ends that are not sent are made by ffmpeg's ``tpad``
     (``clone``) at the end of the filter chain, after any colour conversion, so each run's
     frame is converted once; the encoder still receives every frame.
     """
-    args = _encoder_args(fmt, width, height)
+    encoding = encoding or Encoding()
+    args = _encoder_args(fmt, width, height, encoding)
     if pixels == "yuv420p":
-        if not sends_yuv420(fmt, width, height):
+        if encoding.alpha or not sends_yuv420(fmt, width, height):
             raise OutputFormatError(f"{fmt} is not encoded from yuv420p frames", value=fmt)
         at = args.index("-vf")
         args = args[:at] + args[at + 2 :]
@@ -65,10 +75,12 @@ def ffmpeg_output_args(
     return [*args[:at], f"{args[at]},{tpad}", *args[at + 1 :]]
 
 
-def sends_yuv420(fmt: str, width: int, height: int) -> bool:
+def sends_yuv420(fmt: str, width: int, height: int, *, alpha: bool = False) -> bool:
     """The writer sends ffmpeg BT.709 yuv420p frames (:mod:`engine.yuv`): for mp4 (odd sides
-    padded, as it pads them anyway) and for webm of even size (VP9 keeps an odd side odd,
-    and gets rgb24 then)."""
+    padded, as it pads them anyway) and for opaque webm of even size (VP9 keeps an odd side
+    odd, and gets rgb24 then; alpha gets rgba)."""
+    if alpha:
+        return False
     return fmt == "mp4" or (fmt == "webm" and yuv420_size(width, height) == (width, height))
 
 
@@ -77,22 +89,34 @@ _BT709_TAGS = ("-colorspace", "bt709", "-color_primaries", "bt709", "-color_trc"
                "-color_range", "tv")  # fmt: skip
 
 
-def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
+def _encoder_args(fmt: str, width: int, height: int, encoding: Encoding) -> list[str]:
     kind = OUTPUT_FORMATS.get(fmt)
-    encoder = kind.encoder if kind is not None else ""  # the format table's -c:v
-    bt709 = "scale=out_color_matrix=bt709:out_range=tv,format=yuv420p"
+    if kind is None or kind.writer == "png":
+        raise OutputFormatError(f"ffmpeg does not write {fmt!r}", value=fmt)
+    codec = kind.codec(encoding.codec)  # the format table's -c:v
+    crf = str(encoding.crf if encoding.crf is not None else codec.crf[2]) if codec.crf else ""
+    preset = encoding.preset or codec.preset or ""
+    alpha = encoding.alpha
+
+    def bt709(pix_fmt: str) -> str:
+        return f"scale=out_color_matrix=bt709:out_range=tv,format={pix_fmt}"
+
     tags = list(_BT709_TAGS)
     if fmt == "mp4":
         pad = "pad=ceil(iw/2)*2:ceil(ih/2)*2," if width % 2 or height % 2 else ""
+        quiet = ["-x265-params", "log-level=error"] if codec.name == "hevc" else []
+        tag = ["-tag:v", codec.tag] if codec.tag else []
         return [
             "-vf",
-            pad + bt709,
+            pad + bt709("yuv420p"),
             "-c:v",
-            encoder,
+            codec.encoder,
             "-preset",
-            "veryfast",
+            preset,
             "-crf",
-            "20",
+            crf,
+            *quiet,
+            *tag,
             "-pix_fmt",
             "yuv420p",
             *tags,
@@ -102,13 +126,14 @@ def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
             "mp4",
         ]
     if fmt == "webm":
+        pix_fmt = "yuva420p" if alpha else "yuv420p"
         return [
             "-vf",
-            bt709,
+            bt709(pix_fmt),
             "-c:v",
-            encoder,
+            codec.encoder,
             "-crf",
-            "32",
+            crf,
             "-b:v",
             "0",
             "-deadline",
@@ -117,23 +142,48 @@ def _encoder_args(fmt: str, width: int, height: int) -> list[str]:
             "4",
             "-row-mt",
             "1",
+            *(["-auto-alt-ref", "0"] if alpha else []),
             "-pix_fmt",
-            "yuv420p",
+            pix_fmt,
             *tags,
             "-f",
             "webm",
         ]
     if fmt == "avi":
-        return ["-c:v", encoder, "-pix_fmt", "bgr24", "-f", "avi"]
+        return ["-c:v", codec.encoder, "-pix_fmt", "bgr24", "-f", "avi"]
     if fmt == "gif":
+        if alpha:
+            graph = (
+                "split[a][b];[a]palettegen=stats_mode=single:reserve_transparent=1[p];"
+                "[b][p]paletteuse=new=1:alpha_threshold=128"
+            )
+        else:
+            graph = "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1"
+        return ["-vf", graph, "-loop", "0", "-f", "gif"]
+    if fmt == "mov":
+        pix_fmt = "yuva444p10le" if alpha else "yuv444p10le"
         return [
             "-vf",
-            "split[a][b];[a]palettegen=stats_mode=single[p];[b][p]paletteuse=new=1",
-            "-loop",
-            "0",
+            bt709(pix_fmt),
+            "-c:v",
+            codec.encoder,
+            "-profile:v",
+            "4444",
+            "-vendor",
+            "apl0",
+            *(["-alpha_bits", "16"] if alpha else []),
+            "-pix_fmt",
+            pix_fmt,
+            *tags,
             "-f",
-            "gif",
+            "mov",
         ]
+    if fmt == "apng":
+        return ["-c:v", codec.encoder, "-pix_fmt", "rgba" if alpha else "rgb24", "-plays", "0",
+                "-f", "apng"]  # fmt: skip
+    if fmt == "webp":
+        return ["-c:v", codec.encoder, "-lossless", "0", "-quality", "90", "-pix_fmt",
+                "yuva420p" if alpha else "yuv420p", "-loop", "0", "-f", "webp"]  # fmt: skip
     raise OutputFormatError(f"ffmpeg does not write {fmt!r}", value=fmt)
 
 
@@ -146,18 +196,21 @@ def ffmpeg_command(
     source: str = "-",
     repeats: Repeats | None = None,
     pixels: str = "rgb24",
+    encoding: Encoding | None = None,
 ) -> list[str]:
     """The whole ffmpeg command reading raw frames from ``source`` (stdin by default):
-    ``rgb24`` of ``width x height``, or ``yuv420p`` planes of the even size, tagged BT.709
-    limited range (see :func:`ffmpeg_output_args`)."""
+    ``rgb24`` or ``rgba`` of ``width x height``, or ``yuv420p`` planes of the even size, tagged
+    BT.709 limited range (see :func:`ffmpeg_output_args`)."""
     rate = Fraction(fps).limit_denominator(1001)
     if pixels == "yuv420p":
         width, height = yuv420_size(width, height)
         tags = list(_BT709_TAGS)
-    elif pixels == "rgb24":
+    elif pixels in ("rgb24", "rgba"):
         tags = []
     else:
-        raise OutputFormatError(f"ffmpeg is sent rgb24 or yuv420p, not {pixels!r}", value=pixels)
+        raise OutputFormatError(
+            f"ffmpeg is sent rgb24, rgba or yuv420p, not {pixels!r}", value=pixels
+        )
     return [
         ffmpeg_exe(),
         "-hide_banner",
@@ -175,7 +228,7 @@ def ffmpeg_command(
         f"{rate.numerator}/{rate.denominator}",
         "-i",
         source,
-        *ffmpeg_output_args(fmt, width, height, repeats, pixels),
+        *ffmpeg_output_args(fmt, width, height, repeats, pixels, encoding),
         output,
     ]
 
@@ -248,16 +301,26 @@ _OUT_OF_MEMORY = re.compile(r"malloc of size \d+ failed|Cannot allocate memory|o
 
 class FfmpegWriter(FrameWriter):
     def __init__(
-        self, path: Path, fmt: str, width: int, height: int, fps: float, repeats: Repeats | None
+        self,
+        path: Path,
+        fmt: str,
+        width: int,
+        height: int,
+        fps: float,
+        repeats: Repeats | None,
+        encoding: Encoding | None = None,
     ) -> None:
         self.path, self.format, self._size = path, fmt, (width, height)
+        encoding = encoding or Encoding()
+        self._channels = 4 if encoding.alpha else 3
         self._partial = partial_path(path)
         self._repeats = repeats
         self._count = 0
         self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
         # mp4 / webm frames go converted to yuv420p (half the bytes, no conversion in ffmpeg)
-        yuv = sends_yuv420(fmt, width, height)
+        yuv = sends_yuv420(fmt, width, height, alpha=encoding.alpha)
         self._yuv = np.empty(yuv420_bytes(width, height), np.uint8) if yuv else None
+        pixels = "rgba" if encoding.alpha else "rgb24" if self._yuv is None else "yuv420p"
         self._stderr = tempfile.TemporaryFile()  # noqa: SIM115 (lives as long as ffmpeg)
         command = ffmpeg_command(
             fmt,
@@ -266,7 +329,8 @@ class FfmpegWriter(FrameWriter):
             fps,
             str(self._partial),
             repeats=repeats,
-            pixels="rgb24" if self._yuv is None else "yuv420p",
+            pixels=pixels,
+            encoding=encoding,
         )
         self._process = subprocess.Popen(
             command,
@@ -287,7 +351,7 @@ class FfmpegWriter(FrameWriter):
             if frame is not self._sent:
                 raise ValueError(f"frame {k} is not the frame that ffmpeg repeats there")
             return
-        check_frame(frame, self._size)
+        check_frame(frame, self._size, self._channels)
         assert self._process.stdin is not None
         data = np.ascontiguousarray(frame) if self._yuv is None else rgb_to_yuv420(frame, self._yuv)
         try:

@@ -13,12 +13,66 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 from engine.errors import OutputFormatError
 from engine.fit import Size
 
 Writer = Literal["ffmpeg", "avi", "png"]
+
+#: x264's and x265's presets, fastest first.
+X26X_PRESETS: tuple[str, ...] = (
+    "ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow", "slower",
+    "veryslow", "placebo",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Codec:
+    """One video codec as ffmpeg writes it.
+
+    ``encoder`` is ffmpeg's ``-c:v``. ``crf``: ``(lowest, highest, default)`` of its constant
+    rate factor (lower is better and larger), or None when it takes none. ``presets``: its
+    speed presets (fastest first for x264 / x265; SVT-AV1's 0..13 run slowest to fastest),
+    ``preset`` the default. ``tag``: the stream's ``-tag:v`` (``hvc1``: what Apple players
+    open HEVC by).
+    """
+
+    name: str
+    encoder: str
+    crf: tuple[int, int, int] | None = None
+    presets: tuple[str, ...] = ()
+    preset: str | None = None
+    tag: str | None = None
+
+
+#: Every codec a format of :data:`OUTPUT_FORMATS` is written with, by name.
+CODECS: dict[str, Codec] = {
+    c.name: c
+    for c in (
+        Codec("h264", "libx264", (0, 51, 20), X26X_PRESETS, "veryfast"),
+        Codec("hevc", "libx265", (0, 51, 24), X26X_PRESETS, "veryfast", tag="hvc1"),
+        Codec("av1", "libsvtav1", (0, 63, 32), tuple(str(p) for p in range(14)), "8"),
+        Codec("vp9", "libvpx-vp9", (0, 63, 32)),
+        Codec("prores", "prores_ks"),
+        Codec("rawvideo", "rawvideo"),
+        Codec("gif", "gif"),
+        Codec("apng", "apng"),
+        Codec("webp", "libwebp_anim"),
+        Codec("png", "png"),
+    )
+}
+
+
+class Encoding(NamedTuple):
+    """How a writer encodes, beyond the format: the codec (None: the format's first), its
+    crf and preset (None: the codec's defaults), and ``alpha``: the frames are RGBA and the
+    output keeps their transparency (a format whose ``alpha`` is true)."""
+
+    codec: str | None = None
+    crf: int | None = None
+    preset: str | None = None
+    alpha: bool = False
 
 
 @dataclass(frozen=True)
@@ -26,18 +80,19 @@ class OutputFormat:
     """One output format.
 
     ``suffix`` is the file's (empty for a folder of files); ``media_type`` what it is served
-    as (None: not one file). ``writer``: ffmpeg (``encoder`` is its ``-c:v``), the AVI muxer
-    (:class:`engine.media.AviWriter`) or the PNG writer. ``alpha``: the format could store
-    transparency (frames are rendered opaque today: none is written). ``pads_even``: an odd
-    width or height is padded by one black column / row (H.264 in yuv420p). ``max_fps``: the
-    highest rate it plays as asked, when lower than the engine's, and ``max_fps_reason`` why.
+    as (None: not one file). ``writer``: ffmpeg, the AVI muxer (:class:`engine.media.AviWriter`)
+    or the PNG writer. ``codecs``: the names of :data:`CODECS` it can be written with, the
+    default first (:attr:`encoder` is that one's ``-c:v``). ``alpha``: it keeps transparency
+    (a transparent overture can be written in it). ``pads_even``: an odd width or height is
+    padded by one black column / row (4:2:0 video in mp4). ``max_fps``: the highest rate it
+    plays as asked, when lower than the engine's, and ``max_fps_reason`` why.
     """
 
     name: str
     suffix: str
     media_type: str | None
     writer: Writer
-    encoder: str
+    codecs: tuple[str, ...]
     alpha: bool = False
     pads_even: bool = False
     max_fps: float | None = None
@@ -48,30 +103,45 @@ class OutputFormat:
         """One file (a video, an archive), not a folder."""
         return bool(self.suffix)
 
+    @property
+    def encoder(self) -> str:
+        """The default codec's ffmpeg encoder (``-c:v``)."""
+        return CODECS[self.codecs[0]].encoder
+
+    def codec(self, name: str | None = None) -> Codec:
+        """The codec ``name`` (None: the default) of this format."""
+        return CODECS[self.codecs[0] if name is None else name]
+
 
 #: Every output format, by name, in the order the API lists them.
 OUTPUT_FORMATS: dict[str, OutputFormat] = {
     f.name: f
     for f in (
-        OutputFormat("mp4", ".mp4", "video/mp4", "ffmpeg", "libx264", pads_even=True),
-        OutputFormat("webm", ".webm", "video/webm", "ffmpeg", "libvpx-vp9", alpha=True),
-        OutputFormat("avi", ".avi", "video/x-msvideo", "avi", "rawvideo"),
+        OutputFormat("mp4", ".mp4", "video/mp4", "ffmpeg", ("h264", "hevc", "av1"), pads_even=True),
+        OutputFormat("webm", ".webm", "video/webm", "ffmpeg", ("vp9",), alpha=True),
+        OutputFormat("avi", ".avi", "video/x-msvideo", "avi", ("rawvideo",)),
         # Over 50 fps a GIF would play slower than its fps says.
         OutputFormat(
             "gif",
             ".gif",
             "image/gif",
             "ffmpeg",
-            "gif",
+            ("gif",),
             alpha=True,
             max_fps=50.0,
             max_fps_reason="its frame delays are whole centiseconds, and players stretch "
             "delays under 2 cs",
         ),
-        OutputFormat("zip", ".zip", "application/zip", "png", "png", alpha=True),
-        OutputFormat("frames", "", None, "png", "png", alpha=True),
+        OutputFormat("zip", ".zip", "application/zip", "png", ("png",), alpha=True),
+        OutputFormat("frames", "", None, "png", ("png",), alpha=True),
+        # ProRes 4444: 4:4:4 10-bit with a 16-bit alpha plane, what editors take overlays in.
+        OutputFormat("mov", ".mov", "video/quicktime", "ffmpeg", ("prores",), alpha=True),
+        OutputFormat("apng", ".apng", "image/apng", "ffmpeg", ("apng",), alpha=True),
+        OutputFormat("webp", ".webp", "image/webp", "ffmpeg", ("webp",), alpha=True),
     )
 }
+#: The formats that keep alpha: where a transparent overture can be written.
+ALPHA_FORMATS: tuple[str, ...] = tuple(f.name for f in OUTPUT_FORMATS.values() if f.alpha)
 #: How thumbnails (and the sprite sheet, always JPEG) can be encoded: format -> file suffix.
 THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}
 #: How a poster can be encoded: format -> file suffix (JPEG, or PNG with its alpha).

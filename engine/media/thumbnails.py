@@ -23,6 +23,25 @@ def shrink(frame: np.ndarray, width: int) -> np.ndarray:
     return np.asarray(small)
 
 
+#: The two greys of the checkerboard a transparent frame's thumbnail is shown over, and the
+#: side of its squares in thumbnail pixels (as image editors and the browser page show alpha).
+CHECKERBOARD = ((208, 208, 208), (255, 255, 255))
+CHECKER_SQUARE = 8
+
+
+def over_checkerboard(rgba: np.ndarray, square: int = CHECKER_SQUARE) -> np.ndarray:
+    """An RGBA image (straight alpha) flattened over a checkerboard of :data:`CHECKERBOARD`:
+    what a JPEG thumbnail of a transparent frame shows."""
+    rows, cols = rgba.shape[:2]
+    ys = (np.arange(rows) // square)[:, None]
+    xs = (np.arange(cols) // square)[None, :]
+    board = np.where(((ys + xs) % 2 == 0)[..., None], CHECKERBOARD[0], CHECKERBOARD[1])
+    alpha = rgba[..., 3:4].astype(np.uint32)
+    mixed = rgba[..., :3] * alpha + board.astype(np.uint32) * (255 - alpha) + 127
+    out: np.ndarray = (mixed // 255).astype(np.uint8)
+    return out
+
+
 def encode_still(image: np.ndarray, format: str = "jpeg", quality: int = 80) -> bytes:
     """Encode an RGB array as one ``jpeg`` or ``webp`` image."""
     if format not in THUMBNAIL_FORMATS:
@@ -161,6 +180,8 @@ class ThumbnailWriter:
             small, data = self._last[1], self._last[2]
         else:
             small = shrink(frame, self.width)
+            if small.shape[2] == 4:
+                small = over_checkerboard(small)
             if self._bgr:
                 small = np.ascontiguousarray(small[..., ::-1])
             data = encode_still(small, self.format)

@@ -16,10 +16,11 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from engine.errors import OutputFormatError
 from engine.media.avi import AviWriter
 from engine.media.base import FrameWriter, Repeats, partial_path
 from engine.media.ffmpeg import FfmpegWriter
-from engine.media.formats import format_info, output_format
+from engine.media.formats import Encoding, format_info, output_format
 
 
 def open_writer(
@@ -31,8 +32,12 @@ def open_writer(
     queue_frames: int = 2,
     repeats: Repeats | None = None,
     format: str | None = None,
+    encoding: Encoding | None = None,
 ) -> FrameWriter:
     """Open the writer for ``path`` in ``format`` (by default :func:`output_format`'s).
+
+    ``encoding``: codec, crf, preset (for ffmpeg's formats) and ``alpha``, RGBA frames kept
+    transparent (:class:`Encoding`; refused by a format without alpha). None: the defaults.
 
     Files are written under a temporary name beside ``path`` and renamed on :meth:`close`; a
     PNG folder receives ``frame_00000.png``, ``frame_00001.png``, ... directly. Frames are
@@ -49,6 +54,8 @@ def open_writer(
     path = Path(path)
     fmt = output_format(path) if format is None else format
     kind = format_info(fmt)
+    if encoding is not None and encoding.alpha and not kind.alpha:
+        raise OutputFormatError(f"{fmt} does not keep alpha", field="format", value=fmt)
     path.parent.mkdir(parents=True, exist_ok=True)
     writer: FrameWriter
     if kind.writer == "png":
@@ -56,7 +63,7 @@ def open_writer(
     elif kind.writer == "avi":
         writer = AviWriter(path, width, height, fps)
     else:
-        writer = FfmpegWriter(path, fmt, width, height, fps, repeats)
+        writer = FfmpegWriter(path, fmt, width, height, fps, repeats, encoding)
     return ThreadedWriter(writer, queue_frames) if queue_frames > 0 else writer
 
 

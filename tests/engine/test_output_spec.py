@@ -26,6 +26,9 @@ def test_defaults_round_trip_through_a_mapping() -> None:
     spec = OutputSpec()
     assert spec.to_mapping() == {
         "format": "mp4",
+        "codec": None,
+        "crf": None,
+        "preset": None,
         "thumbnail_width": 160,
         "thumbnail_format": "jpeg",
         "sprite": True,
@@ -39,7 +42,7 @@ def test_defaults_round_trip_through_a_mapping() -> None:
 @pytest.mark.parametrize(
     ("mapping", "field"),
     [
-        ({"format": "mov"}, "format"),
+        ({"format": "mkv"}, "format"),
         ({"format": 3}, "format"),
         ({"thumbnail_width": 0}, "thumbnail_width"),
         ({"thumbnail_width": True}, "thumbnail_width"),
@@ -48,12 +51,59 @@ def test_defaults_round_trip_through_a_mapping() -> None:
         ({"sprite": 1}, "sprite"),
         ({"sprite_columns": 0}, "sprite_columns"),
         ({"codec": "h265"}, "codec"),
+        ({"format": "webm", "codec": "h264"}, "codec"),
+        ({"crf": 52}, "crf"),
+        ({"crf": -1}, "crf"),
+        ({"crf": 20.5}, "crf"),
+        ({"codec": "av1", "crf": 64}, "crf"),
+        ({"format": "webm", "crf": 64}, "crf"),
+        ({"format": "gif", "crf": 20}, "crf"),
+        ({"format": "mov", "crf": 20}, "crf"),
+        ({"preset": "turbo"}, "preset"),
+        ({"codec": "av1", "preset": "veryfast"}, "preset"),
+        ({"codec": "av1", "preset": 14}, "preset"),
+        ({"format": "webm", "preset": "fast"}, "preset"),
     ],
 )
 def test_a_bad_field_is_a_spec_error_naming_it(mapping: dict, field: str) -> None:
     with pytest.raises(SpecError) as caught:
         OutputSpec.from_mapping(mapping)
     assert caught.value.field == field
+
+
+@pytest.mark.parametrize(
+    ("mapping", "words"),
+    [
+        ({"crf": 60}, ["0..51", "default 20"]),
+        ({"codec": "hevc", "crf": 60}, ["0..51", "default 24"]),
+        ({"codec": "av1", "crf": 70}, ["0..63", "default 32"]),
+        ({"format": "webm", "crf": 70}, ["0..63", "default 32"]),
+        ({"codec": "av1", "preset": "20"}, ["0, 1", "13", "default 8"]),
+        ({"preset": "x"}, ["ultrafast", "placebo", "default veryfast"]),
+    ],
+)
+def test_a_value_outside_the_encoder_range_names_the_range(mapping: dict, words: list) -> None:
+    with pytest.raises(SpecError) as caught:
+        OutputSpec.from_mapping(mapping)
+    for word in words:
+        assert word in caught.value.message
+
+
+def test_codecs_crf_and_presets_within_range_are_taken() -> None:
+    assert OutputSpec(codec="hevc", crf=0, preset="placebo").codec_info.encoder == "libx265"
+    av1 = OutputSpec.from_mapping({"codec": "av1", "crf": 63, "preset": 13})
+    assert (av1.preset, av1.codec_info.encoder) == ("13", "libsvtav1")
+    assert OutputSpec(format="webm", crf=10).codec_info.name == "vp9"
+    assert OutputSpec(format="mov", codec="prores").encoding(alpha=True).alpha
+
+
+@pytest.mark.parametrize("fmt", ["mp4", "avi"])
+def test_transparency_in_a_format_without_alpha_names_the_formats_with_it(fmt: str) -> None:
+    with pytest.raises(SpecError) as caught:
+        check_format(OvertureSpec(background_color="transparent"), fmt)
+    assert caught.value.field == "background_color"
+    for name in ("mov", "webm", "apng", "webp", "gif"):
+        assert name in caught.value.message
 
 
 def test_unknown_fields_are_refused_once_with_the_first_named() -> None:
@@ -63,7 +113,7 @@ def test_unknown_fields_are_refused_once_with_the_first_named() -> None:
 
 
 def test_every_format_list_is_the_table() -> None:
-    assert FILE_FORMATS == ("mp4", "webm", "avi", "gif", "zip")
+    assert FILE_FORMATS == ("mp4", "webm", "avi", "gif", "zip", "mov", "apng", "webp")
     assert {f".{name}": name for name in FILE_FORMATS} == FORMATS
     assert all(output_format(f"x{OUTPUT_FORMATS[name].suffix}") == name for name in FILE_FORMATS)
     assert output_format("folder") == "frames"

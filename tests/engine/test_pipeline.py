@@ -211,7 +211,7 @@ def test_bad_inputs_raise_before_any_output(tmp_path: Path, foreground: Path):
     with pytest.raises(ImageTooLargeError):
         render_overture(foreground, tmp_path / "out.mp4", SPEC, max_image_pixels=100)
     with pytest.raises(OutputFormatError):
-        render_overture(tmp_path / "missing.png", tmp_path / "out.mov", SPEC)
+        render_overture(tmp_path / "missing.png", tmp_path / "out.mkv", SPEC)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["broken.png", "foreground.png"]
 
 

@@ -273,7 +273,7 @@ def test_unknown_spec_fields_are_all_named(client) -> None:
         ({"background_color": [1, 2]}, "background_color"),
         ({"width": 100}, "width"),
         ({"width": 0, "height": 10}, "width"),
-        ({"format": "mov"}, "format"),
+        ({"format": "mkv"}, "format"),
         ({"thumbnail_width": 0}, "thumbnail_width"),
         ({"thumbnail_width": "big"}, "thumbnail_width"),
     ],
