@@ -19,7 +19,7 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from PIL import Image
@@ -136,7 +136,7 @@ Source = str | os.PathLike[str] | bytes | PrefetchedImage
 
 
 def render_overture(
-    foreground: Source | list[Source] | tuple[Source, ...],
+    foreground: Source | Sequence[Source],
     output: str | os.PathLike[str],
     spec: OvertureSpec,
     output_spec: OutputSpec | None = None,
@@ -207,7 +207,11 @@ def render_overture(
             field="output",
             value=str(output),
         )
-    sources = list(foreground) if isinstance(foreground, (list, tuple)) else [foreground]
+    sources: list[Source]
+    if isinstance(foreground, (list, tuple)):
+        sources = list(foreground)
+    else:
+        sources = [cast(Source, foreground)]
     if not sources:
         raise ImageError("a sequence needs at least one foreground", field="foreground")
     steps = spec.step_specs(len(sources))

@@ -15,7 +15,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from engine.media.formats import FILE_FORMATS, OUTPUT_FORMATS
+from engine.media.formats import ALPHA_FORMATS, FILE_FORMATS, OUTPUT_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
 from service.settings import Settings
@@ -40,6 +40,21 @@ def _setting(name: str) -> Any:
     return Settings.model_fields[name].default
 
 
+class SequenceStep(BaseModel):
+    """One step of a sequence: image k entering over image k-1. Omitted fields take the
+    spec's top-level values."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    axis: Axis | None = None
+    direction: Direction | None = None
+    edge: Edge | None = None
+    sign: int | None = None
+    frames: int | None = None
+    hold: int | None = None
+    easing: Easing | None = None
+
+
 class JobSpec(BaseModel):
     """The overture to render; named like the command line's options. Omitted fields take
     the engine's defaults (the paper's choices)."""
@@ -59,7 +74,10 @@ class JobSpec(BaseModel):
         "composite", "How the skewed foreground meets a background image."
     )
     background_color: str | list[int] | None = _spec_field(
-        "background_color", "Fill without a background image: #rrggbb, a CSS name or r,g,b."
+        "background_color",
+        "Fill without a background image: #rrggbb, a CSS name or r,g,b; or 'transparent' "
+        "(RGBA frames, alpha = the skewed foreground's coverage; formats with alpha only: "
+        f"{', '.join(ALPHA_FORMATS)}).",
     )
     fit: Fit | None = _spec_field("fit", "How a foreground of another size is fitted.")
     width: int | None = _spec_field("width", "Output width (with height), 1..16384.")
@@ -68,7 +86,29 @@ class JobSpec(BaseModel):
     sign: int | None = _spec_field("sign", "1 (the paper's positive tan) or -1.")
     angles: list[float] | None = _spec_field("angles", "Explicit skew angles, each 0..90.")
     easing: Easing | None = _spec_field("easing", "Spacing of the schedule.")
+    steps: list[SequenceStep] | None = _spec_field(
+        "steps",
+        "A sequence (several foreground parts): step k's own fields, in order; a missing "
+        "entry or field takes the values above.",
+    )
     format: VideoFormat | None = _spec_field("format", "Output container.", OutputSpec)
+    codec: str | None = _spec_field(
+        "codec",
+        "mp4: h264, hevc (libx265, tagged hvc1) or av1 (SVT-AV1); each other format has one.",
+        OutputSpec,
+    )
+    crf: int | None = _spec_field(
+        "crf",
+        "Constant rate factor: h264 / hevc 0..51 (defaults 20 / 24), av1 / webm 0..63 "
+        "(default 32); mp4 and webm only.",
+        OutputSpec,
+    )
+    preset: str | int | None = _spec_field(
+        "preset",
+        "Encoder speed: h264 / hevc ultrafast..placebo (default veryfast), av1 0..13 (default "
+        "8, higher is faster); mp4 only.",
+        OutputSpec,
+    )
     thumbnail_width: int | None = _spec_field(
         "thumbnail_width",
         f"Width of the per-frame thumbnails, {_setting('min_thumbnail_width')}.."
@@ -92,6 +132,7 @@ class JobErrorInfo(BaseModel):
 
 class JobOutput(BaseModel):
     format: str
+    poster: int = Field(description="The index of the frame the poster shows.")
     width: int
     height: int
     frames: int
@@ -206,6 +247,7 @@ def job_from_record(record: JobRecord, now: float) -> Job:
         out = record.output
         output = JobOutput(
             format=out["format"],
+            poster=out.get("poster", 0),
             width=out["width"],
             height=out["height"],
             frames=out["frames"],

@@ -46,6 +46,12 @@ class Settings(BaseSettings):
     max_upload_bytes: int = Field(default=50 * 1024 * 1024, ge=1)
     max_image_pixels: int = Field(default=40_000_000, ge=1)
     max_frames: int = Field(default=2_000, ge=2)
+    max_sequence_images: int = Field(
+        default=20,
+        ge=1,
+        description="Foreground images of one job (a sequence of overtures, each entering over "
+        "the one before).",
+    )
     max_output_pixels: int = Field(default=3840 * 2160, ge=1)
     # A thumbnail fits in a box width x 4 width: at most 4 x 1024**2 pixels each.
     min_thumbnail_width: int = Field(default=16, ge=1, description="Narrowest thumbnails.")

@@ -74,9 +74,17 @@ class ImageUpload:
 
 @dataclass(frozen=True)
 class JobForm:
-    foreground: ImageUpload
+    """A parsed upload: the foreground images in order (more than one: a sequence), the
+    background, the spec's text."""
+
+    foregrounds: tuple[ImageUpload, ...]
     background: ImageUpload | None
     spec_text: str | None
+
+    @property
+    def foreground(self) -> ImageUpload:
+        """The first foreground (the one that decides the frame size with the background)."""
+        return self.foregrounds[0]
 
 
 # The spec is flat but for two lists (angles, background_color); a few more levels leave room
@@ -228,10 +236,18 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
         raise ValidationFailed(
             exc.message, field=exc.field or "fps", value=_jsonable(exc.value)
         ) from None
-    total = request.spec.total_frames
+    try:
+        total = request.spec.sequence_frames(len(form.foregrounds))
+    except EngineError as exc:  # more steps than images
+        raise ValidationFailed(
+            exc.message, field=exc.field or "steps", value=_jsonable(exc.value)
+        ) from None
     if total > settings.max_frames:
+        what = "lead + skew frames + hold"
+        if len(form.foregrounds) > 1:
+            what = f"the sequence's lead + skew frames + hold of {len(form.foregrounds)} images"
         raise LimitExceeded(
-            f"lead + skew frames + hold = {total} frames, over the limit of {settings.max_frames}",
+            f"{what} = {total} frames, over the limit of {settings.max_frames}",
             limit="max_frames",
             limit_value=settings.max_frames,
             field="frames",
@@ -281,8 +297,9 @@ def check_thumbnail_width(request: JobRequest, settings: Settings) -> None:
 def fingerprint(request: JobRequest, form: JobForm) -> str:
     """The request's fingerprint for its Idempotency-Key (IETF httpapi draft): sha256 of the
     normalised spec mapping (every default filled in, so ``{}`` and the defaults spelt out
-    are one request) and of each uploaded file's sha256. File names and part order do not
-    count: the same pictures with the same spec are the same job."""
+    are one request) and of each uploaded file's sha256. File names and the order of the
+    parts do not count, except the order of a sequence's foregrounds (another order is
+    another video): the same pictures with the same spec are the same job."""
 
     def digest(upload: ImageUpload | None) -> str | None:
         return hashlib.sha256(upload.data).hexdigest() if upload is not None else None
@@ -292,6 +309,11 @@ def fingerprint(request: JobRequest, form: JobForm) -> str:
             "spec": request.to_mapping(),
             "foreground": digest(form.foreground),
             "background": digest(form.background),
+            **(
+                {"sequence": [digest(u) for u in form.foregrounds[1:]]}
+                if len(form.foregrounds) > 1
+                else {}
+            ),
         },
         sort_keys=True,
         separators=(",", ":"),
@@ -364,18 +386,25 @@ def store_job(
     and request that won the race gives its job and ``created=False``, and this one's files
     are removed. The queue limit is checked with the insert, atomically (429
     ``queue-full``); a key that meanwhile went to another request is 422."""
-    uploads = [u for u in (form.foreground, form.background) if u is not None]
+    uploads = [u for u in (*form.foregrounds, form.background) if u is not None]
     check_free_space(settings, need=sum(len(u.data) for u in uploads))
     job_id = uuid.uuid4().hex
     files = JobFiles(settings.files_path, job_id)
-    inputs: dict[str, str | None] = {"foreground": None, "background": None}
+    inputs: dict[str, Any] = {"foreground": None, "background": None}
     try:
-        for upload in uploads:
-            inputs[upload.role] = _write_input(files, upload)
+        inputs["foreground"] = _write_input(files, form.foreground)
+        if form.background is not None:
+            inputs["background"] = _write_input(files, form.background)
+        if len(form.foregrounds) > 1:
+            # The later images of a sequence, in order (the first is "foreground").
+            inputs["sequence"] = [
+                _write_input(files, upload, index)
+                for index, upload in enumerate(form.foregrounds[1:], start=1)
+            ]
         job, created = store.create(
             request.to_mapping(),
             inputs,
-            frames_total=request.spec.total_frames,
+            frames_total=request.spec.sequence_frames(len(form.foregrounds)),
             max_attempts=settings.max_attempts,
             idempotency=idempotency,
             quotas=(queue_quota(settings),),
@@ -426,8 +455,8 @@ def _storage_full(settings: Settings) -> StorageFull:
     )
 
 
-def _write_input(files: JobFiles, upload: ImageUpload) -> str:
-    path = files.input_path(upload.role, upload.extension)
+def _write_input(files: JobFiles, upload: ImageUpload, index: int = 0) -> str:
+    path = files.input_path(upload.role, upload.extension, index)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_bytes(upload.data)
     return path.relative_to(files.folder).as_posix()

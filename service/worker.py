@@ -268,8 +268,10 @@ class JobRunner:
             request = JobRequest.from_mapping(job.spec)
             background = job.inputs.get("background")
             video = attempt / files.video_path(request.output.format).name
+            # A sequence's later images follow the first, in the order they were sent.
+            foregrounds = [job.inputs["foreground"], *job.inputs.get("sequence", ())]
             result = render_overture(
-                files.folder / job.inputs["foreground"],
+                [files.folder / name for name in foregrounds],
                 video,
                 request.spec,
                 request.output,

@@ -122,7 +122,10 @@ async def create_job(
     ``idempotency_key_seconds``: the same request again gets the first job (200) before the
     limits are checked, another request 422 ``idempotency-key-reused``."""
     form = await read_job_form(
-        request, max_bytes=settings.max_upload_bytes, max_pixels=settings.max_image_pixels
+        request,
+        max_bytes=settings.max_upload_bytes,
+        max_pixels=settings.max_image_pixels,
+        max_images=settings.max_sequence_images,
     )
     job_request = submit.parse_spec(form.spec_text)
     idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings)

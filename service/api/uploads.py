@@ -29,6 +29,7 @@ from engine.errors import EngineError
 from engine.media import probe_image
 from service.errors import (
     BadRequest,
+    LimitExceeded,
     PayloadTooLarge,
     UnsupportedMediaType,
     ValidationFailed,
@@ -37,6 +38,8 @@ from service.errors import (
 from service.submit import ImageUpload, JobForm
 
 FILE_FIELDS: tuple[str, ...] = ("foreground", "background")
+#: The file parts that may be repeated: the images of a sequence, in order.
+SEQUENCE_FIELDS: tuple[str, ...] = ("foreground",)
 TEXT_FIELDS: tuple[str, ...] = ("spec",)
 # The spec is a few hundred bytes; this only stops a huge text field from filling memory.
 MAX_TEXT_FIELD_BYTES = 64 * 1024
@@ -109,8 +112,13 @@ class _WholeBodyParser(MultiPartParser):
         self.closed = True
 
 
-async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) -> JobForm:
+async def read_job_form(
+    request: Request, *, max_bytes: int, max_pixels: int, max_images: int = 1
+) -> JobForm:
     """Parse and check ``POST /v1/jobs``'s body: the images decoded, the spec still text.
+
+    ``foreground`` may come up to ``max_images`` times (a sequence, in the order sent; more is
+    422 ``limit-exceeded`` naming ``max_sequence_images``); every other part once.
 
     A body that did not arrive whole (fewer or more bytes than its ``Content-Length``, no
     closing boundary, the client gone) is a 400 before any part of it is looked at."""
@@ -128,7 +136,7 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
         body.stream(),
         # A few more parts than we know, so that an unknown one is named (422), not refused
         # by the parser as malformed; a flood of parts still is.
-        max_files=len(FILE_FIELDS) + 4,
+        max_files=len(FILE_FIELDS) + max_images + 4,
         max_fields=len(TEXT_FIELDS) + 4,
         max_part_size=MAX_TEXT_FIELD_BYTES,
     )
@@ -150,20 +158,37 @@ async def read_job_form(request: Request, *, max_bytes: int, max_pixels: int) ->
                 "background and spec",
                 errors=[{"field": name, "message": "unknown form field"} for name in unknown],
             )
-        repeated = sorted(name for name in set(form.keys()) if len(form.getlist(name)) > 1)
+        repeated = sorted(
+            name
+            for name in set(form.keys())
+            if len(form.getlist(name)) > 1 and name not in SEQUENCE_FIELDS
+        )
         if repeated:
             raise ValidationFailed(
                 f"form field(s) sent more than once: {', '.join(repeated)}",
                 errors=[{"field": name, "message": "sent more than once"} for name in repeated],
             )
-        foreground = await _image(form.get("foreground"), "foreground", max_pixels)
-        if foreground is None:
+        parts = form.getlist("foreground")
+        if len(parts) > max_images:
+            raise LimitExceeded(
+                f"{len(parts)} foreground images, over the limit of {max_images} of a sequence",
+                limit="max_sequence_images",
+                limit_value=max_images,
+                field="foreground",
+            )
+        images = [await _image(part, "foreground", max_pixels) for part in parts]
+        foregrounds = tuple(image for image in images if image is not None)
+        if not foregrounds:
             raise ValidationFailed("the foreground image is required", field="foreground")
+        if len(foregrounds) != len(images):
+            raise ValidationFailed(
+                "a foreground part of the sequence holds no file", field="foreground"
+            )
         background = await _image(form.get("background"), "background", max_pixels)
         spec = form.get("spec")
         if spec is not None and not isinstance(spec, str):
             raise ValidationFailed("spec must be a text field holding JSON", field="spec")
-        return JobForm(foreground=foreground, background=background, spec_text=spec)
+        return JobForm(foregrounds=foregrounds, background=background, spec_text=spec)
     finally:
         await form.close()
 

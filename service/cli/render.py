@@ -17,19 +17,21 @@ import errno
 import os
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TextIO
 
 from engine.errors import EngineError
 from engine.imagefiles import PrefetchedImage
-from engine.media.formats import output_format
+from engine.media.formats import FORMATS, output_format
 from engine.output_spec import OutputSpec
 from engine.spec import OvertureSpec
-from service.cli.options import add_overture_options, spec_fields
+from service.cli.options import add_overture_options, output_fields, spec_fields
 
 if TYPE_CHECKING:
     from engine.pipeline import RenderResult
 
+_SUFFIXES = " ".join(FORMATS)
 USAGE_ERROR = 2
 FAILURE = 1
 
@@ -48,16 +50,22 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
         allow_abbrev=False,
         help="render one overture video from image files",
         description="Render a skew overture of FOREGROUND entering over a background colour "
-        "or image (Nuruzzaman's algorithm). The output format follows -o's suffix: "
-        ".mp4 .webm .avi .gif .zip, or a folder for PNG frames.",
+        "or image (Nuruzzaman's algorithm); several FOREGROUNDs make a sequence, each entering "
+        f"over the one before. The output format follows -o's suffix: {_SUFFIXES}, or a folder "
+        "for PNG frames.",
     )
-    parser.add_argument("foreground", metavar="FOREGROUND", help="the image that enters")
+    parser.add_argument(
+        "foreground",
+        metavar="FOREGROUND",
+        nargs="+",
+        help="the image that enters (several: a sequence, in order)",
+    )
     parser.add_argument(
         "-o",
         "--output",
         required=True,
         metavar="OUT",
-        help="output file (.mp4 .webm .avi .gif .zip) or folder of PNG frames",
+        help=f"output file ({_SUFFIXES}) or folder of PNG frames",
     )
     add_overture_options(parser)
     parser.add_argument(
@@ -88,16 +96,21 @@ def run(args: argparse.Namespace) -> int:
             return usage_error(parser, problem)
     # The inputs are decoded in threads while numpy and the engine are imported (all the
     # imports before this line are numpy-free): 50 ms of a 1080p PNG off every render.
-    foreground = PrefetchedImage(args.foreground)
+    # Only the first image is decoded ahead: a sequence's others are decoded as their steps
+    # start, so that memory does not grow with their number.
+    first, *rest = args.foreground
+    foreground: PrefetchedImage | list[str | PrefetchedImage] = (
+        [PrefetchedImage(first), *rest] if rest else PrefetchedImage(first)
+    )
     background = None if args.background is None else PrefetchedImage(args.background)
     fields = spec_fields(args)
     try:
         spec = OvertureSpec.from_mapping(fields)
         # --thumbnail-width counts only with --thumbnails (as it always has).
-        width = args.thumbnail_width if args.thumbnails is not None else None
-        output = OutputSpec.from_mapping(
-            {"format": output_format(args.output), "thumbnail_width": width}
-        )
+        options = output_fields(args)
+        if args.thumbnails is None:
+            options.pop("thumbnail_width", None)
+        output = OutputSpec.from_mapping({"format": output_format(args.output), **options})
         result = render(
             foreground,
             args.output,
@@ -126,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def render(
-    foreground: str | Path | PrefetchedImage,
+    foreground: str | Path | PrefetchedImage | Sequence[str | Path | PrefetchedImage],
     output: str | Path,
     spec: OvertureSpec,
     output_spec: OutputSpec | None = None,

@@ -207,12 +207,48 @@ def test_unknown_form_field_is_refused(client) -> None:
 
 
 def test_repeated_form_field_is_refused(client) -> None:
+    # foreground may repeat (a sequence); background may not
+    files = [
+        ("foreground", ("a.png", image_bytes(), "image/png")),
+        ("background", ("b.png", image_bytes(seed=1), "image/png")),
+        ("background", ("c.png", image_bytes(seed=2), "image/png")),
+    ]
+    body = assert_problem(client.post("/v1/jobs", files=files), 422, "validation-error")
+    assert body["field"] == "background"
+    assert_nothing_stored(client)
+
+
+def test_a_sequence_over_the_image_limit_is_refused_naming_it(client) -> None:
+    count = client.settings.max_sequence_images + 1
+    files = [("foreground", (f"{k}.png", image_bytes(seed=k), "image/png")) for k in range(count)]
+    body = assert_problem(client.post("/v1/jobs", files=files), 422, "limit-exceeded")
+    assert (body["field"], body["limit"]) == ("foreground", "max_sequence_images")
+    assert body["limit_value"] == count - 1
+    assert_nothing_stored(client)
+
+
+@pytest.mark.parametrize(
+    ("spec", "slug", "field", "words"),
+    [
+        ({"steps": [{}, {}, {}]}, "validation-error", "steps", "3 entries but the sequence has 2"),
+        ({"steps": [{"lead": 2}]}, "validation-error", "steps", "unknown spec field(s): lead"),
+        ({"steps": [{}, {"frames": 1}]}, "validation-error", "steps", "steps[1]: frames must"),
+        ({"frames": 1000, "hold": 1000}, "limit-exceeded", "frames", "2 images = 4000 frames"),
+        ({"background_color": "transparent"}, "validation-error", "background_color", "mov, "),
+        ({"codec": "av1", "crf": 70}, "validation-error", "crf", "0..63"),
+        ({"format": "gif", "preset": "fast"}, "validation-error", "preset", "takes none"),
+    ],
+)
+def test_a_bad_sequence_or_encoding_is_422_naming_the_field(
+    client, spec, slug, field, words
+) -> None:
     files = [
         ("foreground", ("a.png", image_bytes(), "image/png")),
         ("foreground", ("b.png", image_bytes(seed=1), "image/png")),
     ]
-    body = assert_problem(client.post("/v1/jobs", files=files), 422, "validation-error")
-    assert body["field"] == "foreground"
+    response = client.post("/v1/jobs", files=files, data={"spec": json.dumps(spec)})
+    body = assert_problem(response, 422, slug)
+    assert body["field"] == field and words in body["detail"], body
     assert_nothing_stored(client)
 
 

@@ -90,6 +90,9 @@ def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
         "frames": 5,
         "background_color": "#ff0000",
         "format": "mp4",
+        "codec": None,
+        "crf": None,
+        "preset": None,
         "thumbnail_width": 160,
     }
     assert job["spec"] == expected

@@ -10,7 +10,7 @@ from pathlib import Path
 from api_helpers import BASE_URL, make_settings
 from fastapi.testclient import TestClient
 
-from engine.output_spec import OutputSpec
+from engine.output_spec import REQUEST_FIELDS, OutputSpec
 from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
@@ -98,7 +98,7 @@ def test_every_error_response_is_a_problem() -> None:
 
 def test_job_spec_schema_mirrors_the_engine_spec() -> None:
     engine_fields = {f.name for f in dataclasses.fields(OvertureSpec)}
-    assert set(JobSpec.model_fields) == engine_fields | {"format", "thumbnail_width"}
+    assert set(JobSpec.model_fields) == engine_fields | set(REQUEST_FIELDS)
     assert tuple(JobSpec.model_fields) == JOB_SPEC_FIELDS  # the engine's fields, in order
     output_fields = {f.name for f in dataclasses.fields(OutputSpec)}
     assert set(JobSpec.model_fields) - engine_fields == output_fields & set(JobSpec.model_fields)

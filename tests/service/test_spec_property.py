@@ -23,6 +23,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from PIL import Image
+from webp_frames import webp_frames_at
 
 from engine.media import FILE_FORMATS, OUTPUT_FORMATS, probe_image
 from engine.pipeline import render_overture
@@ -60,17 +61,34 @@ spec_fields: dict[str, Any] = {
     "fps": fps,
     "interpolation": st.sampled_from(INTERPOLATIONS),
     "composite": st.sampled_from(COMPOSITES),
-    "background_color": st.sampled_from(["red", "#102030", "0,255,7", [1, 2, 3]]),
+    "background_color": st.sampled_from(["red", "#102030", "0,255,7", [1, 2, 3], "transparent"]),
     "fit": st.sampled_from(FITS),
     "sign": st.sampled_from([1, -1]),
     "angles": st.lists(st.floats(0, 90), min_size=1, max_size=5),
     "easing": st.sampled_from(EASINGS),
     "thumbnail_width": st.integers(16, 1024),
+    "codec": st.sampled_from(["h264", "hevc", "av1", "vp9", "prores", "gif"]),
+    "crf": st.integers(-1, 64),
+    "preset": st.sampled_from(["ultrafast", "veryfast", "0", "13", "fast!"]),
+    "steps": st.lists(
+        st.fixed_dictionaries(
+            {},
+            optional={
+                "axis": st.sampled_from(AXES),
+                "direction": st.sampled_from(DIRECTIONS),
+                "frames": st.integers(1, 4),
+                "hold": st.integers(0, 2),
+                "sign": st.sampled_from([1, -1]),
+                "easing": st.sampled_from(EASINGS),
+            },
+        ),
+        max_size=3,
+    ),
 }
 
 
 @st.composite
-def jobs(draw: st.DrawFn, fmt: str) -> tuple[dict[str, Any], bytes, bytes | None]:
+def jobs(draw: st.DrawFn, fmt: str) -> tuple[dict[str, Any], list[bytes], bytes | None]:
     spec = {
         name: draw(strategy)
         for name, strategy in spec_fields.items()
@@ -84,19 +102,27 @@ def jobs(draw: st.DrawFn, fmt: str) -> tuple[dict[str, Any], bytes, bytes | None
         axis = spec.get("axis", "vertical")
         spec["edge"] = draw(st.sampled_from([*EDGES_BY_AXIS[axis], None]))
     seed = draw(st.integers(0, 3))
-    foreground = image(draw(sides), draw(sides), seed, draw(st.booleans()))
+    # one image, or a sequence of two or three (of any sizes: fitted to the first's frame)
+    foregrounds = [
+        image(draw(sides), draw(sides), seed + 2 * k, draw(st.booleans()))
+        for k in range(draw(st.sampled_from([1, 1, 2, 3])))
+    ]
     background = image(draw(sides), draw(sides), seed + 1, False) if draw(st.booleans()) else None
-    return spec, foreground, background
+    return spec, foregrounds, background
 
 
-def frames_read_back(path: Path, fmt: str) -> int:
-    """The frame count as an independent decoder reads it."""
+def frames_read_back(path: Path, fmt: str, fps: float) -> int | None:
+    """The frame count as an independent decoder reads it (WebP: its duration in frames, as
+    the animated WebP encoder merges identical frames, a hold, into one longer frame; None
+    when every frame was the same and it wrote a still)."""
+    if fmt == "webp":
+        return webp_frames_at(path, fps)
     if fmt == "zip":
         with zipfile.ZipFile(path) as archive:
             return len([n for n in archive.namelist() if n.endswith(".png")])
-    if fmt == "gif":
-        with Image.open(path) as gif:
-            return int(gif.n_frames)
+    if fmt in ("gif", "apng", "webp"):
+        with Image.open(path) as animation:
+            return int(animation.n_frames)
     reader = imageio_ffmpeg.read_frames(str(path))
     next(reader)  # the metadata
     return sum(1 for _ in reader)
@@ -113,7 +139,7 @@ def frames_read_back(path: Path, fmt: str) -> int:
 def test_every_accepted_spec_renders_its_frames(fmt: str, data: st.DataObject) -> None:
     spec, fg_data, bg_data = data.draw(jobs(fmt))
     form = JobForm(
-        foreground=upload("foreground", fg_data),
+        foregrounds=tuple(upload("foreground", one) for one in fg_data),
         background=None if bg_data is None else upload("background", bg_data),
         spec_text=json.dumps(spec),
     )
@@ -135,7 +161,7 @@ def test_every_accepted_spec_renders_its_frames(fmt: str, data: st.DataObject) -
             thumbnails=Path(folder) / "thumbnails",
             max_image_pixels=SETTINGS.max_image_pixels,
         )
-        total = request.spec.total_frames
+        total = request.spec.sequence_frames(len(fg_data))
         assert result.frames == total
-        assert frames_read_back(out, request.format) == total, spec
+        assert frames_read_back(out, request.format, request.spec.fps) in (total, None), spec
         assert len(result.thumbnails) == total
