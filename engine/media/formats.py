@@ -140,8 +140,14 @@ OUTPUT_FORMATS: dict[str, OutputFormat] = {
         OutputFormat("webp", ".webp", "image/webp", "ffmpeg", ("webp",), alpha=True),
     )
 }
-#: The formats that keep alpha: where a transparent overture can be written.
-ALPHA_FORMATS: tuple[str, ...] = tuple(f.name for f in OUTPUT_FORMATS.values() if f.alpha)
+#: The formats that keep alpha (where a transparent overture can be written): the videos
+#: editors and browsers take as overlays first, then the animations, then PNG frames.
+ALPHA_FORMATS: tuple[str, ...] = tuple(
+    sorted(
+        (f.name for f in OUTPUT_FORMATS.values() if f.alpha),
+        key=("mov", "webm", "apng", "webp", "gif", "zip", "frames").index,
+    )
+)
 #: How thumbnails (and the sprite sheet, always JPEG) can be encoded: format -> file suffix.
 THUMBNAIL_FORMATS: dict[str, str] = {"jpeg": "jpg", "webp": "webp"}
 #: How a poster can be encoded: format -> file suffix (JPEG, or PNG with its alpha).

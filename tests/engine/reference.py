@@ -171,3 +171,46 @@ def frame(
             a = min(max(total[3], 0.0), 1.0)
             out[m, n] = total[:3] + bg[m, n] * (1.0 - a)
     return np.clip(out, 0, 255)
+
+
+def transparent_frame(
+    foreground: np.ndarray,
+    background: np.ndarray | None,
+    phi: float,
+    *,
+    axis: str,
+    edge: str | None = None,
+    sign: int = 1,
+    interpolation: str = "nearest",
+) -> np.ndarray:
+    """One frame of a transparent overture, float64 (M, N, 4) with straight alpha in 0..255.
+
+    The foreground weighted by its alpha (1 for RGB) is resampled like every channel, over
+    nothing: a_top = clip(sum w a), c_top = sum w c a (premultiplied). Under it the background
+    (RGBA or RGB, else none) by Porter-Duff over: a = a_top + a_bg (1 - a_top), premultiplied
+    colour c_top + c_bg a_bg (1 - a_top); the colour is that divided by a (0 where a = 0).
+    """
+    rows, cols = foreground.shape[:2]
+    fg = foreground.astype(np.float64)
+    alpha = fg[..., 3:4] / 255.0 if foreground.shape[2] == 4 else np.ones((rows, cols, 1))
+    weighted = np.concatenate([fg[..., :3] * alpha, alpha], axis=2)
+    if background is None:
+        below = np.zeros((rows, cols, 4))
+    else:
+        bg = background.astype(np.float64)
+        bg_alpha = bg[..., 3:4] / 255.0 if background.shape[2] == 4 else np.ones((rows, cols, 1))
+        below = np.concatenate([bg[..., :3] * bg_alpha, bg_alpha], axis=2)
+    out = np.zeros((rows, cols, 4))
+    for m in range(rows):
+        for n in range(cols):
+            total = np.zeros(4)
+            for w, value in taps(
+                weighted, phi, m, n, axis=axis, edge=edge, sign=sign, interpolation=interpolation
+            ):
+                total += w * value
+            a_top = min(max(total[3], 0.0), 1.0)
+            a = a_top + below[m, n, 3] * (1.0 - a_top)
+            colour = total[:3] + below[m, n, :3] * (1.0 - a_top)
+            out[m, n, :3] = np.clip(colour / a, 0, 255) if a > 0 else 0.0
+            out[m, n, 3] = a * 255.0
+    return out

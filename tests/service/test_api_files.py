@@ -8,6 +8,7 @@ function (:class:`service.worker.JobRunner`) in this process.
 from __future__ import annotations
 
 import io
+import json
 import re
 import zipfile
 from collections.abc import Iterator
@@ -25,6 +26,7 @@ from api_helpers import (
     run_worker,
     submit,
 )
+from decoded import decode_rgba
 from fastapi.testclient import TestClient
 from PIL import Image
 
@@ -307,6 +309,41 @@ def test_other_formats_have_their_type_and_extension(client, fmt: str, media_typ
         assert len(zipfile.ZipFile(io.BytesIO(response.content)).namelist()) == 4
     else:
         assert iio.imread(response.content, index=None, extension=f".{fmt}").shape[0] == 4
+
+
+def test_a_transparent_sequence_job_renders_every_image_in_order(client) -> None:
+    spec = {
+        "frames": 3, "hold": 1, "lead": 1, "format": "webm", "background_color": "transparent",
+        "thumbnail_width": 16, "steps": [{}, {"axis": "horizontal", "hold": 2}],
+    }  # fmt: skip
+    images = [image_bytes(24, 16, seed=k) for k in range(3)]
+    files = [("foreground", (f"{k}.png", data, "image/png")) for k, data in enumerate(images)]
+    job = client.post("/v1/jobs", files=files, data={"spec": json.dumps(spec)}).json()
+    total = 1 + (3 + 1) + (3 + 2) + (3 + 1)
+    assert job["progress"]["frames_total"] == total
+    assert job["spec"]["steps"] == [{}, {"axis": "horizontal", "hold": 2}]
+    folder = JobFiles(client.settings.files_path, job["id"]).folder
+    stored = sorted(p.name for p in (folder / "inputs").iterdir())
+    assert stored == ["foreground-01.png", "foreground-02.png", "foreground.png"]
+    assert (folder / "inputs" / "foreground-02.png").read_bytes() == images[2]
+    assert run_worker(client, job["id"]) == "succeeded"
+    done = client.get(f"/v1/jobs/{job['id']}").json()
+    assert done["output"]["frames"] == total
+    video = folder / "overture.webm"
+    frames = decode_rgba(video)
+    assert frames.shape == (total, 16, 24, 4)
+    assert (frames[0, ..., 3] < 16).all()  # the lead: transparent
+
+    def blocks(a: np.ndarray) -> np.ndarray:  # 8 x 8 means: what lossy 4:2:0 keeps of noise
+        return a[..., :3].astype(float).reshape(2, 8, 3, 8, 3).mean(axis=(1, 3))
+
+    originals = [np.asarray(Image.open(io.BytesIO(data)).convert("RGB")) for data in images]
+    distance = [np.abs(blocks(frames[-1]) - blocks(image)).mean() for image in originals]
+    assert int(np.argmin(distance)) == 2 and distance[2] < 6, distance  # the third, in order
+    assert client.get(done["links"]["thumbnails"]).json()["count"] == total
+    poster = client.get(done["links"]["poster"])
+    assert poster.headers["content-type"] == "image/png"
+    assert Image.open(io.BytesIO(poster.content)).mode == "RGBA"
 
 
 def test_deleting_a_finished_job_removes_its_files(client) -> None:

@@ -12,6 +12,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from decoded import decode_rgba, probe
 from PIL import Image
 
 from engine.spec import OvertureSpec
@@ -57,6 +58,56 @@ def test_poster_is_the_first_frame_of_the_whole_image(tmp_path: Path, foreground
         assert (image.format, image.size) == ("JPEG", (64, 48))
         shown = np.asarray(image.convert("RGB"), dtype=np.int16)
     assert np.abs(shown - whole).mean() < 4
+
+
+def test_several_foregrounds_make_one_sequence(
+    tmp_path: Path, foreground: Path, background: Path, capsys
+):
+    out = tmp_path / "seq.mp4"
+    status, stdout, stderr = run_cli(
+        capsys, str(foreground), str(background), str(foreground), "--frames", "3",
+        "--hold", "1", "--lead", "2", "--codec", "hevc", "--crf", "30", "--preset", "ultrafast",
+        "-o", str(out),
+    )  # fmt: skip
+    assert (status, stderr) == (0, "")
+    assert stdout.startswith(f"wrote {out}: 14 frames, 64x48")  # 2 + 3 x (3 + 1)
+    stream = probe(out)
+    assert (stream.codec, stream.tag) == ("hevc", "hvc1")
+    assert len(decode_rgba(out)) == 14
+
+
+def test_a_transparent_overture_to_prores(tmp_path: Path, foreground: Path, capsys):
+    out = tmp_path / "overlay.mov"
+    poster = tmp_path / "poster.png"
+    status, _, stderr = run_cli(
+        capsys, str(foreground), "--background-color", "transparent", "--frames", "3",
+        "--hold", "1", "--poster", str(poster), "-o", str(out),
+    )  # fmt: skip
+    assert (status, stderr) == (0, "")
+    assert probe(out).pix_fmt.startswith("yuva444p")
+    frames = decode_rgba(out)
+    assert len(frames) == 4 and frames[-1, ..., 3].min() == 255
+    assert Image.open(poster).mode == "RGBA"
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (
+            ["--background-color", "transparent", "-o", "x.mp4"],
+            "format with alpha: mov, webm, apng",
+        ),
+        (["--background-color", "transparent", "-o", "x.avi"], "avi has none"),
+        (["--crf", "52", "-o", "x.mp4"], "crf for h264 must be an integer 0..51 (default 20)"),
+        (["--codec", "av1", "--preset", "slow", "-o", "x.mp4"], "preset for av1 must be one"),
+        (["--crf", "20", "-o", "x.gif"], "crf is for"),
+    ],
+)
+def test_encoding_mistakes_are_usage_errors(tmp_path: Path, foreground: Path, capsys, args, words):
+    argv = [str(foreground), *args[:-1], str(tmp_path / args[-1])]
+    status, _, stderr = run_cli(capsys, *argv)
+    assert status == 2 and words in stderr, stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreground.png"]
 
 
 def test_options_reach_the_spec(tmp_path: Path, foreground: Path, background: Path, capsys):
