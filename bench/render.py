@@ -20,10 +20,15 @@ What is timed, in the same run, on the same machine:
 For ``.mp4`` (libx264 veryfast) encoding dominates; for ``.avi`` (rawvideo bgr24) moving the
 bytes does. Target: overture at most 1.1x ffmpeg's time, since rendering overlaps encoding.
 
+Transparent overtures (``--background-color transparent``): the same comparison for ``.mov``
+(ProRes 4444, yuva444p10le) and ``.webm`` (VP9 with alpha, yuva420p), the baseline being ffmpeg
+alone encoding the same RGBA frames from a raw file with the same arguments; goal within 1.10x.
+
 Peak memory (``getrusage`` in the child): the render process's own RSS and, apart, its ffmpeg
 child's, for 24 and for 240 frames; target: the render process within 10% (memory does not grow
 with frames). ffmpeg alone is measured too: x264's own queues fill up over the first few dozen
-1080p frames, whoever feeds it.
+1080p frames, whoever feeds it. And a sequence of 10 images against one of 2 (each image
+decoded when its step starts): the render process's peak within 10%.
 Every file goes to a temporary folder that is removed at the end.
 """
 
@@ -47,6 +52,7 @@ sys.path.insert(0, str(ROOT))
 from engine import media  # noqa: E402
 from engine.frames import iter_frames  # noqa: E402
 from engine.kernels import rgb_to_yuv420  # noqa: E402
+from engine.media.formats import Encoding  # noqa: E402
 from engine.pipeline import render_overture  # noqa: E402
 from engine.plan import repeated_ends  # noqa: E402
 from engine.spec import OvertureSpec  # noqa: E402
@@ -81,9 +87,12 @@ def run(command: list[str]) -> tuple[float, int]:
     return elapsed, usage.ru_maxrss // 1024
 
 
-def cli(foreground: Path, output: Path, frames: int, hold: int) -> list[str]:
-    return [sys.executable, "-m", "service.cli", "render", str(foreground), "--frames",
-            str(frames), "--hold", str(hold), "-o", str(output)]  # fmt: skip
+def cli(
+    foreground: Path | list[Path], output: Path, frames: int, hold: int, *extra: str
+) -> list[str]:
+    images = [str(p) for p in (foreground if isinstance(foreground, list) else [foreground])]
+    return [sys.executable, "-m", "service.cli", "render", *images, "--frames",
+            str(frames), "--hold", str(hold), *extra, "-o", str(output)]  # fmt: skip
 
 
 def repeats_of(spec: OvertureSpec) -> media.Repeats:
@@ -96,7 +105,7 @@ def prerender(foreground: Path, spec: OvertureSpec, raw: Path, fed_as: str | Non
     image = media.load_image(foreground)
     height, width = image.shape[:2]
     repeats = repeats_of(spec)
-    yuv = fed_as is not None and media.sends_yuv420(fed_as, width, height)
+    yuv = fed_as is not None and media.sends_yuv420(fed_as, width, height, alpha=spec.transparent)
     with raw.open("wb") as out:
         for k, frame in enumerate(iter_frames(image, None, spec)):
             if fed_as is None or not repeats.repeated(k):
@@ -107,17 +116,23 @@ def prerender(foreground: Path, spec: OvertureSpec, raw: Path, fed_as: str | Non
 def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat: int) -> None:
     height, width = np.asarray(Image.open(foreground)).shape[:2]
     fmt = media.output_format(f"x{suffix}")
+    alpha = spec.transparent
+    encoding = Encoding(alpha=alpha)
     raw = tmp / "frames.raw"
     prerender(foreground, spec, raw)
+    raw_pixels = "rgba" if alpha else "rgb24"
     baseline = media.ffmpeg_command(fmt, width, height, spec.fps, str(tmp / f"ff{suffix}"),
-                                    source=str(raw))  # fmt: skip
+                                    source=str(raw), pixels=raw_pixels,
+                                    encoding=encoding)  # fmt: skip
     # Like for like: ffmpeg alone fed what overture feeds it (repeats left out, yuv420p).
     sent = tmp / "sent.raw"
     prerender(foreground, spec, sent, fed_as=fmt)
-    pixels = "yuv420p" if media.sends_yuv420(fmt, width, height) else "rgb24"
+    yuv = media.sends_yuv420(fmt, width, height, alpha=alpha)
+    pixels = "yuv420p" if yuv else raw_pixels
     fed = media.ffmpeg_command(fmt, width, height, spec.fps, str(tmp / f"fed{suffix}"),
-                               str(sent), repeats_of(spec), pixels)  # fmt: skip
-    command = cli(foreground, tmp / f"cli{suffix}", spec.frames, spec.hold)
+                               str(sent), repeats_of(spec), pixels, encoding)  # fmt: skip
+    extra = ("--background-color", "transparent") if alpha else ()
+    command = cli(foreground, tmp / f"cli{suffix}", spec.frames, spec.hold, *extra)
     render_overture(foreground, tmp / f"warm{suffix}", spec)  # JIT and caches warm
     (tmp / f"warm{suffix}").unlink()
 
@@ -146,9 +161,11 @@ def compare(tmp: Path, foreground: Path, suffix: str, spec: OvertureSpec, repeat
     sent.unlink()
     total = spec.total_frames
     ff = statistics.median(times["ffmpeg"])
-    print(f"\n{suffix}  {width}x{height}, {spec.frames} skew + {spec.hold} hold = {total} frames, "
-          f"median of {repeat}")  # fmt: skip
-    print(f"  ffmpeg args: {' '.join(media.ffmpeg_output_args(fmt, width, height))}")
+    kind = ", transparent (RGBA frames)" if alpha else ""
+    print(f"\n{suffix}{kind}  {width}x{height}, {spec.frames} skew + {spec.hold} hold = "
+          f"{total} frames, median of {repeat}")  # fmt: skip
+    args = media.ffmpeg_output_args(fmt, width, height, encoding=encoding)
+    print(f"  ffmpeg args: {' '.join(args)}")
     ff_min = min(times["ffmpeg"])
     for name, values in times.items():
         median = statistics.median(values)
@@ -210,13 +227,38 @@ def memory(tmp: Path, foreground: Path) -> None:
     )
 
 
+def sequence_memory(tmp: Path, width: int, height: int) -> None:
+    """Peak RSS of a sequence of 10 images against one of 2 (.mp4, 8 skew + 2 hold each)."""
+    images = []
+    for k in range(10):
+        path = tmp / f"seq{k}.png"
+        make_foreground(path, width, height)
+        images.append(path)
+    print(f"\npeak RSS, a sequence of N {width}x{height} images, .mp4, 8 skew + 2 hold each (MiB)")
+    print("  images   render process   its ffmpeg")
+    own = {}
+    for count in (2, 10):
+        command = [sys.executable, "-c", _MEASURED_CLI,
+                   *cli(images[:count], tmp / f"seq{count}.mp4", 8, 2)[3:]]  # fmt: skip
+        done = subprocess.run(command, capture_output=True, text=True, check=True)
+        line = next(x for x in done.stderr.splitlines() if x.startswith("RSS "))
+        own[count], child = (int(v) for v in line.split()[1:])
+        print(f"  {count:>6}   {own[count]:14d}   {child:10d}")
+    print(f"  ratio 10/2: render process {own[10] / own[2]:.3f} (target <= 1.10)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--width", type=int, default=1920)
     parser.add_argument("--height", type=int, default=1080)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument(
-        "--only", choices=(".mp4", ".avi"), help="time one format (and skip the memory part)"
+        "--only",
+        choices=(".mp4", ".avi", "alpha", "memory", "sequence"),
+        help="one part: a format, the transparent ones (.mov, .webm), or a memory part",
+    )
+    parser.add_argument(
+        "--alpha-frames", type=int, default=24, help="skew frames of the transparent runs"
     )
     args = parser.parse_args()
     os.chdir(ROOT)  # so that ``python -m service.cli`` finds the project
@@ -231,10 +273,18 @@ def main() -> None:
         make_foreground(tiny, 64, 48)
         fixed = statistics.median(run(cli(tiny, tmp / "tiny.avi", 2, 0))[0] for _ in range(3))
         print(f"fixed cost of one CLI run (start-up, imports; 64x48, 2 frames): {fixed:.3f} s")
-        for suffix in (".mp4", ".avi") if args.only is None else (args.only,):
-            compare(tmp, foreground, suffix, spec, args.repeat)
-        if args.only is None:
+        for suffix in (".mp4", ".avi"):
+            if args.only in (None, suffix):
+                compare(tmp, foreground, suffix, spec, args.repeat)
+        if args.only in (None, "alpha"):
+            frames = args.alpha_frames
+            clear = OvertureSpec(frames=frames, hold=frames // 2, background_color="transparent")
+            for suffix in (".mov", ".webm"):
+                compare(tmp, foreground, suffix, clear, args.repeat)
+        if args.only in (None, "memory"):
             memory(tmp, foreground)
+        if args.only in (None, "sequence"):
+            sequence_memory(tmp, args.width, args.height)
 
 
 if __name__ == "__main__":
