@@ -255,8 +255,8 @@ class OvertureSpec:
         if "frames" in overrides:
             changes["angles"] = None
         axis = overrides.get("axis", self.axis)
-        edge = self.edge
-        if "edge" not in overrides and edge is not None and edge not in EDGES_BY_AXIS[axis]:
+        edges = EDGES_BY_AXIS.get(axis, ()) if isinstance(axis, str) else ()  # bad: refused below
+        if "edge" not in overrides and self.edge is not None and edges and self.edge not in edges:
             changes["edge"] = None
         return replace(self, **changes)
 

@@ -108,3 +108,29 @@ def test_parse_color_rejects(text):
 
 def test_format_color():
     assert format_color((255, 0, 16)) == "#ff0010"
+
+
+@pytest.mark.parametrize(
+    "steps",
+    [
+        "x", [[1]], [{"lead": 1}], [{"frames": 1}], [{"axis": 5}], [{"axis": [1]}],
+        [{"edge": "top"}], [{"sign": True}], [{"hold": -1}], [{"easing": "fast"}],
+    ],
+)  # fmt: skip
+def test_a_bad_step_is_a_spec_error_on_steps(steps) -> None:
+    with pytest.raises(SpecError) as caught:
+        OvertureSpec(edge="right", steps=steps)
+    assert caught.value.field == "steps"
+
+
+def test_a_step_takes_its_own_fields_and_the_rest_from_the_top() -> None:
+    spec = OvertureSpec(frames=5, hold=2, lead=3, edge="right", angles=(90, 0), steps=[
+        {"axis": "horizontal"}, {"frames": 4, "direction": "out"}])  # fmt: skip
+    first, second, third = spec.step_specs(3)
+    assert (first.axis, first.edge, first.lead, first.angles) == ("horizontal", None, 3, (90, 0))
+    assert (second.frames, second.angles, second.direction, second.lead) == (4, None, "out", 0)
+    assert (third.axis, third.edge, third.hold, third.lead) == ("vertical", "right", 2, 0)
+    assert spec.sequence_frames(3) == (3 + 2 + 2) + (4 + 2) + (2 + 2)
+    assert OvertureSpec.from_mapping(spec.to_mapping()) == spec
+    with pytest.raises(SpecError):
+        spec.step_specs(1)
