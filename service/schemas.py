@@ -240,6 +240,15 @@ def eta_seconds(record: JobRecord, now: float) -> float | None:
     return round(max(eta, 0.0), 3)
 
 
+def _stored_spec(spec: dict[str, Any]) -> JobSpec:
+    """The stored spec mapping as the model, unvalidated (it was validated at submit); its
+    steps as the step model, so that serialising it does not warn."""
+    steps = spec.get("steps")
+    if steps is not None:
+        spec = {**spec, "steps": [SequenceStep.model_construct(**step) for step in steps]}
+    return JobSpec.model_construct(**spec)
+
+
 def job_from_record(record: JobRecord, now: float) -> Job:
     """The public view of a job row."""
     output = None
@@ -265,7 +274,7 @@ def job_from_record(record: JobRecord, now: float) -> Job:
         id=record.id,
         status=record.status,  # type: ignore[arg-type]
         # Validated once, at submit (service.jobspec): the stored mapping is taken as it is.
-        spec=JobSpec.model_construct(**record.spec),
+        spec=_stored_spec(record.spec),
         attempts=record.attempts,
         progress=Progress(
             frames_done=record.frames_done,

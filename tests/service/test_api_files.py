@@ -321,7 +321,8 @@ def test_a_transparent_sequence_job_renders_every_image_in_order(client) -> None
     job = client.post("/v1/jobs", files=files, data={"spec": json.dumps(spec)}).json()
     total = 1 + (3 + 1) + (3 + 2) + (3 + 1)
     assert job["progress"]["frames_total"] == total
-    assert job["spec"]["steps"] == [{}, {"axis": "horizontal", "hold": 2}]
+    unset = dict.fromkeys(["axis", "direction", "edge", "sign", "frames", "hold", "easing"])
+    assert job["spec"]["steps"] == [unset, {**unset, "axis": "horizontal", "hold": 2}]
     folder = JobFiles(client.settings.files_path, job["id"]).folder
     stored = sorted(p.name for p in (folder / "inputs").iterdir())
     assert stored == ["foreground-01.png", "foreground-02.png", "foreground.png"]
