@@ -36,7 +36,7 @@ from service.errors import (
     UnknownSpecField,
     ValidationFailed,
 )
-from service.files import DISK_FULL_ERRNOS, job_key, job_prefix
+from service.files import DISK_FULL_ERRNOS, JobFiles, job_key, job_prefix
 from service.jobspec import JOB_SPEC_FIELDS, JobRequest
 from service.settings import Settings
 from service.storage import Storage
@@ -83,13 +83,21 @@ class ImageUpload:
 
 @dataclass(frozen=True)
 class JobForm:
-    foreground: ImageUpload
+    """A parsed upload: the foreground images in order (more than one: a sequence), the
+    background, the spec's text."""
+
+    foregrounds: tuple[ImageUpload, ...]
     background: ImageUpload | None
     spec_text: str | None
 
     @property
+    def foreground(self) -> ImageUpload:
+        """The first foreground (the one that decides the frame size with the background)."""
+        return self.foregrounds[0]
+
+    @property
     def uploads(self) -> list[ImageUpload]:
-        return [u for u in (self.foreground, self.background) if u is not None]
+        return [u for u in (*self.foregrounds, self.background) if u is not None]
 
     def discard(self) -> None:
         """Remove what is left of the uploads in the scratch folder."""
@@ -246,10 +254,18 @@ def check_limits(request: JobRequest, form: JobForm, settings: Settings) -> None
         raise ValidationFailed(
             exc.message, field=exc.field or "fps", value=_jsonable(exc.value)
         ) from None
-    total = request.spec.total_frames
+    try:
+        total = request.spec.sequence_frames(len(form.foregrounds))
+    except EngineError as exc:  # more steps than images
+        raise ValidationFailed(
+            exc.message, field=exc.field or "steps", value=_jsonable(exc.value)
+        ) from None
     if total > settings.max_frames:
+        what = "lead + skew frames + hold"
+        if len(form.foregrounds) > 1:
+            what = f"the sequence's lead + skew frames + hold of {len(form.foregrounds)} images"
         raise LimitExceeded(
-            f"lead + skew frames + hold = {total} frames, over the limit of {settings.max_frames}",
+            f"{what} = {total} frames, over the limit of {settings.max_frames}",
             limit="max_frames",
             limit_value=settings.max_frames,
             field="frames",
@@ -299,8 +315,9 @@ def check_thumbnail_width(request: JobRequest, settings: Settings) -> None:
 def fingerprint(request: JobRequest, form: JobForm) -> str:
     """The request's fingerprint for its Idempotency-Key (IETF httpapi draft): sha256 of the
     normalised spec mapping (every default filled in, so ``{}`` and the defaults spelt out
-    are one request) and of each uploaded file's sha256. File names and part order do not
-    count: the same pictures with the same spec are the same job."""
+    are one request) and of each uploaded file's sha256. File names and the order of the
+    parts do not count, except the order of a sequence's foregrounds (another order is
+    another video): the same pictures with the same spec are the same job."""
 
     def digest(upload: ImageUpload | None) -> str | None:
         return upload.sha256 if upload is not None else None
@@ -310,6 +327,11 @@ def fingerprint(request: JobRequest, form: JobForm) -> str:
             "spec": request.to_mapping(),
             "foreground": digest(form.foreground),
             "background": digest(form.background),
+            **(
+                {"sequence": [digest(u) for u in form.foregrounds[1:]]}
+                if len(form.foregrounds) > 1
+                else {}
+            ),
         },
         sort_keys=True,
         separators=(",", ":"),
@@ -386,15 +408,22 @@ def store_job(
     uploads = form.uploads
     check_free_space(settings, need=sum(u.length for u in uploads))
     job_id = uuid.uuid4().hex
-    files = _JobInputs(storage, job_id)
-    inputs: dict[str, str | None] = {"foreground": None, "background": None}
+    files = _JobInputs(storage, settings, job_id)
+    inputs: dict[str, Any] = {"foreground": None, "background": None}
     try:
-        for upload in uploads:
-            inputs[upload.role] = _write_input(storage, job_id, upload)
+        inputs["foreground"] = files.write(form.foreground)
+        if form.background is not None:
+            inputs["background"] = files.write(form.background)
+        if len(form.foregrounds) > 1:
+            # The later images of a sequence, in order (the first is "foreground").
+            inputs["sequence"] = [
+                files.write(upload, index)
+                for index, upload in enumerate(form.foregrounds[1:], start=1)
+            ]
         job, created = store.create(
             request.to_mapping(),
             inputs,
-            frames_total=request.spec.total_frames,
+            frames_total=request.spec.sequence_frames(len(form.foregrounds)),
             max_attempts=settings.max_attempts,
             idempotency=idempotency,
             quotas=(queue_quota(settings),),
@@ -449,11 +478,23 @@ def storage_full(settings: Settings) -> StorageFull:
 
 
 class _JobInputs:
-    """What :func:`store_job` removes when the job is not created: the job's prefix."""
+    """The inputs of a job being stored: moved into the storage under the names
+    :class:`JobFiles` decides, and removed (the job's prefix) when it is not created."""
 
-    def __init__(self, storage: Storage, job_id: str) -> None:
+    def __init__(self, storage: Storage, settings: Settings, job_id: str) -> None:
         self.storage = storage
         self.job_id = job_id
+        self.names = JobFiles(settings.files_path, job_id)
+
+    def write(self, upload: ImageUpload, index: int = 0) -> str:
+        """Move the checked upload into the storage; returns its name relative to the job."""
+        path = self.names.input_path(upload.role, upload.extension, index)
+        name = path.relative_to(self.names.folder).as_posix()
+        content_type = f"image/{upload.info.format.lower() or 'octet-stream'}"
+        self.storage.put_file(
+            job_key(self.job_id, name), upload.path, content_type=content_type, move=True
+        )
+        return name
 
     def remove(self) -> None:
         try:
@@ -461,11 +502,3 @@ class _JobInputs:
         except Exception:
             # Leftover inputs of a job that does not exist cost room, not correctness.
             log.exception("could not remove the inputs of job %s", self.job_id)
-
-
-def _write_input(storage: Storage, job_id: str, upload: ImageUpload) -> str:
-    """Move the checked upload into the storage; returns its name relative to the job."""
-    name = f"inputs/{upload.role}{upload.extension}"
-    content_type = f"image/{upload.info.format.lower() or 'octet-stream'}"
-    storage.put_file(job_key(job_id, name), upload.path, content_type=content_type, move=True)
-    return name

@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING, Any
 import sqlalchemy as sa
 
 from engine.errors import EngineError, RenderCanceled
+from engine.media.formats import poster_format
 from service.errors import job_error
 from service.files import JobFiles, job_key, job_prefix
 from service.jobspec import JobRequest
@@ -296,19 +297,23 @@ class JobRunner:
             shutil.rmtree(work_dir, ignore_errors=True)
             attempt.mkdir(parents=True)
             request = JobRequest.from_mapping(job.spec)
-            inputs = {
-                role: storage.fetch(job_key(job.id, name), attempt / INPUTS / Path(name).name)
-                for role, name in job.inputs.items()
-                if name
-            }
+
+            def local(name: str) -> Path:
+                # The input as a local file: the files folder's own, or a copy in scratch.
+                return storage.fetch(job_key(job.id, name), attempt / INPUTS / Path(name).name)
+
             video = attempt / files.video_path(request.output.format).name
+            # A sequence's later images follow the first, in the order they were sent.
+            foregrounds = [job.inputs["foreground"], *job.inputs.get("sequence", ())]
+            background = job.inputs.get("background")
             result = render_overture(
-                inputs["foreground"],
+                [local(name) for name in foregrounds],
                 video,
                 request.spec,
                 request.output,
-                background=inputs.get("background"),
+                background=local(background) if background else None,
                 thumbnails=attempt / files.thumbnails_dir.name,
+                poster=attempt / files.poster_path(poster_format(request.spec.transparent)).name,
                 on_progress=heartbeat.progress,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,

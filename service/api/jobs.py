@@ -129,6 +129,7 @@ async def create_job(
             max_bytes=settings.max_upload_bytes,
             max_pixels=settings.max_image_pixels,
             scratch=settings.scratch_path,
+            max_images=settings.max_sequence_images,
         )
     except OSError as exc:
         if exc.errno in DISK_FULL_ERRNOS:  # the scratch copy of the upload did not fit

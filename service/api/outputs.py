@@ -19,7 +19,7 @@ from fastapi import Path as PathParam
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 
-from engine.media import THUMBNAIL_FORMATS
+from engine.media import POSTER_FORMATS, THUMBNAIL_FORMATS
 from service.api.deps import JobDep, SettingsDep, StorageDep
 from service.api.http_headers import byte_ranges, not_modified
 from service.api.objects import object_response
@@ -230,6 +230,29 @@ async def sprite(
     return await stored_file(request, storage, settings, job.id, name, "image/jpeg")
 
 
+# The poster's media type by its file suffix.
+_POSTER_MEDIA_TYPES: dict[str, str] = {
+    f".{suffix}": f"image/{fmt}" for fmt, suffix in POSTER_FORMATS.items()
+}
+
+
+@router.get(
+    "/{job_id}/poster",
+    operation_id="get_poster",
+    response_class=FileResponse,
+    responses=_file_responses(*(f"image/{fmt}" for fmt in POSTER_FORMATS)),
+    summary="The poster: the first frame that shows the whole image (PNG when transparent)",
+)
+async def poster(
+    request: Request, job: JobDep, settings: SettingsDep, storage: StorageDep
+) -> Response:
+    name = _output(job).get("poster_path")
+    if not name:
+        raise NotFound(f"job {job.id} has no poster")
+    media_type = _POSTER_MEDIA_TYPES[Path(name).suffix]
+    return await stored_file(request, storage, settings, job.id, name, media_type)
+
+
 @router.get(
     "/{job_id}/thumbnails.vtt",
     operation_id="get_thumbnails_vtt",
@@ -265,5 +288,6 @@ for _path, _endpoint in (
     ("/{job_id}/video", video),
     ("/{job_id}/thumbnails/{k}", thumbnail),
     ("/{job_id}/sprite.jpg", sprite),
+    ("/{job_id}/poster", poster),
 ):
     router.add_api_route(_path, _endpoint, methods=["HEAD"], include_in_schema=False)

@@ -77,6 +77,7 @@ def test_create_answers_202_with_location_and_the_queued_job(client) -> None:
         "thumbnails": f"{base}/thumbnails",
         "sprite": f"{base}/sprite.jpg",
         "vtt": f"{base}/thumbnails.vtt",
+        "poster": f"{base}/poster",
     }
     assert client.get(base).json() == job
 
@@ -89,6 +90,9 @@ def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
         "frames": 5,
         "background_color": "#ff0000",
         "format": "mp4",
+        "codec": None,
+        "crf": None,
+        "preset": None,
         "thumbnail_width": 160,
     }
     assert job["spec"] == expected
