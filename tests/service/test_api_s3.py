@@ -136,6 +136,7 @@ def test_outputs_are_objects_with_their_headers_and_the_worker_leaves_no_scratch
     assert {names[n]["ContentType"] for n in thumbnails} == {"image/jpeg"}
     assert names["thumbnails/sprite.jpg"]["ContentType"] == "image/jpeg"
     assert names["thumbnails.vtt"]["ContentType"].startswith("text/vtt")
+    assert names["poster.jpg"]["ContentType"] == "image/jpeg"
     settings = client.settings  # type: ignore[attr-defined]
     left = [p for p in settings.scratch_path.rglob("*") if p.name != "jobs"]
     assert left == [], "an attempt's scratch space is gone"
@@ -182,6 +183,12 @@ def test_downloads_redirect_to_presigned_urls_that_serve_the_files(
     track = httpx.get(vtt.headers["location"])
     assert track.headers["content-type"].startswith("text/vtt")
     assert track.text == stored_track(client, job["id"])
+    poster = client.get(f"{base}/poster", follow_redirects=False)
+    assert poster.status_code == 307
+    still = httpx.get(poster.headers["location"])
+    assert still.headers["content-type"] == "image/jpeg"
+    with Image.open(io.BytesIO(still.content)) as image:
+        assert image.size == FG_SIZE
     # Missing things are still the API's problems, not a redirect.
     assert_problem(client.get(f"{base}/thumbnails/5", follow_redirects=False), 404, "not-found")
 
