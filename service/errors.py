@@ -8,9 +8,14 @@ A :class:`ServiceError` is a problem type: its class decides the stable slug (th
     ├── BadRequest                    bad-request (400): a malformed multipart body
     ├── NotFound                      not-found (404): unknown or malformed job id, past the end
     ├── JobNotDone                    job-not-done (409): an output of a job that has not succeeded
+    ├── NoWebhook                     no-webhook (409): a redelivery for a job without webhook_url
     ├── UnsupportedMediaType          unsupported-media-type (415): POST not multipart/form-data
     ├── RangeNotSatisfiable           range-not-satisfiable (416): a Range past the end of a file
-    ├── Forbidden                     forbidden (403): a cross-origin request or Host not allowed
+    ├── Unauthorized                  unauthorized (401): no key, or an unknown or revoked one
+    ├── Forbidden                     forbidden (403): a cross-origin request, a tampered link, an
+    │   │                             admin route without an admin key
+    │   └── LinkExpired               link-expired (403): a signed link past its expiry
+    ├── Expired                       expired (410): the outputs of a job past its retention
     ├── ValidationFailed              validation-error (422): ``errors`` and, for one, ``field``
     │   ├── InvalidImage              invalid-image (422): an upload that is not a usable image
     │   ├── UnknownSpecField          unknown-spec-field (422): a spec key nobody knows
@@ -18,7 +23,9 @@ A :class:`ServiceError` is a problem type: its class decides the stable slug (th
     │   └── RenderFailed              render-failed (422): the engine refused the job's input
     ├── LimitExceeded                 limit-exceeded (422): ``limit`` and ``limit_value``
     │   ├── PayloadTooLarge           payload-too-large (413): the request body
-    │   └── QueueFull                 queue-full (429): too many queued jobs, with Retry-After
+    │   ├── QueueFull                 queue-full (429): too many queued jobs, with Retry-After
+    │   ├── TooManyActiveJobs         too-many-active-jobs (429): a key's queued + running jobs
+    │   └── RateLimited               rate-limited (429): a key's (or address's) request rate
     ├── ServiceUnavailable            service-unavailable (503): database or queue down
     ├── ResourcesExhausted            resources-exhausted (503): more memory than a process may use
     ├── WorkerLost                    worker-lost (a job's only): its worker died on every attempt
@@ -95,8 +102,32 @@ class Forbidden(ServiceError):
     slug, status, title = "forbidden", 403, "Forbidden"
 
 
+class Unauthorized(ServiceError):
+    """No API key, or an unknown or revoked one, while auth is on (RFC 6750's challenge)."""
+
+    slug, status, title = "unauthorized", 401, "Unauthorized"
+
+    def __init__(self, detail: str, *, invalid: bool = False) -> None:
+        challenge = 'Bearer realm="overture"'
+        if invalid:
+            challenge += ', error="invalid_token"'
+        super().__init__(detail, headers={"WWW-Authenticate": challenge})
+
+
+class LinkExpired(Forbidden):
+    slug, title = "link-expired", "The signed link has expired"
+
+
+class Expired(ServiceError):
+    slug, status, title = "expired", 410, "Expired"
+
+
 class JobNotDone(ServiceError):
     slug, status, title = "job-not-done", 409, "The job has not succeeded"
+
+
+class NoWebhook(ServiceError):
+    slug, status, title = "no-webhook", 409, "The job has no webhook"
 
 
 class UnsupportedMediaType(ServiceError):
@@ -183,6 +214,30 @@ class QueueFull(LimitExceeded):
             limit=limit,
             limit_value=limit_value,
             headers={"Retry-After": str(RETRY_AFTER_SECONDS)},
+        )
+
+
+class TooManyActiveJobs(LimitExceeded):
+    slug, status, title = "too-many-active-jobs", 429, "Too many active jobs"
+
+    def __init__(self, detail: str, *, limit: str, limit_value: int | float) -> None:
+        super().__init__(
+            detail,
+            limit=limit,
+            limit_value=limit_value,
+            headers={"Retry-After": str(RETRY_AFTER_SECONDS)},
+        )
+
+
+class RateLimited(LimitExceeded):
+    slug, status, title = "rate-limited", 429, "Too many requests"
+
+    def __init__(self, detail: str, *, limit_value: int, retry_after: int) -> None:
+        super().__init__(
+            detail,
+            limit="rate_limit_per_minute",
+            limit_value=limit_value,
+            headers={"Retry-After": str(max(1, retry_after))},
         )
 
 

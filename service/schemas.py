@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from engine.media.formats import FILE_FORMATS, OUTPUT_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
+from service.links import LinkSigner
 from service.settings import Settings
 from service.store import JobRecord
 
@@ -75,6 +76,18 @@ class JobSpec(BaseModel):
         f"{_setting('max_thumbnail_width')}.",
         OutputSpec,
     )
+    webhook_url: str | None = Field(
+        default=None,
+        description="http(s) URL POSTed a Standard Webhooks event when the job succeeds, fails "
+        "or is canceled (see the document's webhooks); a host on a loopback, private, "
+        "link-local, multicast or reserved address is refused (422).",
+    )
+    retention_seconds: int | None = Field(
+        default=None,
+        ge=1,
+        description="Keep the outputs and inputs this long after the job finishes, at most "
+        f"the service's retention_seconds (default {int(_setting('retention_seconds'))}).",
+    )
 
 
 class Progress(BaseModel):
@@ -110,6 +123,19 @@ class JobLinks(BaseModel):
     vtt: str
 
 
+class SignedLinks(BaseModel):
+    """Links that work without an Authorization header until ``expires`` (their query):
+    to hand to a browser's <video> or EventSource, or to another program."""
+
+    events: str
+    video: str | None = None
+    sprite: str | None = None
+    vtt: str | None = None
+    thumbnails: str | None = Field(
+        default=None, description="A template: put the frame's index in place of {k}."
+    )
+
+
 class Job(BaseModel):
     id: str
     status: JobStatus
@@ -123,6 +149,14 @@ class Job(BaseModel):
     updated_at: datetime
     output: JobOutput | None
     links: JobLinks
+    expires_at: datetime | None = Field(
+        description="When the job's files are deleted (its outputs then answer 410); null "
+        "until it finishes."
+    )
+    signed_links: SignedLinks | None = Field(
+        description="Expiring links that need no key; video, sprite, vtt and thumbnails once "
+        "the outputs exist."
+    )
 
 
 class JobList(BaseModel):
@@ -197,8 +231,23 @@ def eta_seconds(record: JobRecord, now: float) -> float | None:
     return round(max(eta, 0.0), 3)
 
 
-def job_from_record(record: JobRecord, now: float) -> Job:
-    """The public view of a job row."""
+def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:
+    """The job's signed links, valid for the signer's ``seconds`` from ``now``."""
+    expires = signer.expiry(now)
+    links = {"events": signer.link(record.id, "events", expires)}
+    output = record.output
+    if record.status == "succeeded" and output is not None and not record.is_expired(now):
+        links["video"] = signer.link(record.id, "video", expires)
+        if output.get("thumbnails"):
+            links["thumbnails"] = signer.link(record.id, "thumbnails", expires)
+        if output.get("sprite"):
+            links["sprite"] = signer.link(record.id, "sprite", expires)
+            links["vtt"] = signer.link(record.id, "vtt", expires)
+    return SignedLinks(**links)
+
+
+def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = None) -> Job:
+    """The public view of a job row (``signed_links`` with a ``signer``, else null)."""
     output = None
     if record.output is not None:
         out = record.output
@@ -235,4 +284,6 @@ def job_from_record(record: JobRecord, now: float) -> Job:
         updated_at=_time(record.updated_at),  # type: ignore[arg-type]
         output=output,
         links=job_links(record.id),
+        expires_at=_time(record.expires_at),
+        signed_links=signed_links(record, signer, now) if signer is not None else None,
     )

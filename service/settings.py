@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -96,6 +96,56 @@ class Settings(BaseSettings):
     sweep_seconds: float = Field(default=5.0, gt=0)
     requeue_after_seconds: float = Field(
         default=30.0, gt=0, description="Re-enqueue a job queued but not picked up this long."
+    )
+
+    # Accounts (issue 11): API keys, quotas and rate limits, webhooks, links, retention.
+    auth: Literal["auto", "required", "off"] = Field(
+        default="auto",
+        description="auto: off only while the API is bound to a loopback address and no key "
+        "exists, required otherwise; required; off.",
+    )
+    metrics_public: bool = Field(
+        default=False, description="Serve /metrics without an admin key when auth is on."
+    )
+    max_active_jobs_per_key: int = Field(
+        default=20, ge=1, description="Queued plus running jobs one API key may have."
+    )
+    rate_limit_per_minute: int = Field(
+        default=1200,
+        ge=1,
+        description="Requests per minute per API key (per client address with auth off).",
+    )
+    webhook_secret: str | None = Field(
+        default=None,
+        description="whsec_... signing webhooks with auth off; default generated into "
+        "<data_dir>/webhook-secret.",
+    )
+    webhook_retry_seconds: float = Field(
+        default=5.0, gt=0, description="First retry delay of a webhook delivery (doubling)."
+    )
+    webhook_max_age_seconds: float = Field(
+        default=86400.0, gt=0, description="How long a webhook delivery is retried."
+    )
+    webhook_allow_private: bool = Field(
+        default=False,
+        description="Allow webhook URLs on loopback, private, link-local or reserved addresses.",
+    )
+    signed_url_seconds: float = Field(
+        default=3600.0, gt=0, description="How long a signed download link stays valid."
+    )
+    url_signing_secret: str | None = Field(
+        default=None,
+        description="HMAC key of signed links; default generated once into the job database.",
+    )
+    retention_seconds: float = Field(
+        default=7 * 86400.0,
+        gt=0,
+        description="How long a finished job's files are kept (a job may ask for less).",
+    )
+    expired_row_seconds: float = Field(
+        default=30 * 86400.0,
+        gt=0,
+        description="How long the row of an expired job is kept (answering 410) before it goes.",
     )
 
     @field_validator("allowed_origins", "allowed_hosts", mode="before")

@@ -30,6 +30,7 @@ from typing import Any
 import sqlalchemy as sa
 from sqlalchemy.engine import Connection, Engine
 
+from service.deliveries import delete_of_jobs, record_event
 from service.errors import WorkerLost
 
 # Spelt once outside JobStore, whose ``list`` method would shadow the builtin in annotations.
@@ -66,7 +67,17 @@ jobs = sa.Table(
     # migration 0003: what the keyed request was (sha256 hex) and when its key is forgotten.
     sa.Column("idempotency_fingerprint", sa.String(64), nullable=True),
     sa.Column("idempotency_expires_at", sa.Float, nullable=True),
+    # migration 0004 (accounts): the API key that made the job, its webhook, its retention
+    # (seconds after it finished), when its files expire and when they were deleted.
+    sa.Column("owner", sa.String(32), nullable=True),
+    sa.Column("webhook_url", sa.Text, nullable=True),
+    sa.Column("retention_seconds", sa.Float, nullable=True),
+    sa.Column("expires_at", sa.Float, nullable=True),
+    sa.Column("expired_at", sa.Float, nullable=True),
 )
+
+# A row stored before migration 0004 keeps its files this long after it finished.
+DEFAULT_RETENTION_SECONDS = 7 * 86400.0
 
 
 @dataclass(frozen=True)
@@ -95,10 +106,21 @@ class JobRecord:
     attempt_started_at: float | None = None  # the current attempt's claim (started_at: the first)
     idempotency_fingerprint: str | None = None
     idempotency_expires_at: float | None = None
+    owner: str | None = None
+    webhook_url: str | None = None
+    retention_seconds: float | None = None
+    expires_at: float | None = None
+    expired_at: float | None = None
 
     @property
     def is_final(self) -> bool:
         return self.status in FINAL_STATUSES
+
+    def is_expired(self, now: float) -> bool:
+        """Whether its files are gone, or due to go (the sweeper deletes them soon)."""
+        return self.expired_at is not None or (
+            self.expires_at is not None and self.expires_at <= now
+        )
 
 
 @dataclass(frozen=True)
@@ -165,6 +187,17 @@ def _decode_mapping(data: dict[str, Any]) -> JobRecord:
 
 def _expired(job: JobRecord, now: float) -> bool:
     return job.idempotency_expires_at is not None and job.idempotency_expires_at <= now
+
+
+def _record_webhook(conn: Connection, job_id: str, status: str, now: float) -> None:
+    """The delivery row of a job that just reached ``status``, when it names a webhook."""
+    row = conn.execute(
+        sa.select(jobs.c.webhook_url, jobs.c.owner).where(jobs.c.id == job_id)
+    ).first()
+    if row is not None and row.webhook_url:
+        record_event(
+            conn, job_id=job_id, owner=row.owner, url=row.webhook_url, status=status, now=now
+        )
 
 
 def _encode_cursor(created_at: float, job_id: str) -> str:
@@ -260,6 +293,9 @@ class JobStore:
         idempotency: Idempotency | None = None,
         quotas: tuple[Quota, ...] = (),
         job_id: str | None = None,
+        owner: str | None = None,
+        webhook_url: str | None = None,
+        retention_seconds: float | None = None,
     ) -> tuple[JobRecord, bool]:
         """Insert a queued job. Returns ``(job, created)``.
 
@@ -286,6 +322,9 @@ class JobStore:
             "created_at": now,
             "updated_at": now,
             "enqueued_at": now,
+            "owner": owner,
+            "webhook_url": webhook_url,
+            "retention_seconds": retention_seconds,
         }
         if idempotency is not None:
             row["idempotency_key"] = idempotency.key
@@ -411,10 +450,18 @@ class JobStore:
         return job
 
     def list(
-        self, *, status: str | None = None, limit: int = 20, cursor: str | None = None
+        self,
+        *,
+        status: str | None = None,
+        limit: int = 20,
+        cursor: str | None = None,
+        owner: str | None = None,
     ) -> tuple[list[JobRecord], str | None]:
-        """Jobs newest first, ``limit`` at a time; returns the page and the next cursor."""
+        """Jobs newest first, ``limit`` at a time; returns the page and the next cursor.
+        ``owner``: only that API key's jobs (None: everybody's)."""
         query = sa.select(jobs).order_by(jobs.c.created_at.desc(), jobs.c.id.desc())
+        if owner is not None:
+            query = query.where(jobs.c.owner == owner)
         if status is not None:
             query = query.where(jobs.c.status == status)
         if cursor is not None:
@@ -465,13 +512,29 @@ class JobStore:
         """The job is running under ``worker``'s lease."""
         return (jobs.c.id == job_id, jobs.c.status == "running", jobs.c.lease_owner == worker)
 
+    def _finish(self, job_id: str, status: str, *where: Any, **values: Any) -> bool:
+        """A final transition: one conditional UPDATE to ``status`` that also starts the
+        retention clock, and, in the same transaction, the webhook's delivery row."""
+        now = values["finished_at"]
+        retention = sa.func.coalesce(jobs.c.retention_seconds, DEFAULT_RETENTION_SECONDS)
+        with self._begin() as conn:
+            result = conn.execute(
+                jobs.update()
+                .where(jobs.c.id == job_id, *where)
+                .values(status=status, expires_at=now + retention, **values)
+            )
+            if result.rowcount != 1:
+                return False
+            _record_webhook(conn, job_id, status, now)
+        return True
+
     def cancel(self, job_id: str) -> bool:
         """Queued or running becomes canceled; the worker notices at its next heartbeat."""
         now = self._clock()
-        return self._update(
-            jobs.c.id == job_id,
+        return self._finish(
+            job_id,
+            "canceled",
             jobs.c.status.in_(("queued", "running")),
-            status="canceled",
             lease_owner=None,
             lease_expires_at=None,
             finished_at=now,
@@ -479,12 +542,53 @@ class JobStore:
         )
 
     def delete(self, job_id: str) -> bool:
-        """Delete a finished job's row (its files are the caller's)."""
+        """Delete a finished job's row and its webhook deliveries (its files are the
+        caller's)."""
         with self._begin() as conn:
             result = conn.execute(
                 jobs.delete().where(jobs.c.id == job_id, jobs.c.status.in_(FINAL_STATUSES))
             )
+            if result.rowcount == 1:
+                delete_of_jobs(conn, [job_id])
         return result.rowcount == 1
+
+    # -- retention --------------------------------------------------------------------------
+
+    def due_to_expire(self, limit: int = 100) -> JobIds:
+        """Finished jobs whose files are past ``expires_at`` and not yet deleted."""
+        now = self._clock()
+        query = (
+            sa.select(jobs.c.id)
+            .where(jobs.c.expires_at <= now, jobs.c.expired_at.is_(None))
+            .order_by(jobs.c.expires_at)
+            .limit(limit)
+        )
+        with self.engine.connect() as conn:
+            return list(conn.execute(query).scalars())
+
+    def mark_expired(self, job_ids: JobIds) -> None:
+        """Record that these jobs' files are deleted (their rows stay, answering 410)."""
+        if not job_ids:
+            return
+        now = self._clock()
+        with self._begin() as conn:
+            conn.execute(
+                jobs.update()
+                .where(jobs.c.id.in_(job_ids), jobs.c.expired_at.is_(None))
+                .values(expired_at=now, updated_at=now)
+            )
+
+    def purge_expired(self, keep_seconds: float) -> int:
+        """Delete the rows of jobs expired more than ``keep_seconds`` ago; how many."""
+        before = self._clock() - keep_seconds
+        with self._begin() as conn:
+            ids = list(
+                conn.execute(sa.select(jobs.c.id).where(jobs.c.expired_at < before)).scalars()
+            )
+            if ids:
+                conn.execute(jobs.delete().where(jobs.c.id.in_(ids)))
+                delete_of_jobs(conn, ids)
+        return len(ids)
 
     # -- the worker's side ------------------------------------------------------------------
 
@@ -541,9 +645,10 @@ class JobStore:
         self, job_id: str, worker: str, output: dict[str, Any], *, render_seconds: float
     ) -> bool:
         now = self._clock()
-        return self._update(
+        return self._finish(
+            job_id,
+            "succeeded",
             *self._held_by(job_id, worker),
-            status="succeeded",
             output=json.dumps(output, sort_keys=True),
             frames_done=jobs.c.frames_total,
             lease_owner=None,
@@ -557,12 +662,13 @@ class JobStore:
     def fail(self, job_id: str, worker: str | None, error: dict[str, Any]) -> bool:
         """Mark the job failed with a reason; with ``worker`` only while it holds the lease."""
         now = self._clock()
-        condition = [jobs.c.id == job_id, jobs.c.status.in_(("queued", "running"))]
+        condition: list[Any] = [jobs.c.status.in_(("queued", "running"))]
         if worker is not None:
             condition.append(jobs.c.lease_owner == worker)
-        return self._update(
+        return self._finish(
+            job_id,
+            "failed",
             *condition,
-            status="failed",
             error=json.dumps(error, sort_keys=True),
             lease_owner=None,
             lease_expires_at=None,
@@ -615,6 +721,9 @@ class JobStore:
                         f"the worker stopped answering during each of {attempts} attempts (it "
                         "crashed or was killed)"
                     ).job_error()
+                    retention = sa.func.coalesce(
+                        jobs.c.retention_seconds, DEFAULT_RETENTION_SECONDS
+                    )
                     done = conn.execute(
                         jobs.update()
                         .where(*lost)
@@ -625,10 +734,12 @@ class JobStore:
                             lease_expires_at=None,
                             finished_at=now,
                             updated_at=now,
+                            expires_at=now + retention,
                         )
                     )
                     if done.rowcount == 1:
                         failed.append(job_id)
+                        _record_webhook(conn, job_id, "failed", now)
                 else:
                     done = conn.execute(
                         jobs.update()

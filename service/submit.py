@@ -32,12 +32,14 @@ from service.errors import (
     LimitExceeded,
     QueueFull,
     StorageFull,
+    TooManyActiveJobs,
     UnknownSpecField,
     ValidationFailed,
 )
 from service.files import DISK_FULL_ERRNOS, JobFiles
 from service.jobspec import JOB_SPEC_FIELDS, JobRequest
 from service.settings import Settings
+from service.ssrf import UnsafeUrl, check_url
 from service.store import (
     Idempotency,
     IdempotencyConflict,
@@ -300,13 +302,54 @@ def fingerprint(request: JobRequest, form: JobForm) -> str:
 
 
 def idempotency_of(
-    key: str | None, request: JobRequest, form: JobForm, settings: Settings
+    key: str | None,
+    request: JobRequest,
+    form: JobForm,
+    settings: Settings,
+    *,
+    owner: str | None = None,
 ) -> Idempotency | None:
-    """The key with this request's fingerprint and the configured lifetime (None: no key)."""
+    """The key with this request's fingerprint and the configured lifetime (None: no key).
+    With an ``owner`` (the API key) the stored key is scoped to it: two API keys using the
+    same Idempotency-Key never meet (``<owner>:<sha256 of the key>``, which also fits the
+    column whatever the key's length)."""
     if key is None:
         return None
+    stored = key if owner is None else f"{owner}:{hashlib.sha256(key.encode()).hexdigest()}"
     return Idempotency(
-        key=key, fingerprint=fingerprint(request, form), seconds=settings.idempotency_key_seconds
+        key=stored,
+        fingerprint=fingerprint(request, form),
+        seconds=settings.idempotency_key_seconds,
+    )
+
+
+def check_webhook(request: JobRequest, settings: Settings) -> None:
+    """422 ``validation-error`` on ``webhook_url`` unless it is http(s) to a public address
+    (blocking: it resolves the host; see :mod:`service.ssrf`)."""
+    if request.webhook_url is None:
+        return
+    try:
+        check_url(request.webhook_url, allow_private=settings.webhook_allow_private)
+    except UnsafeUrl as exc:
+        raise ValidationFailed(
+            f"webhook_url is refused: {exc.reason}", field="webhook_url"
+        ) from None
+
+
+def retention_of(request: JobRequest, settings: Settings) -> float:
+    """How long the job's files stay after it finishes: what it asks, at most the setting."""
+    if request.retention_seconds is None:
+        return settings.retention_seconds
+    return min(float(request.retention_seconds), settings.retention_seconds)
+
+
+def active_quota(settings: Settings, owner: str) -> Quota:
+    """An API key's queued plus running jobs, as the store enforces it."""
+    return Quota(
+        name="max_active_jobs_per_key",
+        limit=settings.max_active_jobs_per_key,
+        statuses=("queued", "running"),
+        where=(("owner", owner),),
     )
 
 
@@ -358,12 +401,14 @@ def store_job(
     form: JobForm,
     *,
     idempotency: Idempotency | None,
+    owner: str | None = None,
 ) -> tuple[JobRecord, bool]:
     """Write the inputs under a new job's folder, then insert its row (blocking; run it in a
     thread). Returns ``(job, created)``; a concurrent request with the same idempotency key
     and request that won the race gives its job and ``created=False``, and this one's files
     are removed. The queue limit is checked with the insert, atomically (429
-    ``queue-full``); a key that meanwhile went to another request is 422."""
+    ``queue-full``), and so is an API key's ``max_active_jobs_per_key`` (429
+    ``too-many-active-jobs``); a key that meanwhile went to another request is 422."""
     uploads = [u for u in (form.foreground, form.background) if u is not None]
     check_free_space(settings, need=sum(len(u.data) for u in uploads))
     job_id = uuid.uuid4().hex
@@ -378,11 +423,22 @@ def store_job(
             frames_total=request.spec.total_frames,
             max_attempts=settings.max_attempts,
             idempotency=idempotency,
-            quotas=(queue_quota(settings),),
+            quotas=(queue_quota(settings),)
+            + ((active_quota(settings, owner),) if owner is not None else ()),
             job_id=job_id,
+            owner=owner,
+            webhook_url=request.webhook_url,
+            retention_seconds=retention_of(request, settings),
         )
     except QuotaExceeded as exc:
         files.remove()
+        if exc.quota.name == "max_active_jobs_per_key":
+            raise TooManyActiveJobs(
+                f"this API key has {exc.count} queued or running jobs, the limit is "
+                f"{exc.quota.limit}; retry when one has finished",
+                limit=exc.quota.name,
+                limit_value=exc.quota.limit,
+            ) from None
         raise _queue_full(exc.count, settings) from None
     except IdempotencyConflict as exc:
         files.remove()

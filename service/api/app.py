@@ -17,14 +17,22 @@ from fastapi import FastAPI
 from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 
-from service.api import health, jobs, outputs, web
+from service.api import account, health, jobs, outputs, web
+from service.api.auth import Authentication, AuthState
 from service.api.guards import RequestGuards
 from service.api.openapi import api_routes, build_openapi
 from service.api.problems import install_error_handler
+from service.deliveries import DeliveryStore
+from service.keys import KeyStore
+from service.links import LinkSigner
 from service.migrate import upgrade
 from service.queue import JobQueue
+from service.ratelimit import make_rate_limiter
 from service.settings import Settings, get_settings
 from service.store import JobStore
+
+# The name of the signed links' HMAC key in the job database's service_secrets.
+LINK_SECRET_NAME = "url-signing"
 
 DESCRIPTION = """Skew-transition ("overture") videos from still images, after Nuruzzaman,
 *Digitally Animated Overture using Skewing in Two Dimensions*. Submit a job with
@@ -52,6 +60,23 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     return store, JobQueue(settings)
 
 
+def link_signer(settings: Settings, keys: KeyStore) -> LinkSigner:
+    """The signer of download links: the configured secret, else the database's."""
+    secret = settings.url_signing_secret or keys.secret(LINK_SECRET_NAME)
+    return LinkSigner(secret.encode(), settings.signed_url_seconds)
+
+
+def open_accounts(app: FastAPI, settings: Settings, store: JobStore) -> None:
+    """The key table, the link signer, the rate limiter and the webhook deliveries, on
+    ``app.state`` for the middleware (:mod:`service.api.auth`) and the routes."""
+    keys = KeyStore(store.engine)
+    app.state.keys = keys
+    app.state.auth = AuthState(settings, keys, inline=store.reads_inline)
+    app.state.signer = link_signer(settings, keys)
+    app.state.limiter = make_rate_limiter(settings, store.engine)
+    app.state.deliveries = DeliveryStore(store.engine)
+
+
 # GET routes whose answer is a document (JSON or text): each answers HEAD too, with the GET's
 # status and headers and no body (RFC 9110 9.3.2). The files answer HEAD in outputs.py; the
 # event stream does not (its answer never ends for a running job).
@@ -64,6 +89,8 @@ HEAD_OPERATIONS = frozenset(
         "healthz",
         "readyz",
         "metrics",
+        "get_me",
+        "list_webhook_deliveries",
     }
 )
 
@@ -92,6 +119,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store, queue = await run_in_threadpool(open_backends, settings)
         app.state.store, app.state.queue = store, queue
+        await run_in_threadpool(open_accounts, app, settings, store)
         try:
             yield
         finally:
@@ -112,6 +140,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handler(app)
     app.include_router(jobs.router)
     app.include_router(outputs.router)
+    app.include_router(account.router)
     app.include_router(health.router)
     app.include_router(web.router)
     add_head_routes(app)
@@ -120,5 +149,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Starlette's ServerErrorMiddleware, so that a 500 gets their headers too; add_middleware
     # would put them inside it.
     build_stack = app.build_middleware_stack
-    app.build_middleware_stack = lambda: RequestGuards(build_stack(), settings)  # type: ignore[method-assign]
+    # Authentication (keys, signed links, the rate) inside them: a refused Host never costs
+    # a key lookup.
+    app.build_middleware_stack = lambda: RequestGuards(  # type: ignore[method-assign]
+        Authentication(build_stack(), settings), settings
+    )
     return app

@@ -13,8 +13,11 @@ from typing import Annotated, Protocol
 from fastapi import Depends, Path, Request
 from starlette.concurrency import run_in_threadpool
 
+from service.api.auth import Principal, principal_of
+from service.deliveries import DeliveryStore
 from service.errors import NotFound
 from service.files import is_job_id
+from service.links import LinkSigner
 from service.settings import Settings
 from service.store import JobRecord, JobStore
 
@@ -41,7 +44,22 @@ async def get_queue(request: Request) -> Queue:
     return request.app.state.queue
 
 
+async def get_principal(request: Request) -> Principal:
+    return principal_of(request.scope)
+
+
+async def get_signer(request: Request) -> LinkSigner:
+    return request.app.state.signer
+
+
+async def get_deliveries(request: Request) -> DeliveryStore:
+    return request.app.state.deliveries
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+PrincipalDep = Annotated[Principal, Depends(get_principal)]
+SignerDep = Annotated[LinkSigner, Depends(get_signer)]
+DeliveriesDep = Annotated[DeliveryStore, Depends(get_deliveries)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
 QueueDep = Annotated[Queue, Depends(get_queue)]
 
@@ -60,7 +78,8 @@ async def get_job(
         record = store.get(job_id)
     else:
         record = await run_in_threadpool(store.get, job_id)
-    if record is None:
+    # Another key's job is the same 404 as a job that does not exist: nothing tells them apart.
+    if record is None or not principal_of(request.scope).sees(record.id, record.owner):
         raise NotFound(f"no job {job_id!r}")
     return record
 

@@ -146,7 +146,7 @@ class RequestGuards:
             return
         refusal = self.refusal(scope)
         if refusal is not None:
-            await _send_problem(send, scope, refusal)
+            await send_problem(send, scope, refusal)
             return
         await self.app(scope, receive, _with_headers(send))
 
@@ -214,9 +214,16 @@ def _with_headers(send: Send) -> Send:
     return sending
 
 
-async def _send_problem(send: Send, scope: Scope, error: ServiceError) -> None:
-    # Outside the application (and its handler): written here, with the headers the guards
-    # add to every other answer.
+async def send_problem(
+    send: Send,
+    scope: Scope,
+    error: ServiceError,
+    *,
+    extra_headers: Iterable[tuple[bytes, bytes]] = (),
+) -> None:
+    """A problem+json answer written outside the application (and its handler), with the
+    headers the guards add to every other answer, the error's own (``WWW-Authenticate``,
+    ``Retry-After``) and ``extra_headers``."""
     body = {
         "type": PROBLEM_BASE + error.slug,
         "title": error.title,
@@ -235,6 +242,11 @@ async def _send_problem(send: Send, scope: Scope, error: ServiceError) -> None:
                 (b"content-length", str(len(payload)).encode()),
                 (b"x-content-type-options", b"nosniff"),
                 (b"cache-control", b"no-store"),
+                *(
+                    (k.lower().encode("latin-1"), v.encode("latin-1"))
+                    for k, v in error.headers.items()
+                ),
+                *extra_headers,
             ],
         }
     )

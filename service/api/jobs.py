@@ -15,7 +15,7 @@ from fastapi.responses import StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from service import submit
-from service.api.deps import JobDep, QueueDep, SettingsDep, StoreDep
+from service.api.deps import JobDep, PrincipalDep, QueueDep, SettingsDep, StoreDep
 from service.api.problems import problems
 from service.api.sse import job_events
 from service.api.uploads import read_job_form
@@ -66,9 +66,9 @@ _CREATE_BODY = {
 
 
 def _job_response(
-    record: JobRecord, status_code: int, headers: dict[str, str] | None = None
+    request: Request, record: JobRecord, status_code: int, headers: dict[str, str] | None = None
 ) -> Response:
-    job = job_from_record(record, time.time())
+    job = job_from_record(record, time.time(), request.app.state.signer)
     # pydantic-core writes the JSON itself, faster than model_dump() then json.dumps().
     return Response(
         job.model_dump_json(),
@@ -99,6 +99,7 @@ async def create_job(
     settings: SettingsDep,
     store: StoreDep,
     queue: QueueDep,
+    principal: PrincipalDep,
     idempotency_key: Annotated[
         str | None,
         Header(
@@ -125,25 +126,29 @@ async def create_job(
         request, max_bytes=settings.max_upload_bytes, max_pixels=settings.max_image_pixels
     )
     job_request = submit.parse_spec(form.spec_text)
-    idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings)
+    owner = principal.owner
+    idempotency = submit.idempotency_of(idempotency_key, job_request, form, settings, owner=owner)
     existing = await run_in_threadpool(submit.remembered_job, store, idempotency)
     if existing is not None:
-        return _job_response(existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
+        return _job_response(request, existing, 200, {"Location": f"/v1/jobs/{existing.id}"})
     submit.check_limits(job_request, form, settings)
+    await run_in_threadpool(submit.check_webhook, job_request, settings)
     await run_in_threadpool(submit.check_queue, store, settings)
     record, created = await run_in_threadpool(
-        submit.store_job, store, settings, job_request, form, idempotency=idempotency
+        lambda: submit.store_job(
+            store, settings, job_request, form, idempotency=idempotency, owner=owner
+        )
     )
     location = {"Location": f"/v1/jobs/{record.id}"}
     if not created:
-        return _job_response(record, 200, location)
+        return _job_response(request, record, 200, location)
     try:
         await run_in_threadpool(queue.enqueue, record.id)
     except Exception:
         # The row is the source of truth: the sweeper re-enqueues a queued job nobody picked
         # up, so a queue that is down for a moment delays this job but does not lose it.
         log.exception("could not enqueue job %s; the sweeper will retry", record.id)
-    return _job_response(record, 202, location)
+    return _job_response(request, record, 202, location)
 
 
 @router.get(
@@ -154,7 +159,9 @@ async def create_job(
     summary="List jobs, newest first",
 )
 async def list_jobs(
+    request: Request,
     store: StoreDep,
+    principal: PrincipalDep,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
     limit: Annotated[int, Query(ge=1, le=100)] = 20,
     cursor: Annotated[
@@ -164,12 +171,15 @@ async def list_jobs(
 ) -> Response:
     try:
         page, next_cursor = await run_in_threadpool(
-            lambda: store.list(status=status, limit=limit, cursor=cursor)
+            lambda: store.list(
+                status=status, limit=limit, cursor=cursor, owner=principal.list_owner
+            )
         )
     except ValueError:
         raise ValidationFailed(f"malformed cursor {cursor!r}", field="cursor") from None
     now = time.time()
-    body = JobList(items=[job_from_record(r, now) for r in page], next_cursor=next_cursor)
+    signer = request.app.state.signer
+    body = JobList(items=[job_from_record(r, now, signer) for r in page], next_cursor=next_cursor)
     return Response(body.model_dump_json(), media_type="application/json")
 
 
@@ -180,8 +190,8 @@ async def list_jobs(
     responses=problems(404, 503),
     summary="A job's status, progress and links",
 )
-async def get_job(job: JobDep) -> Response:
-    return _job_response(job, 200)
+async def get_job(request: Request, job: JobDep) -> Response:
+    return _job_response(request, job, 200)
 
 
 @router.get(
@@ -200,7 +210,7 @@ async def get_job(job: JobDep) -> Response:
 )
 async def events(request: Request, store: StoreDep, job: JobDep) -> StreamingResponse:
     return StreamingResponse(
-        job_events(request, store, job),
+        job_events(request, store, job, signer=request.app.state.signer),
         media_type="text/event-stream",
         # no-store: the job JSON of the events is nobody else's to keep (issue 9, point 13).
         headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
@@ -219,11 +229,13 @@ async def events(request: Request, store: StoreDep, job: JobDep) -> StreamingRes
     },
     summary="Cancel a queued or running job (202), delete a finished one (204)",
 )
-async def delete_job(job: JobDep, store: StoreDep, settings: SettingsDep) -> Response:
+async def delete_job(
+    request: Request, job: JobDep, store: StoreDep, settings: SettingsDep
+) -> Response:
     if not job.is_final and await run_in_threadpool(store.cancel, job.id):
         canceled = await run_in_threadpool(store.get, job.id)
         if canceled is not None:
-            return _job_response(canceled, 202)
+            return _job_response(request, canceled, 202)
     # Finished (perhaps between our read and the cancel): delete it with its files.
     if not await run_in_threadpool(store.delete, job.id):
         raise NotFound(f"no job {job.id!r}")

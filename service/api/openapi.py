@@ -55,6 +55,7 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
             _add_guard_problems(method, operation)
             if path.startswith("/v1/jobs/{job_id}/") and "206" in operation["responses"]:
                 _describe_range(operation)
+    _add_security(schema)
     _add_head_operations(app, paths)
     schema["components"]["schemas"] = dict(sorted(components.items()))
     schema = _nullable_as_type_lists(schema)
@@ -89,6 +90,41 @@ def _add_guard_problems(method: str, operation: dict[str, Any]) -> None:
     if method.upper() in UNSAFE_METHODS:
         responses.setdefault("403", _problem(_ORIGIN_PROBLEM))
     operation["responses"] = dict(sorted(responses.items()))
+
+
+# Paths the authentication middleware lets through without a key (service.api.auth).
+_OPEN_OPERATIONS = frozenset({"healthz", "readyz"})
+_UNAUTHORIZED = (
+    "Auth is on (OVERTURE_AUTH) and the API key is missing, unknown or revoked "
+    "(unauthorized), with WWW-Authenticate: Bearer."
+)
+_RATE_LIMITED = (
+    "Over OVERTURE_RATE_LIMIT_PER_MINUTE (rate-limited), with Retry-After and the "
+    "RateLimit / RateLimit-Policy headers."
+)
+
+
+def _add_security(schema: dict[str, Any]) -> None:
+    """The bearer scheme, on every operation but the probes: a key is needed once auth is
+    on (``auto`` turns it on off loopback or once a key exists), so each operation accepts a
+    key or nothing (``{}``); 401 and 429 are answered by the middleware on any of them."""
+    schema["components"]["securitySchemes"] = {
+        "bearer": {
+            "type": "http",
+            "scheme": "bearer",
+            "description": "An API key (ov_...) from `overture keys create`; not needed "
+            "while auth is off. Signed links (signed_links of a job) need none.",
+        }
+    }
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            if operation.get("operationId") in _OPEN_OPERATIONS:
+                continue
+            operation["security"] = [{"bearer": []}, {}]
+            responses = operation.setdefault("responses", {})
+            responses.setdefault("401", _problem(_UNAUTHORIZED))
+            responses.setdefault("429", _problem(_RATE_LIMITED))
+            operation["responses"] = dict(sorted(responses.items()))
 
 
 def _describe_create_job(operation: dict[str, Any] | None) -> None:

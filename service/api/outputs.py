@@ -10,6 +10,7 @@ unsatisfiable range (Starlette answers those in plain text).
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -22,7 +23,7 @@ from engine.media import FILE_FORMATS, OUTPUT_FORMATS, THUMBNAIL_FORMATS, Sprite
 from service.api.deps import JobDep, SettingsDep
 from service.api.http_headers import byte_ranges, not_modified
 from service.api.problems import problems
-from service.errors import JobNotDone, NotFound
+from service.errors import Expired, JobNotDone, NotFound
 from service.files import JobFiles
 from service.schemas import ThumbnailList, video_filename
 from service.store import JobRecord
@@ -45,6 +46,10 @@ THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
+    if job.is_expired(time.time()):
+        raise Expired(
+            f"the outputs of job {job.id} have expired (its retention ended) and are deleted"
+        )
     if job.status != "succeeded" or job.output is None:
         raise JobNotDone(
             f"job {job.id} is {job.status}; its outputs exist once it has succeeded",
@@ -90,7 +95,7 @@ def _file_responses(*media_types: str) -> dict[int | str, dict[str, Any]]:
         200: {"description": "The file.", "content": content},
         206: {"description": "The requested byte range.", "content": content},
         304: {"description": "Not modified (If-None-Match / If-Modified-Since)."},
-        **problems(404, 409, 416, 503),
+        **problems(403, 404, 409, 410, 416, 503),
     }
 
 
@@ -127,7 +132,7 @@ def _thumbnail_count(output: dict[str, Any]) -> int:
     "/{job_id}/thumbnails",
     operation_id="list_thumbnails",
     response_model=ThumbnailList,
-    responses=problems(404, 409, 503),
+    responses=problems(404, 409, 410, 503),
     summary="URLs of the per-frame thumbnails, in frame order",
 )
 async def thumbnails(job: JobDep) -> Response:
@@ -226,7 +231,7 @@ def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
             "description": "WebVTT: frame k covers k/fps .. (k+1)/fps.",
             "content": {"text/vtt": {"schema": {"type": "string"}}},
         },
-        **problems(404, 409, 503),
+        **problems(403, 404, 409, 410, 503),
     },
     summary="WebVTT track of sprite tiles, for scrubbing previews",
 )

@@ -170,14 +170,19 @@ PROBLEM_REF = {"$ref": "#/components/schemas/Problem"}
 
 _DESCRIPTIONS: dict[int, str] = {
     400: "Malformed request (bad-request).",
-    404: "No such job or file (not-found).",
-    409: "The job has not succeeded yet (job-not-done).",
+    401: "Auth is on and the API key is missing, unknown or revoked (unauthorized), with "
+    "WWW-Authenticate: Bearer.",
+    403: "A signed link that was tampered with (forbidden) or has expired (link-expired).",
+    404: "No such job or file (not-found); another API key's job is not found either.",
+    410: "The job's retention ended and its files are deleted (expired).",
+    409: "The job has not succeeded yet (job-not-done), or has no webhook (no-webhook).",
     413: "Request body over max_upload_bytes (payload-too-large).",
     415: "Not multipart/form-data (unsupported-media-type).",
     416: "Range past the end of the file (range-not-satisfiable).",
     422: "Invalid input: validation-error, invalid-image, unknown-spec-field or "
     "limit-exceeded (limit, limit_value).",
-    429: "Too many queued jobs (queue-full), with Retry-After.",
+    429: "Too many queued jobs (queue-full), too many queued or running jobs of this API key "
+    "(too-many-active-jobs), or too many requests (rate-limited), with Retry-After.",
     503: "Database or queue unreachable (service-unavailable), with Retry-After.",
     507: "No room for the files: free space under min_free_bytes, or the disk filled up "
     "while the upload was written (storage-full), with Retry-After.",

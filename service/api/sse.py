@@ -17,6 +17,7 @@ from collections.abc import AsyncIterator
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 
+from service.links import LinkSigner
 from service.schemas import job_from_record
 from service.store import JobRecord, JobStore
 
@@ -41,9 +42,11 @@ async def job_events(
     *,
     poll_seconds: float | None = None,
     keepalive_seconds: float | None = None,
+    signer: LinkSigner | None = None,
 ) -> AsyncIterator[str]:
     """The event stream of a job, starting with ``first`` (already loaded by the route);
-    the intervals default to the module's :data:`POLL_SECONDS` and :data:`KEEPALIVE_SECONDS`."""
+    the intervals default to the module's :data:`POLL_SECONDS` and :data:`KEEPALIVE_SECONDS`;
+    with a ``signer`` each Job carries its signed links."""
     poll_seconds = POLL_SECONDS if poll_seconds is None else poll_seconds
     keepalive_seconds = KEEPALIVE_SECONDS if keepalive_seconds is None else keepalive_seconds
     record: JobRecord | None = first
@@ -57,7 +60,9 @@ async def job_events(
         if signature != last:
             event_id += 1
             name = "status" if record.status != last_status else "progress"
-            yield _event(name, event_id, job_from_record(record, time.time()).model_dump_json())
+            yield _event(
+                name, event_id, job_from_record(record, time.time(), signer).model_dump_json()
+            )
             last, last_status, last_sent = signature, record.status, time.monotonic()
             if record.is_final:
                 return

@@ -1,8 +1,9 @@
 """The ``overture`` command line: parses arguments and hands them to plain functions.
 
 Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``serve``, ``api``,
-``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi`` (the HTTP
-API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or bad input,
+``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`), ``openapi`` (the HTTP
+API's document, see :mod:`service.cli.openapi`) and ``keys`` (API keys, see
+:mod:`service.cli.keys`). Exit status 2 is a usage error or bad input,
 1 an unexpected failure (or, for ``openapi --check``, a stale document).
 
 ``python -m service.cli`` (:mod:`service.cli.__main__`) is how the service starts its child
@@ -23,7 +24,7 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from service.cli import openapi, render, serve
+    from service.cli import keys, openapi, render, serve
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -34,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_parser(commands)
     serve.add_parsers(commands)
     openapi.add_parser(commands)
+    keys.add_parser(commands)
     return parser
 
 

@@ -40,6 +40,8 @@ JOB_KEYS = {
     "updated_at",
     "output",
     "links",
+    "expires_at",
+    "signed_links",
 }
 
 
@@ -90,6 +92,8 @@ def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
         "background_color": "#ff0000",
         "format": "mp4",
         "thumbnail_width": 160,
+        "webhook_url": None,
+        "retention_seconds": None,
     }
     assert job["spec"] == expected
 

@@ -37,7 +37,7 @@ from api_helpers import make_settings
 from hypothesis import HealthCheck, settings
 from schemathesis.specs.openapi.checks import negative_data_rejection
 
-from service.api.app import create_app, open_backends
+from service.api.app import create_app, open_accounts, open_backends
 
 SEED = 20261216
 # Examples per operation and phase; about 60 s in all on the 2-core test machine.
@@ -75,9 +75,13 @@ def _fuzzed_app() -> Any:
         # Schemathesis's ASGI client sends Host: testserver; the guards stay on for the rest.
         allowed_hosts=["testserver"],
         max_queued_jobs=10_000,
+        # Thousands of requests from one address in a few seconds: the rate limit (its own
+        # tests are in test_rate_limits.py) would answer most of them 429.
+        rate_limit_per_minute=1_000_000,
     )
     app = create_app(settings_)
     app.state.store, app.state.queue = open_backends(settings_)
+    open_accounts(app, settings_, app.state.store)
     return app
 
 

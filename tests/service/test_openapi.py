@@ -15,7 +15,7 @@ from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
 from service.cli import main
-from service.jobspec import JOB_SPEC_FIELDS
+from service.jobspec import JOB_SPEC_FIELDS, SERVICE_FIELDS
 from service.schemas import CURSOR_PATTERN, JobSpec
 
 OPERATIONS = {
@@ -32,6 +32,9 @@ OPERATIONS = {
     ("get", "/healthz"): "healthz",
     ("get", "/readyz"): "readyz",
     ("get", "/metrics"): "metrics",
+    ("get", "/v1/me"): "get_me",
+    ("get", "/v1/jobs/{job_id}/webhooks"): "list_webhook_deliveries",
+    ("post", "/v1/jobs/{job_id}/webhooks/redeliver"): "redeliver_webhooks",
 }
 # Each GET but the event stream answers HEAD too, documented as "<get id>_head".
 OPERATIONS.update(
@@ -97,10 +100,16 @@ def test_every_error_response_is_a_problem() -> None:
 
 def test_job_spec_schema_mirrors_the_engine_spec() -> None:
     engine_fields = {f.name for f in dataclasses.fields(OvertureSpec)}
-    assert set(JobSpec.model_fields) == engine_fields | {"format", "thumbnail_width"}
+    service_fields = set(SERVICE_FIELDS)
+    assert service_fields == {"webhook_url", "retention_seconds"}
+    assert set(JobSpec.model_fields) == engine_fields | {"format", "thumbnail_width"} | (
+        service_fields
+    )
     assert tuple(JobSpec.model_fields) == JOB_SPEC_FIELDS  # the engine's fields, in order
     output_fields = {f.name for f in dataclasses.fields(OutputSpec)}
-    assert set(JobSpec.model_fields) - engine_fields == output_fields & set(JobSpec.model_fields)
+    assert set(JobSpec.model_fields) - engine_fields - service_fields == output_fields & set(
+        JobSpec.model_fields
+    )
     schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
     job_spec = schema["components"]["schemas"]["JobSpec"]
     assert job_spec["additionalProperties"] is False
@@ -111,6 +120,9 @@ def test_job_spec_descriptions_quote_the_engine_defaults() -> None:
     defaults = {**OvertureSpec().to_mapping(), **OutputSpec().to_mapping()}
     defaults["background_color"] = OvertureSpec().background_color  # as the dataclass holds it
     for name, field in JobSpec.model_fields.items():
+        if name in SERVICE_FIELDS:  # the service's own: no engine default to quote
+            assert field.description and field.default is None
+            continue
         assert field.description is not None
         assert field.description.endswith(f"Default {defaults[name]!r}."), name
 
