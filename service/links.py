@@ -15,6 +15,14 @@ import hmac
 import math
 import re
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from service.keys import KeyStore
+    from service.settings import Settings
+
+# The name of the links' HMAC key in the job database's service_secrets.
+LINK_SECRET_NAME = "url-signing"
 
 # The paths a link may open, by scope (the job id first).
 _SCOPED_PATH = re.compile(
@@ -75,3 +83,10 @@ class LinkSigner:
         if int(expires) <= now:
             return "expired"
         return None
+
+
+def make_link_signer(settings: Settings, keys: KeyStore) -> LinkSigner:
+    """The signer of download links: the configured secret, else the database's (the same
+    for every API process and worker host)."""
+    secret = settings.url_signing_secret or keys.secret(LINK_SECRET_NAME)
+    return LinkSigner(secret.encode(), settings.signed_url_seconds)

@@ -443,6 +443,7 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
 
     from service.queue import JobQueue
     from service.sweeper import Sweeper, requeue_queued
+    from service.webhooks import WebhookSender
     from service.worker import JobRunner
 
     settings.ensure_dirs()
@@ -456,6 +457,10 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
 
     sweeper = Sweeper(settings)
     requeue_queued(sweeper.store, sweeper.queue)
+    # The host's webhook deliveries (threads; every database call is guarded against the
+    # consumer's forks, see service.webhooks).
+    webhooks = WebhookSender(settings)
+    webhooks.start()
     # What huey.create_consumer(workers=count, worker_type="process", ...) builds, plus
     # the sweeper tick.
     consumer = _SweepingConsumer(
@@ -478,6 +483,7 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
     try:
         consumer.run()
     finally:
+        webhooks.close()
         sweeper.close()
     return 0
 

@@ -582,9 +582,11 @@ class JobStore:
         """Delete the rows of jobs expired more than ``keep_seconds`` ago; how many."""
         before = self._clock() - keep_seconds
         with self._begin() as conn:
-            ids = list(
-                conn.execute(sa.select(jobs.c.id).where(jobs.c.expired_at < before)).scalars()
+            # expires_at <= expired_at: its index narrows the scan to rows long expired.
+            query = sa.select(jobs.c.id).where(
+                jobs.c.expires_at < before, jobs.c.expired_at < before
             )
+            ids = list(conn.execute(query).scalars())
             if ids:
                 conn.execute(jobs.delete().where(jobs.c.id.in_(ids)))
                 delete_of_jobs(conn, ids)

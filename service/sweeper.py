@@ -29,6 +29,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from service.files import JobFiles
 from service.queue import JobQueue
 from service.settings import Settings
 from service.store import JobStore
@@ -49,8 +50,28 @@ class SweepResult:
     failed: list[str] = field(default_factory=list)
 
 
+def expire_jobs(store: JobStore, settings: Settings) -> list[str]:
+    """Retention: delete the files (inputs, video, thumbnails) of finished jobs past their
+    ``expires_at`` and mark their rows expired (their outputs answer 410 from then on, as
+    they already do once ``expires_at`` passed); delete the rows expired more than
+    ``expired_row_seconds`` ago. Files first: a crash in between leaves a row that the next
+    sweep deletes the (already gone) files of again. Returns the ids expired now."""
+    ids = store.due_to_expire()
+    for job_id in ids:
+        JobFiles(settings.files_path, job_id).remove()
+    store.mark_expired(ids)
+    if ids:
+        logger.info("retention: deleted the files of %d expired job(s)", len(ids))
+    purged = store.purge_expired(settings.expired_row_seconds)
+    if purged:
+        logger.info("retention: deleted %d expired job row(s)", purged)
+    return ids
+
+
 def sweep_once(store: JobStore, queue: JobQueue, settings: Settings) -> SweepResult:
-    """One sweep: recover lost and stale jobs, enqueue what the store hands back."""
+    """One sweep: recover lost and stale jobs, enqueue what the store hands back, expire
+    what is past its retention."""
+    expire_jobs(store, settings)
     to_enqueue, failed = store.sweep(requeue_after_seconds=settings.requeue_after_seconds)
     for job_id in to_enqueue:
         queue.enqueue(job_id)

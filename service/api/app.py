@@ -24,15 +24,12 @@ from service.api.openapi import api_routes, build_openapi
 from service.api.problems import install_error_handler
 from service.deliveries import DeliveryStore
 from service.keys import KeyStore
-from service.links import LinkSigner
+from service.links import make_link_signer
 from service.migrate import upgrade
 from service.queue import JobQueue
 from service.ratelimit import make_rate_limiter
 from service.settings import Settings, get_settings
 from service.store import JobStore
-
-# The name of the signed links' HMAC key in the job database's service_secrets.
-LINK_SECRET_NAME = "url-signing"
 
 DESCRIPTION = """Skew-transition ("overture") videos from still images, after Nuruzzaman,
 *Digitally Animated Overture using Skewing in Two Dimensions*. Submit a job with
@@ -60,19 +57,13 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
     return store, JobQueue(settings)
 
 
-def link_signer(settings: Settings, keys: KeyStore) -> LinkSigner:
-    """The signer of download links: the configured secret, else the database's."""
-    secret = settings.url_signing_secret or keys.secret(LINK_SECRET_NAME)
-    return LinkSigner(secret.encode(), settings.signed_url_seconds)
-
-
 def open_accounts(app: FastAPI, settings: Settings, store: JobStore) -> None:
     """The key table, the link signer, the rate limiter and the webhook deliveries, on
     ``app.state`` for the middleware (:mod:`service.api.auth`) and the routes."""
     keys = KeyStore(store.engine)
     app.state.keys = keys
     app.state.auth = AuthState(settings, keys, inline=store.reads_inline)
-    app.state.signer = link_signer(settings, keys)
+    app.state.signer = make_link_signer(settings, keys)
     app.state.limiter = make_rate_limiter(settings, store.engine)
     app.state.deliveries = DeliveryStore(store.engine)
 
