@@ -9,7 +9,7 @@ from __future__ import annotations
 from datetime import UTC, datetime
 from typing import Literal
 
-from fastapi import APIRouter
+from fastapi import APIRouter, FastAPI
 from pydantic import BaseModel, Field
 from starlette.concurrency import run_in_threadpool
 
@@ -17,6 +17,7 @@ from service.api.deps import DeliveriesDep, JobDep, PrincipalDep, SettingsDep
 from service.api.problems import problems
 from service.deliveries import Attempt, Delivery
 from service.errors import JobNotDone, NoWebhook
+from service.schemas import Job
 
 router = APIRouter(tags=["account"])
 
@@ -45,6 +46,54 @@ async def me(principal: PrincipalDep) -> Me:
         auth="on" if principal.auth else "off",
         key=KeyInfo(id=key.id, name=key.name, admin=key.admin) if key is not None else None,
     )
+
+
+class WebhookEvent(BaseModel):
+    """The body of a webhook delivery (Standard Webhooks 1.0)."""
+
+    type: Literal["job.succeeded", "job.failed", "job.canceled"]
+    timestamp: datetime = Field(description="When the job reached the status.")
+    data: Job = Field(description="The job, as GET /v1/jobs/{job_id} answers it.")
+
+
+def add_webhooks(app: FastAPI) -> None:
+    """The ``webhooks`` section of the OpenAPI document (3.1): what a receiver gets."""
+
+    headers = (
+        ("webhook-id", "msg_...: the same on every attempt of one event; deduplicate on it."),
+        ("webhook-timestamp", "Unix seconds of this attempt; refuse one far from your clock."),
+        (
+            "webhook-signature",
+            "v1,<base64 HMAC-SHA256 of '{webhook-id}.{webhook-timestamp}.{body}'> under the "
+            "API key's whsec_ secret (base64 after the prefix); with auth off, the service's "
+            "(overture keys webhook-secret).",
+        ),
+    )
+    extra = {
+        "parameters": [
+            {
+                "name": name,
+                "in": "header",
+                "required": True,
+                "schema": {"type": "string"},
+                "description": text,
+            }
+            for name, text in headers
+        ]
+    }
+    for event in ("job.succeeded", "job.failed", "job.canceled"):
+
+        async def receive(body: WebhookEvent) -> None:  # pragma: no cover (documentation)
+            """Sent to the spec's webhook_url; answer 2xx within 10 s, else it is retried."""
+
+        app.webhooks.add_api_route(
+            event,
+            receive,
+            methods=["POST"],
+            operation_id=f"webhook_{event.replace('.', '_')}",
+            summary=f"{event}: the job reached {event.split('.')[1]}",
+            openapi_extra=extra,
+        )
 
 
 class WebhookAttempt(BaseModel):

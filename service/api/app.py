@@ -132,6 +132,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(outputs.router)
     app.include_router(account.router)
+    account.add_webhooks(app)
     app.include_router(health.router)
     app.include_router(web.router)
     add_head_routes(app)

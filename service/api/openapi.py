@@ -32,6 +32,7 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
         version=app.version,
         description=app.description,
         routes=app.routes,
+        webhooks=app.webhooks.routes,
     )
     components = schema.setdefault("components", {}).setdefault("schemas", {})
     problem = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
@@ -45,6 +46,10 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
                     response["content"] = _PROBLEM
                     if code == "422" and response.get("description") == "Validation Error":
                         response["description"] = "Invalid input (validation-error)."
+    # What a receiver answers is not ours to validate: a webhook lists only its 2xx.
+    for webhook in schema.get("webhooks", {}).values():
+        for operation in webhook.values():
+            operation["responses"] = {"2XX": {"description": "Delivered (within 10 s)."}}
     for name in ("HTTPValidationError", "ValidationError"):
         components.pop(name, None)
     paths = schema.get("paths", {})

@@ -156,3 +156,30 @@ def test_document_says_what_the_api_enforces() -> None:
             assert "400" in operation["responses"], (method, path)  # the Host guard
             if method in ("post", "delete"):
                 assert "403" in operation["responses"], (method, path)  # the Origin guard
+
+
+def test_document_describes_auth_and_the_webhooks() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    assert schema["openapi"].startswith("3.1")
+    assert schema["components"]["securitySchemes"]["bearer"] == {
+        "type": "http",
+        "scheme": "bearer",
+        "description": schema["components"]["securitySchemes"]["bearer"]["description"],
+    }
+    get_job = schema["paths"]["/v1/jobs/{job_id}"]["get"]
+    assert get_job["security"] == [{"bearer": []}, {}]
+    assert {"401", "429"} <= set(get_job["responses"])
+    assert "security" not in schema["paths"]["/healthz"]["get"]
+    assert set(schema["webhooks"]) == {"job.succeeded", "job.failed", "job.canceled"}
+    post = schema["webhooks"]["job.succeeded"]["post"]
+    assert {p["name"] for p in post["parameters"]} == {
+        "webhook-id",
+        "webhook-timestamp",
+        "webhook-signature",
+    }
+    body = post["requestBody"]["content"]["application/json"]["schema"]
+    event = schema["components"]["schemas"][body["$ref"].rsplit("/", 1)[1]]
+    assert set(event["properties"]) == {"type", "timestamp", "data"}
+    assert set(event["properties"]["type"]["enum"]) == set(schema["webhooks"])
+    job = schema["components"]["schemas"]["Job"]["properties"]
+    assert {"expires_at", "signed_links"} <= set(job)
