@@ -123,6 +123,6 @@ def make_rate_limiter(settings: Settings, engine: Engine) -> Any:
     queue_url = settings.resolved_queue_url
     if queue_url.startswith(("redis://", "rediss://", "unix://")):
         return RedisRateLimiter(queue_url, settings.rate_limit_per_minute, settings.queue_name)
-    return SqlRateLimiter(
-        engine, settings.rate_limit_per_minute, inline=engine.dialect.name == "sqlite"
-    )
+    # Never inline, even on SQLite: unlike a read, the upsert may wait for another
+    # process's write lock (a worker's heartbeat), which must not stall the event loop.
+    return SqlRateLimiter(engine, settings.rate_limit_per_minute, inline=False)

@@ -19,7 +19,8 @@ forget. For each HTTP request:
 4. **Rate.** Each request of a key (or, with auth off, of a client address) counts against
    ``OVERTURE_RATE_LIMIT_PER_MINUTE`` in storage every API process shares
    (:mod:`service.ratelimit`); over it, 429 ``rate-limited`` with ``Retry-After``. Every
-   answer to a key carries ``RateLimit-Policy`` and ``RateLimit`` (IETF httpapi draft).
+   answer counted (to a key, or to an address with auth off) carries ``RateLimit-Policy``
+   and ``RateLimit`` (IETF httpapi draft). A signed link counts against its client address.
 
 The :class:`Principal` is left in the scope (:func:`principal_of`) for the routes: a key sees
 its own jobs, an admin key every job, a link its one job; anything else is the same 404 as a
@@ -216,8 +217,7 @@ class Authentication:
             except Exception:
                 rate = None  # the counters' storage is away: serve rather than refuse
             if rate is not None:
-                if answer.principal.key is not None:
-                    headers = rate_headers(rate)
+                headers = rate_headers(rate)
                 if rate.exceeded:
                     await send_problem(
                         send,

@@ -195,3 +195,15 @@ def test_every_api_route_needs_the_key(three_keys) -> None:
             response = client.request(method, url)
             assert response.status_code == 401, (method, route.path, response.status_code)
             assert response.headers["www-authenticate"].startswith("Bearer")
+
+
+def test_with_auth_off_the_rate_is_counted_per_client_address(client_with) -> None:
+    client = client_with(rate_limit_per_minute=3)
+    answers = [client.get("/v1/jobs") for _ in range(4)]
+    assert [a.status_code for a in answers] == [200, 200, 200, 429]
+    assert answers[0].headers["ratelimit-policy"] == '"default";q=3;w=60'
+    assert answers[0].headers["ratelimit"].startswith('"default";r=2;t=')
+    body = assert_problem(answers[3], 429, "rate-limited")
+    assert body["limit"] == "rate_limit_per_minute" and body["limit_value"] == 3
+    assert 1 <= int(answers[3].headers["retry-after"]) <= 60
+    assert client.get("/healthz").status_code == 200  # the probes are never limited
