@@ -20,7 +20,7 @@ from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 
 from engine.media import FILE_FORMATS, OUTPUT_FORMATS, THUMBNAIL_FORMATS, SpriteSheet
-from service.api.deps import JobDep, SettingsDep
+from service.api.deps import JobDep, PrincipalDep, SettingsDep
 from service.api.http_headers import byte_ranges, not_modified
 from service.api.problems import problems
 from service.errors import Expired, JobNotDone, NotFound
@@ -135,9 +135,14 @@ def _thumbnail_count(output: dict[str, Any]) -> int:
     responses=problems(404, 409, 410, 503),
     summary="URLs of the per-frame thumbnails, in frame order",
 )
-async def thumbnails(job: JobDep) -> Response:
+async def thumbnails(request: Request, job: JobDep, principal: PrincipalDep) -> Response:
     count = _thumbnail_count(_output(job))
-    items = [f"/v1/jobs/{job.id}/thumbnails/{k}" for k in range(count)]
+    # With auth on, signed: an <img> sends no Authorization header.
+    template = _signed(request, job, "thumbnails") if principal.auth else None
+    items = [
+        template.replace("{k}", str(k)) if template else f"/v1/jobs/{job.id}/thumbnails/{k}"
+        for k in range(count)
+    ]
     return JSONResponse(ThumbnailList(count=count, items=items).model_dump())
 
 
@@ -201,9 +206,18 @@ def _timestamp(seconds: float) -> str:
     return f"{hours:02d}:{minutes:02d}:{secs:02d}.{millis:03d}"
 
 
-def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
+def _signed(request: Request, job: JobRecord, scope: str) -> str:
+    signer = request.app.state.signer
+    return str(signer.link(job.id, scope, signer.expiry(time.time())))
+
+
+def webvtt(
+    job_id: str, frames: int, fps: float, sprite: dict[str, Any], sprite_url: str | None = None
+) -> str:
     """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite (the
-    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping)."""
+    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping) at
+    ``sprite_url`` (default the plain path; a signed link with auth on)."""
+    sprite_url = sprite_url or f"/v1/jobs/{job_id}/sprite.jpg"
     sheet = SpriteSheet(
         Path(sprite["path"]),
         sprite["columns"],
@@ -216,7 +230,7 @@ def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
         x, y, w, h = sheet.tile(k)
         lines += [
             f"{_timestamp(k / fps)} --> {_timestamp((k + 1) / fps)}",
-            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{w},{h}",
+            f"{sprite_url}#xywh={x},{y},{w},{h}",
             "",
         ]
     return "\n".join(lines)
@@ -235,11 +249,12 @@ def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
     },
     summary="WebVTT track of sprite tiles, for scrubbing previews",
 )
-async def thumbnails_vtt(job: JobDep) -> Response:
+async def thumbnails_vtt(request: Request, job: JobDep, principal: PrincipalDep) -> Response:
     sprite_info = _sprite(job)
     output = _output(job)
     frames = _thumbnail_count(output) or int(output["frames"])
-    text = webvtt(job.id, frames, float(output["fps"]), sprite_info)
+    sprite_url = _signed(request, job, "sprite") if principal.auth else None
+    text = webvtt(job.id, frames, float(output["fps"]), sprite_info, sprite_url)
     return Response(text, media_type="text/vtt; charset=utf-8")
 
 

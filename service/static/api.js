@@ -1,5 +1,7 @@
 // The HTTP API v1 (docs/design.md, "HTTP API"): requests, problem+json errors, job updates.
 
+import { authHeaders, ensureAuth, keyRefused, mediaLink } from './auth.js';
+
 export const FINAL_STATUSES = new Set(['succeeded', 'failed', 'canceled']);
 
 /** A refusal from the service; `problem` is its problem+json body. */
@@ -11,16 +13,22 @@ export class ProblemError extends Error {
   }
 }
 
-async function request(url, options = {}) {
+async function request(url, options = {}, retried = false) {
   let response;
   try {
-    response = await fetch(url, { headers: { Accept: 'application/json' }, ...options });
+    await ensureAuth();
+    const headers = { Accept: 'application/json', ...(options.headers || {}), ...authHeaders() };
+    response = await fetch(url, { ...options, headers });
   } catch (error) {
     throw new ProblemError({
       title: 'Service unreachable',
       status: 0,
       detail: `Could not reach the service (${error.message}).`,
     });
+  }
+  if (response.status === 401 && !retried) {
+    keyRefused(); // revoked meanwhile: ask for a key, then try once more
+    return request(url, options, true);
   }
   if (response.status === 204) return null;
   const type = response.headers.get('Content-Type') || '';
@@ -64,7 +72,8 @@ export const getJson = (url) => request(url);
 
 /** GET a text resource (the WebVTT of the sprite sheet). */
 export async function getText(url) {
-  const response = await fetch(url);
+  await ensureAuth();
+  const response = await fetch(url, { headers: authHeaders() });
   if (!response.ok) throw new ProblemError({ status: response.status, title: response.statusText });
   return response.text();
 }
@@ -120,7 +129,7 @@ export function watchJob(job, onUpdate, { pollMs = 500 } = {}) {
     return { stop };
   }
   if (typeof EventSource === 'function' && job.links?.events) {
-    source = new EventSource(job.links.events);
+    source = new EventSource(mediaLink(job, 'events'));
     const onEvent = (event) => {
       try {
         update(JSON.parse(event.data));

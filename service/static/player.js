@@ -2,6 +2,7 @@
 // moment (from the WebVTT at links.vtt), the per-frame thumbnail strip and the download link.
 
 import { getJson, getText } from './api.js';
+import { mediaLink, withParam } from './auth.js';
 
 const PLAYABLE = { mp4: 'video/mp4', webm: 'video/webm' };
 
@@ -86,20 +87,20 @@ export class Player {
     this.large.hidden = true;
     this.cues = [];
 
-    const video = job.links.video;
+    const video = mediaLink(job, 'video');
     const playable = PLAYABLE[format] && this.video.canPlayType(PLAYABLE[format]) !== '';
     this.video.hidden = !playable;
     this.scrub.hidden = !playable;
     this.gif.hidden = format !== 'gif';
     this.note.hidden = playable || format === 'gif';
     if (playable) {
-      this.video.src = `${video}?inline=1`;
+      this.video.src = withParam(video, 'inline=1');
       this.video.load();
     } else {
       this.video.removeAttribute('src');
       this.video.load();
     }
-    if (format === 'gif') this.gif.src = `${video}?inline=1`;
+    if (format === 'gif') this.gif.src = withParam(video, 'inline=1');
     else this.gif.removeAttribute('src');
     this.note.textContent =
       `A ${format} file does not play in the browser: download it, or browse its frames below.`;

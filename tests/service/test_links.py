@@ -78,3 +78,13 @@ def test_an_expired_link_is_403_link_expired(finished) -> None:
         assert_problem(client.get(link), 403, "link-expired")
     fresh = signer.link(job["id"], "video", int(time.time()) + 60)
     assert client.get(fresh).status_code == 200
+
+
+def test_with_auth_on_the_thumbnail_list_and_the_vtt_hand_out_signed_links(finished) -> None:
+    client, job, headers = finished
+    items = client.get(f"/v1/jobs/{job['id']}/thumbnails", headers=headers).json()["items"]
+    assert items and all("signature=" in url for url in items)
+    assert client.get(items[-1]).status_code == 200  # no key: what an <img> does
+    vtt = client.get(job["signed_links"]["vtt"]).text
+    sprite = vtt.splitlines()[3].split("#xywh=")[0]
+    assert "signature=" in sprite and client.get(sprite).status_code == 200
