@@ -5,9 +5,9 @@ process sees the same number, never in one process's memory:
 
 - :class:`RedisRateLimiter` when the queue is Redis: the ``limits`` library's fixed window on
   its Redis storage (an atomic INCR with its expiry);
-- :class:`SqlRateLimiter` otherwise: one atomic upsert of the job database's ``rate_limits``
+- :class:`SqlRateLimiter` otherwise: an atomic upsert of the job database's ``rate_limits``
   row, which returns the new count (SQLite and PostgreSQL both have ``ON CONFLICT ... DO
-  UPDATE ... RETURNING``).
+  UPDATE ... RETURNING``), taking a few requests at a time while the limit is far.
 
 A fixed window lets a client spend its limit at the end of one minute and again at the start
 of the next (the price of one counter per client, as GitHub's and Shopify's limits have).
@@ -55,17 +55,40 @@ def _state(limit: int, count: int, reset: float) -> RateState:
 
 
 _UPSERT = sa.text(
-    "INSERT INTO rate_limits (bucket, window_start, count) VALUES (:bucket, :window, 1) "
+    "INSERT INTO rate_limits (bucket, window_start, count) VALUES (:bucket, :window, :amount) "
     "ON CONFLICT (bucket) DO UPDATE SET "
     "count = CASE WHEN rate_limits.window_start = excluded.window_start "
-    "THEN rate_limits.count + 1 ELSE 1 END, "
+    "THEN rate_limits.count + excluded.count ELSE excluded.count END, "
     "window_start = excluded.window_start "
     "RETURNING count"
 )
 
 
+# A process takes up to this many requests of a bucket's budget from the database at once
+# while more than SAFE_MARGIN are left, and one at a time after that.
+BATCH = 10
+SAFE_MARGIN = 4 * BATCH
+
+
+@dataclass
+class _Lease:
+    """What this process holds of a bucket's window: requests taken and not yet used, and
+    the window's count in the database when it last looked (all processes')."""
+
+    window: float
+    allowance: int = 0
+    counted: int = 0
+    exceeded: bool = False
+
+
 class SqlRateLimiter:
-    """Counters in the job database (one upsert per request)."""
+    """Counters in the job database: one atomic upsert takes a process's next requests of a
+    bucket's window (:data:`BATCH` at once while far from the limit, then one by one), so
+    that the limit is never passed by all processes together while most requests cost no
+    write. Within a window the count only grows, so once it is over the limit the rest of
+    the window is refused without asking again. The price: a process may hold up to
+    ``BATCH - 1`` unused requests of a budget that another process then cannot have, until
+    the window ends (never more than the limit is let through)."""
 
     def __init__(
         self, engine: Engine, limit: int, *, inline: bool, clock: Callable[[], float] = time.time
@@ -74,18 +97,39 @@ class SqlRateLimiter:
         self.limit = limit
         self.inline = inline
         self._clock = clock
+        self._leases: dict[str, _Lease] = {}
 
-    def hit_now(self, bucket: str) -> RateState:
-        now = self._clock()
-        window = math.floor(now / WINDOW_SECONDS) * WINDOW_SECONDS
+    def take(self, bucket: str, window: float, amount: int) -> int:
+        """Add ``amount`` to the bucket's count of ``window`` in the database; the new count."""
+        params = {"bucket": bucket, "window": window, "amount": amount}
         with self.engine.begin() as conn:
-            count = int(conn.execute(_UPSERT, {"bucket": bucket, "window": window}).scalar_one())
-        return _state(self.limit, count, window + WINDOW_SECONDS - now)
+            return int(conn.execute(_UPSERT, params).scalar_one())
 
     async def hit(self, bucket: str) -> RateState:
-        if self.inline:
-            return self.hit_now(bucket)
-        return await anyio.to_thread.run_sync(self.hit_now, bucket)
+        now = self._clock()
+        window = math.floor(now / WINDOW_SECONDS) * WINDOW_SECONDS
+        reset = max(1, math.ceil(window + WINDOW_SECONDS - now))
+        lease = self._leases.get(bucket)
+        if lease is None or lease.window != window:
+            if len(self._leases) > 100_000:  # many addresses: forget the old windows
+                self._leases = {k: v for k, v in self._leases.items() if v.window == window}
+            lease = self._leases[bucket] = _Lease(window)
+        if not lease.exceeded and lease.allowance <= 0:
+            amount = BATCH if self.limit - lease.counted > SAFE_MARGIN else 1
+            if self.inline:
+                count = self.take(bucket, window, amount)
+            else:
+                count = await anyio.to_thread.run_sync(self.take, bucket, window, amount)
+            lease.counted = max(lease.counted, count)
+            granted = max(0, min(amount, self.limit - (count - amount)))
+            lease.allowance += granted
+            if granted == 0:
+                lease.exceeded = True
+        if lease.allowance <= 0:
+            return RateState(self.limit, 0, reset, exceeded=True)
+        lease.allowance -= 1
+        used = min(self.limit, lease.counted - lease.allowance)
+        return RateState(self.limit, max(self.limit - used, 0), reset, exceeded=False)
 
     def purge(self, older_than: float) -> None:
         with self.engine.begin() as conn:
@@ -125,4 +169,5 @@ def make_rate_limiter(settings: Settings, engine: Engine) -> Any:
         return RedisRateLimiter(queue_url, settings.rate_limit_per_minute, settings.queue_name)
     # Never inline, even on SQLite: unlike a read, the upsert may wait for another
     # process's write lock (a worker's heartbeat), which must not stall the event loop.
+    # (The upsert runs once every BATCH requests of a client, so the thread costs little.)
     return SqlRateLimiter(engine, settings.rate_limit_per_minute, inline=False)
