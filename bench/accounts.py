@@ -49,6 +49,8 @@ REPO = Path(__file__).resolve().parent.parent
 OVERTURE = [sys.executable, "-m", "service.cli"]
 SMALL = {"frames": 6, "hold": 2, "format": "gif", "thumbnail_width": 16}
 BIG = {"frames": 48, "hold": 24, "format": "mp4"}
+# A client polling GET /v1/jobs/{id} this often: at most this late, and little load.
+POLL_SECONDS = 0.05
 
 
 def free_port() -> int:
@@ -253,8 +255,9 @@ def cli_render(source: Path, folder: Path) -> float:
     return time.monotonic() - started
 
 
-def service_render(client: httpx.Client, image: bytes) -> tuple[float, float]:
-    """(client-seen submit -> succeeded, the row's created_at -> finished_at)."""
+def service_render(client: httpx.Client, image: bytes) -> tuple[float, float, float]:
+    """(client-seen submit -> succeeded, the row's created_at -> started_at (pick-up),
+    started_at -> finished_at (the worker))."""
     started = time.monotonic()
     response = client.post(
         "/v1/jobs",
@@ -266,12 +269,13 @@ def service_render(client: httpx.Client, image: bytes) -> tuple[float, float]:
         job = client.get(f"/v1/jobs/{job_id}").json()
         if job["status"] in ("succeeded", "failed", "canceled"):
             break
-        time.sleep(0.01)  # the client's polling interval
+        time.sleep(POLL_SECONDS)  # the client's polling interval
     elapsed = time.monotonic() - started
     if job["status"] != "succeeded":
         raise SystemExit(f"job {job_id}: {job}")
     client.delete(f"/v1/jobs/{job_id}")
-    return elapsed, _time(job["finished_at"]) - _time(job["created_at"])
+    created, started = _time(job["created_at"]), _time(job["started_at"])
+    return elapsed, started - created, _time(job["finished_at"]) - started
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -299,15 +303,17 @@ def main(argv: list[str] | None = None) -> int:
                 source.write_bytes(image)
                 cli: list[float] = []
                 served: list[float] = []
-                rows: list[float] = []
+                pickups: list[float] = []
+                workers: list[float] = []
                 with httpx.Client(base_url=url, timeout=300) as client:
                     service_render(client, image)  # warm-up of both
                     cli_render(source, Path(tmp) / "cli")
                     for _ in range(args.rounds):
                         cli.append(cli_render(source, Path(tmp) / "cli"))
-                        seen, row = service_render(client, image)
+                        seen, pickup, work = service_render(client, image)
                         served.append(seen)
-                        rows.append(row)
+                        pickups.append(pickup)
+                        workers.append(work)
                 c, s = statistics.median(cli), statistics.median(served)
                 print(
                     f"overhead: 1920x1080, 48 + 24 frames, mp4 with thumbnails, "
@@ -318,7 +324,11 @@ def main(argv: list[str] | None = None) -> int:
                     f"  service submit->succeeded  median {s:6.2f} s  ratio {s / c:.2f} "
                     f"(goal <= 1.10)"
                 )
-                print(f"  service created->finished  median {statistics.median(rows):6.2f} s")
+                print(
+                    f"  of which: created -> started (pick-up) median "
+                    f"{statistics.median(pickups):.3f} s, started -> finished (worker) median "
+                    f"{statistics.median(workers):.2f} s"
+                )
             if "1" not in skip:
                 hooks, seen = asyncio.run(webhooks(url, args.webhook_jobs))
                 print(f"webhooks: {args.webhook_jobs} jobs, finished_at -> receipt")

@@ -131,12 +131,16 @@ class SqlRateLimiter:
         used = min(self.limit, lease.counted - lease.allowance)
         return RateState(self.limit, max(self.limit - used, 0), reset, exceeded=False)
 
-    def purge(self, older_than: float) -> None:
-        with self.engine.begin() as conn:
-            conn.execute(
-                sa.text("DELETE FROM rate_limits WHERE window_start < :before"),
-                {"before": older_than},
-            )
+
+def purge_counters(engine: Engine, older_than: float) -> int:
+    """Delete the counters of windows that started before ``older_than`` (the sweeper's;
+    a client that stopped calling leaves its last row behind). Returns how many."""
+    with engine.begin() as conn:
+        result = conn.execute(
+            sa.text("DELETE FROM rate_limits WHERE window_start < :before"),
+            {"before": older_than},
+        )
+    return int(result.rowcount or 0)
 
 
 class RedisRateLimiter:

@@ -70,8 +70,10 @@ logger = logging.getLogger("overture.runner")
 # releasing their jobs (before the supervisor's own deadline): the workers get the rest.
 KILL_RESERVE_SECONDS = 1.5
 # Longest pause of an idle worker between two polls of a SQLite queue (Redis and PostgreSQL
-# block on the server instead): the pick-up latency of a job on an idle service.
-POLL_MAX_SECONDS = 0.5
+# block on the server instead): the pick-up latency of a job on an idle service. At 0.5 s a
+# job waited 0.25 s on average (measured median 0.43 s under load, bench/accounts.py); a poll
+# is one indexed read of a local file, so ten a second per idle worker cost nothing.
+POLL_MAX_SECONDS = 0.1
 # uvicorn stops waiting for open connections (event streams) after this on shutdown.
 API_GRACEFUL_SECONDS = 3
 APP_FACTORY = "service.api.app:create_app"

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 from service.files import JobFiles
 from service.queue import JobQueue
+from service.ratelimit import purge_counters
 from service.settings import Settings
 from service.store import JobStore
 
@@ -40,6 +41,8 @@ logger = logging.getLogger("overture.sweeper")
 # after their tasks were lost (two cheap reads: the queue's length, then, only when it is
 # empty, the oldest queued ids of the table by its status index).
 REFILL_SECONDS = 1.0
+# Rate-limit counters of windows older than this are deleted (a window is a minute).
+COUNTER_KEEP_SECONDS = 3600.0
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,7 @@ def expire_jobs(store: JobStore, settings: Settings) -> list[str]:
     purged = store.purge_expired(settings.expired_row_seconds)
     if purged:
         logger.info("retention: deleted %d expired job row(s)", purged)
+    purge_counters(store.engine, time.time() - COUNTER_KEEP_SECONDS)
     return ids
 
 

@@ -16,7 +16,7 @@ from fastapi import APIRouter, Response
 from starlette.concurrency import run_in_threadpool
 
 from service.api.deps import Queue, QueueDep, SettingsDep, StoreDep
-from service.api.problems import problems
+from service.api.problems import PROBLEM_MEDIA_TYPE, PROBLEM_REF, problems
 from service.errors import ServiceUnavailable
 from service.schemas import Health
 from service.settings import Settings
@@ -114,6 +114,11 @@ def _collect(store: JobStore, queue: Queue) -> str:
         200: {
             "description": "Prometheus text exposition format 0.0.4.",
             "content": {"text/plain": {"schema": {"type": "string"}}},
+        },
+        403: {
+            "description": "Auth is on and the key is not an admin key (forbidden); "
+            "OVERTURE_METRICS_PUBLIC=true serves /metrics to anyone.",
+            "content": {PROBLEM_MEDIA_TYPE: {"schema": PROBLEM_REF}},
         },
         **problems(503),
     },
