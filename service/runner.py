@@ -71,8 +71,10 @@ logger = logging.getLogger("overture.runner")
 # releasing their jobs (before the supervisor's own deadline): the workers get the rest.
 KILL_RESERVE_SECONDS = 1.5
 # Longest pause of an idle worker between two polls of a SQLite queue (Redis and PostgreSQL
-# block on the server instead): the pick-up latency of a job on an idle service.
-POLL_MAX_SECONDS = 0.5
+# block on the server instead): the pick-up latency of a job on an idle service. At 0.5 s a
+# job waited 0.25 s on average (measured median 0.43 s under load, bench/accounts.py); a poll
+# is one indexed read of a local file, so ten a second per idle worker cost nothing.
+POLL_MAX_SECONDS = 0.1
 # uvicorn stops waiting for open connections (event streams) after this on shutdown.
 API_GRACEFUL_SECONDS = 3
 APP_FACTORY = "service.api.app:create_app"
@@ -447,6 +449,7 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
 
     from service.queue import JobQueue
     from service.sweeper import Sweeper, requeue_queued
+    from service.webhooks import WebhookSender
     from service.worker import JobRunner
 
     settings.ensure_dirs()
@@ -460,6 +463,10 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
 
     sweeper = Sweeper(settings)
     requeue_queued(sweeper.store, sweeper.queue)
+    # The host's webhook deliveries (threads; every database call is guarded against the
+    # consumer's forks, see service.webhooks).
+    webhooks = WebhookSender(settings)
+    webhooks.start()
     # What huey.create_consumer(workers=count, worker_type="process", ...) builds, plus
     # the sweeper tick.
     consumer = _SweepingConsumer(
@@ -482,6 +489,7 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
     try:
         consumer.run()
     finally:
+        webhooks.close()
         sweeper.close()
     return 0
 

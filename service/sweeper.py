@@ -29,8 +29,11 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from service.files import job_prefix
 from service.queue import JobQueue
+from service.ratelimit import purge_counters
 from service.settings import Settings
+from service.storage import Storage, open_storage
 from service.store import JobStore
 
 logger = logging.getLogger("overture.sweeper")
@@ -39,6 +42,8 @@ logger = logging.getLogger("overture.sweeper")
 # after their tasks were lost (two cheap reads: the queue's length, then, only when it is
 # empty, the oldest queued ids of the table by its status index).
 REFILL_SECONDS = 1.0
+# Rate-limit counters of windows older than this are deleted (a window is a minute).
+COUNTER_KEEP_SECONDS = 3600.0
 
 
 @dataclass(frozen=True)
@@ -49,8 +54,37 @@ class SweepResult:
     failed: list[str] = field(default_factory=list)
 
 
-def sweep_once(store: JobStore, queue: JobQueue, settings: Settings) -> SweepResult:
-    """One sweep: recover lost and stale jobs, enqueue what the store hands back."""
+def expire_jobs(store: JobStore, settings: Settings, storage: Storage | None = None) -> list[str]:
+    """Retention: delete the files (inputs, video, thumbnails: the job's objects, through
+    ``storage``, default the one the settings name) of finished jobs past their
+    ``expires_at`` and mark their rows expired (their outputs answer 410 from then on, as
+    they already do once ``expires_at`` passed); delete the rows expired more than
+    ``expired_row_seconds`` ago. Files first: a crash in between leaves a row that the next
+    sweep deletes the (already gone) files of again. Returns the ids expired now."""
+    ids = store.due_to_expire()
+    if ids:
+        storage = storage or open_storage(settings)
+    for job_id in ids:
+        # A storage that does not answer raises here: the rows stay due, the next sweep
+        # tries again (never a row marked expired whose objects are still there).
+        assert storage is not None
+        storage.delete_prefix(job_prefix(job_id))
+    store.mark_expired(ids)
+    if ids:
+        logger.info("retention: deleted the files of %d expired job(s)", len(ids))
+    purged = store.purge_expired(settings.expired_row_seconds)
+    if purged:
+        logger.info("retention: deleted %d expired job row(s)", purged)
+    purge_counters(store.engine, time.time() - COUNTER_KEEP_SECONDS)
+    return ids
+
+
+def sweep_once(
+    store: JobStore, queue: JobQueue, settings: Settings, storage: Storage | None = None
+) -> SweepResult:
+    """One sweep: recover lost and stale jobs, enqueue what the store hands back, expire
+    what is past its retention."""
+    expire_jobs(store, settings, storage)
     to_enqueue, failed = store.sweep(requeue_after_seconds=settings.requeue_after_seconds)
     for job_id in to_enqueue:
         queue.enqueue(job_id)
@@ -110,6 +144,7 @@ class Sweeper:
     ) -> None:
         self.settings = settings
         self.store = store or JobStore.from_url(settings.resolved_database_url)
+        self.storage = open_storage(settings)
         self.queue = queue or JobQueue(settings)
         self.workers = workers or settings.worker_count
         self._clock = clock
@@ -128,7 +163,7 @@ class Sweeper:
             return None
         self._due = now + self.settings.sweep_seconds
         try:
-            return sweep_once(self.store, self.queue, self.settings)
+            return sweep_once(self.store, self.queue, self.settings, self.storage)
         except Exception:
             # The database or the queue is away for a moment: try again next round.
             logger.exception("sweep failed")
@@ -149,3 +184,4 @@ class Sweeper:
     def close(self) -> None:
         self.queue.close()
         self.store.close()
+        self.storage.close()

@@ -18,9 +18,13 @@ def _timestamp(seconds: float) -> str:
     return f"{hours:02d}:{minutes:02d}:{secs:02d}.{millis:03d}"
 
 
-def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
+def webvtt(
+    job_id: str, frames: int, fps: float, sprite: dict[str, Any], sprite_url: str | None = None
+) -> str:
     """Cues of frame k, from k/fps to (k+1)/fps, pointing at its tile of the sprite (the
-    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping)."""
+    engine's :meth:`SpriteSheet.tile`, rebuilt from the stored sprite mapping) at
+    ``sprite_url`` (default the plain path; a signed link with auth on)."""
+    sprite_url = sprite_url or f"/v1/jobs/{job_id}/sprite.jpg"
     sheet = SpriteSheet(
         Path(sprite["path"]),
         sprite["columns"],
@@ -33,20 +37,21 @@ def webvtt(job_id: str, frames: int, fps: float, sprite: dict[str, Any]) -> str:
         x, y, w, h = sheet.tile(k)
         lines += [
             f"{_timestamp(k / fps)} --> {_timestamp((k + 1) / fps)}",
-            f"/v1/jobs/{job_id}/sprite.jpg#xywh={x},{y},{w},{h}",
+            f"{sprite_url}#xywh={x},{y},{w},{h}",
             "",
         ]
     return "\n".join(lines)
 
 
-def track_of(job_id: str, output: dict[str, Any]) -> str | None:
-    """The job's WebVTT from its ``output`` mapping; None when it has no sprite sheet."""
+def track_of(job_id: str, output: dict[str, Any], sprite_url: str | None = None) -> str | None:
+    """The job's WebVTT from its ``output`` mapping (the sprite at ``sprite_url``, default
+    its plain path); None when it has no sprite sheet."""
     sprite = output.get("sprite")
     if not sprite:
         return None
     thumbnails = output.get("thumbnails")
     frames = int(thumbnails["count"]) if thumbnails else int(output["frames"])
-    return webvtt(job_id, frames or int(output["frames"]), float(output["fps"]), sprite)
+    return webvtt(job_id, frames or int(output["frames"]), float(output["fps"]), sprite, sprite_url)
 
 
 # The name of the stored track, relative to the job (beside the thumbnails).

@@ -32,6 +32,7 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
         version=app.version,
         description=app.description,
         routes=app.routes,
+        webhooks=app.webhooks.routes,
     )
     components = schema.setdefault("components", {}).setdefault("schemas", {})
     problem = Problem.model_json_schema(ref_template="#/components/schemas/{model}")
@@ -45,6 +46,10 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
                     response["content"] = _PROBLEM
                     if code == "422" and response.get("description") == "Validation Error":
                         response["description"] = "Invalid input (validation-error)."
+    # What a receiver answers is not ours to validate: a webhook lists only its 2xx.
+    for webhook in schema.get("webhooks", {}).values():
+        for operation in webhook.values():
+            operation["responses"] = {"2XX": {"description": "Delivered (within 10 s)."}}
     for name in ("HTTPValidationError", "ValidationError"):
         components.pop(name, None)
     paths = schema.get("paths", {})
@@ -55,6 +60,7 @@ def build_openapi(app: FastAPI) -> dict[str, Any]:
             _add_guard_problems(method, operation)
             if path.startswith("/v1/jobs/{job_id}/") and "206" in operation["responses"]:
                 _describe_range(operation)
+    _add_security(schema)
     _add_head_operations(app, paths)
     schema["components"]["schemas"] = dict(sorted(components.items()))
     schema = _nullable_as_type_lists(schema)
@@ -89,6 +95,41 @@ def _add_guard_problems(method: str, operation: dict[str, Any]) -> None:
     if method.upper() in UNSAFE_METHODS:
         responses.setdefault("403", _problem(_ORIGIN_PROBLEM))
     operation["responses"] = dict(sorted(responses.items()))
+
+
+# Paths the authentication middleware lets through without a key (service.api.auth).
+_OPEN_OPERATIONS = frozenset({"healthz", "readyz"})
+_UNAUTHORIZED = (
+    "Auth is on (OVERTURE_AUTH) and the API key is missing, unknown or revoked "
+    "(unauthorized), with WWW-Authenticate: Bearer."
+)
+_RATE_LIMITED = (
+    "Over OVERTURE_RATE_LIMIT_PER_MINUTE (rate-limited), with Retry-After and the "
+    "RateLimit / RateLimit-Policy headers."
+)
+
+
+def _add_security(schema: dict[str, Any]) -> None:
+    """The bearer scheme, on every operation but the probes: a key is needed once auth is
+    on (``auto`` turns it on off loopback or once a key exists), so each operation accepts a
+    key or nothing (``{}``); 401 and 429 are answered by the middleware on any of them."""
+    schema["components"]["securitySchemes"] = {
+        "bearer": {
+            "type": "http",
+            "scheme": "bearer",
+            "description": "An API key (ov_...) from `overture keys create`; not needed "
+            "while auth is off. Signed links (signed_links of a job) need none.",
+        }
+    }
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            if operation.get("operationId") in _OPEN_OPERATIONS:
+                continue
+            operation["security"] = [{"bearer": []}, {}]
+            responses = operation.setdefault("responses", {})
+            responses.setdefault("401", _problem(_UNAUTHORIZED))
+            responses.setdefault("429", _problem(_RATE_LIMITED))
+            operation["responses"] = dict(sorted(responses.items()))
 
 
 def _describe_create_job(operation: dict[str, Any] | None) -> None:

@@ -11,6 +11,7 @@ a presigned URL, or streamed through the API with ``OVERTURE_S3_PROXY`` (:mod:`.
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,11 +21,11 @@ from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
 from starlette.concurrency import run_in_threadpool
 
 from engine.media import POSTER_FORMATS, THUMBNAIL_FORMATS
-from service.api.deps import JobDep, SettingsDep, StorageDep
+from service.api.deps import JobDep, PrincipalDep, SettingsDep, StorageDep
 from service.api.http_headers import byte_ranges, not_modified
 from service.api.objects import object_response
 from service.api.problems import problems
-from service.errors import JobNotDone, NotFound
+from service.errors import Expired, JobNotDone, NotFound
 from service.files import job_key
 from service.media_types import MEDIA_TYPES, content_disposition, video_filename
 from service.schemas import ThumbnailList
@@ -49,6 +50,10 @@ THUMBNAIL_INDEX_PATTERN = r"^(0|-?[1-9][0-9]{0,8})$"
 
 
 def _output(job: JobRecord) -> dict[str, Any]:
+    if job.is_expired(time.time()):
+        raise Expired(
+            f"the outputs of job {job.id} have expired (its retention ended) and are deleted"
+        )
     if job.status != "succeeded" or job.output is None:
         raise JobNotDone(
             f"job {job.id} is {job.status}; its outputs exist once it has succeeded",
@@ -127,7 +132,7 @@ def _file_responses(*media_types: str) -> dict[int | str, dict[str, Any]]:
         206: {"description": "The requested byte range.", "content": content},
         304: {"description": "Not modified (If-None-Match / If-Modified-Since)."},
         307: _REDIRECT,
-        **problems(404, 409, 416, 503),
+        **problems(403, 404, 409, 410, 416, 503),
     }
 
 
@@ -167,12 +172,17 @@ def _thumbnail_count(output: dict[str, Any]) -> int:
     "/{job_id}/thumbnails",
     operation_id="list_thumbnails",
     response_model=ThumbnailList,
-    responses=problems(404, 409, 503),
+    responses=problems(404, 409, 410, 503),
     summary="URLs of the per-frame thumbnails, in frame order",
 )
-async def thumbnails(job: JobDep) -> Response:
+async def thumbnails(request: Request, job: JobDep, principal: PrincipalDep) -> Response:
     count = _thumbnail_count(_output(job))
-    items = [f"/v1/jobs/{job.id}/thumbnails/{k}" for k in range(count)]
+    # With auth on, signed: an <img> sends no Authorization header.
+    template = _signed(request, job, "thumbnails") if principal.auth else None
+    items = [
+        template.replace("{k}", str(k)) if template else f"/v1/jobs/{job.id}/thumbnails/{k}"
+        for k in range(count)
+    ]
     return JSONResponse(ThumbnailList(count=count, items=items).model_dump())
 
 
@@ -253,6 +263,11 @@ async def poster(
     return await stored_file(request, storage, settings, job.id, name, media_type)
 
 
+def _signed(request: Request, job: JobRecord, scope: str) -> str:
+    signer = request.app.state.signer
+    return str(signer.link(job.id, scope, signer.expiry(time.time())))
+
+
 @router.get(
     "/{job_id}/thumbnails.vtt",
     operation_id="get_thumbnails_vtt",
@@ -263,21 +278,27 @@ async def poster(
             "content": {"text/vtt": {"schema": {"type": "string"}}},
         },
         307: _REDIRECT,
-        **problems(404, 409, 503),
+        **problems(403, 404, 409, 410, 503),
     },
     summary="WebVTT track of sprite tiles, for scrubbing previews",
 )
 async def thumbnails_vtt(
-    request: Request, job: JobDep, settings: SettingsDep, storage: StorageDep
+    request: Request,
+    job: JobDep,
+    settings: SettingsDep,
+    storage: StorageDep,
+    principal: PrincipalDep,
 ) -> Response:
     _sprite(job)
     output = _output(job)
-    if storage.remote:
+    if storage.remote and not principal.auth:
         # The worker stored the track beside the sprite: the same text, from the storage.
+        # With auth on the cues carry signed links of this moment, so the API writes them.
         return await object_response(
             request, storage, settings, job_key(job.id, VTT_NAME), VTT_MEDIA_TYPE, "inline"
         )
-    text = track_of(job.id, output)
+    sprite_url = _signed(request, job, "sprite") if principal.auth else None
+    text = track_of(job.id, output, sprite_url)
     return Response(text, media_type=VTT_MEDIA_TYPE)
 
 

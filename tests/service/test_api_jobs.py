@@ -40,6 +40,8 @@ JOB_KEYS = {
     "updated_at",
     "output",
     "links",
+    "expires_at",
+    "signed_links",
 }
 
 
@@ -94,6 +96,8 @@ def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
         "crf": None,
         "preset": None,
         "thumbnail_width": 160,
+        "webhook_url": None,
+        "retention_seconds": None,
     }
     assert job["spec"] == expected
 

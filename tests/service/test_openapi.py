@@ -15,7 +15,7 @@ from engine.spec import OvertureSpec
 from service.api.app import create_app
 from service.api.openapi import DEFAULT_PATH, render
 from service.cli import main
-from service.jobspec import JOB_SPEC_FIELDS
+from service.jobspec import JOB_SPEC_FIELDS, SERVICE_FIELDS
 from service.schemas import CURSOR_PATTERN, JobSpec
 
 OPERATIONS = {
@@ -33,6 +33,9 @@ OPERATIONS = {
     ("get", "/healthz"): "healthz",
     ("get", "/readyz"): "readyz",
     ("get", "/metrics"): "metrics",
+    ("get", "/v1/me"): "get_me",
+    ("get", "/v1/jobs/{job_id}/webhooks"): "list_webhook_deliveries",
+    ("post", "/v1/jobs/{job_id}/webhooks/redeliver"): "redeliver_webhooks",
 }
 # Each GET but the event stream answers HEAD too, documented as "<get id>_head".
 OPERATIONS.update(
@@ -98,10 +101,14 @@ def test_every_error_response_is_a_problem() -> None:
 
 def test_job_spec_schema_mirrors_the_engine_spec() -> None:
     engine_fields = {f.name for f in dataclasses.fields(OvertureSpec)}
-    assert set(JobSpec.model_fields) == engine_fields | set(REQUEST_FIELDS)
+    service_fields = set(SERVICE_FIELDS)
+    assert service_fields == {"webhook_url", "retention_seconds"}
+    assert set(JobSpec.model_fields) == engine_fields | set(REQUEST_FIELDS) | service_fields
     assert tuple(JobSpec.model_fields) == JOB_SPEC_FIELDS  # the engine's fields, in order
     output_fields = {f.name for f in dataclasses.fields(OutputSpec)}
-    assert set(JobSpec.model_fields) - engine_fields == output_fields & set(JobSpec.model_fields)
+    assert set(JobSpec.model_fields) - engine_fields - service_fields == output_fields & set(
+        JobSpec.model_fields
+    )
     schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
     job_spec = schema["components"]["schemas"]["JobSpec"]
     assert job_spec["additionalProperties"] is False
@@ -112,6 +119,9 @@ def test_job_spec_descriptions_quote_the_engine_defaults() -> None:
     defaults = {**OvertureSpec().to_mapping(), **OutputSpec().to_mapping()}
     defaults["background_color"] = OvertureSpec().background_color  # as the dataclass holds it
     for name, field in JobSpec.model_fields.items():
+        if name in SERVICE_FIELDS:  # the service's own: no engine default to quote
+            assert field.description and field.default is None
+            continue
         assert field.description is not None
         assert field.description.endswith(f"Default {defaults[name]!r}."), name
 
@@ -145,3 +155,30 @@ def test_document_says_what_the_api_enforces() -> None:
             assert "400" in operation["responses"], (method, path)  # the Host guard
             if method in ("post", "delete"):
                 assert "403" in operation["responses"], (method, path)  # the Origin guard
+
+
+def test_document_describes_auth_and_the_webhooks() -> None:
+    schema = json.loads(DEFAULT_PATH.read_text(encoding="utf-8"))
+    assert schema["openapi"].startswith("3.1")
+    assert schema["components"]["securitySchemes"]["bearer"] == {
+        "type": "http",
+        "scheme": "bearer",
+        "description": schema["components"]["securitySchemes"]["bearer"]["description"],
+    }
+    get_job = schema["paths"]["/v1/jobs/{job_id}"]["get"]
+    assert get_job["security"] == [{"bearer": []}, {}]
+    assert {"401", "429"} <= set(get_job["responses"])
+    assert "security" not in schema["paths"]["/healthz"]["get"]
+    assert set(schema["webhooks"]) == {"job.succeeded", "job.failed", "job.canceled"}
+    post = schema["webhooks"]["job.succeeded"]["post"]
+    assert {p["name"] for p in post["parameters"]} == {
+        "webhook-id",
+        "webhook-timestamp",
+        "webhook-signature",
+    }
+    body = post["requestBody"]["content"]["application/json"]["schema"]
+    event = schema["components"]["schemas"][body["$ref"].rsplit("/", 1)[1]]
+    assert set(event["properties"]) == {"type", "timestamp", "data"}
+    assert set(event["properties"]["type"]["enum"]) == set(schema["webhooks"])
+    job = schema["components"]["schemas"]["Job"]["properties"]
+    assert {"expires_at", "signed_links"} <= set(job)
