@@ -285,3 +285,51 @@ def test_an_unreachable_storage_is_503_and_not_ready(tmp_path: Path, s3_bucket: 
         assert "storage" in refused["detail"]
         assert client.get("/v1/jobs").json()["items"] == [], "no job without its inputs"
         assert list(settings.scratch_path.iterdir()) == []
+
+
+def test_retention_removes_the_objects_of_an_expired_job(
+    s3_app: Callable[..., TestClient], s3_server: Any, s3_bucket: str
+) -> None:
+    from waiting import wait_for
+
+    from service.sweeper import expire_jobs
+
+    client = s3_app()
+    kept = finished_job(client)
+    job_id = submit(client, {**SPEC, "retention_seconds": 1}, foreground=image_bytes(*FG_SIZE))
+    job_id = job_id.json()["id"]
+    assert run_worker(client, job_id) == "succeeded"
+    wait_for(
+        lambda: client.get(f"/v1/jobs/{job_id}/video", follow_redirects=False).status_code == 410,
+        timeout=10,
+        what="the video to expire",
+    )
+    assert any(job_id in key for key in objects(s3_server, s3_bucket))
+    store = client.app.state.store  # type: ignore[attr-defined]
+    assert expire_jobs(store, client.settings) == [job_id]  # type: ignore[attr-defined]
+    left = {key.split("/")[2] for key in objects(s3_server, s3_bucket)}
+    assert left == {kept["id"]}, "only the expired job's objects go"
+
+
+def test_with_auth_on_signed_links_redirect_and_the_vtt_cues_are_signed(
+    s3_app: Callable[..., TestClient],
+) -> None:
+    from service.keys import KeyStore
+
+    client = s3_app(auth="required")
+    made = KeyStore(client.app.state.store.engine).create("a")  # type: ignore[attr-defined]
+    headers = {"Authorization": f"Bearer {made.key}"}
+    job_id = submit(client, SPEC, foreground=image_bytes(*FG_SIZE), headers=headers).json()["id"]
+    assert run_worker(client, job_id) == "succeeded"
+    links = client.get(f"/v1/jobs/{job_id}", headers=headers).json()["signed_links"]
+    assert client.get(f"/v1/jobs/{job_id}/video", follow_redirects=False).status_code == 401
+    video = client.get(links["video"], follow_redirects=False)
+    assert video.status_code == 307
+    assert gif_frames(httpx.get(video.headers["location"]).content) == [FG_SIZE] * 5
+    track = client.get(links["vtt"], follow_redirects=False)
+    assert track.status_code == 200, "with auth on the API writes the track"
+    cues = [line for line in track.text.splitlines() if "#xywh=" in line]
+    assert len(cues) == 5 and all("signature=" in cue for cue in cues)
+    sprite = client.get(cues[0].split("#")[0], follow_redirects=False)
+    assert sprite.status_code == 307
+    assert httpx.get(sprite.headers["location"]).headers["content-type"] == "image/jpeg"
