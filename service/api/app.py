@@ -11,6 +11,7 @@ also brings the job table's schema to head, which is a no-op once it is there.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
@@ -23,6 +24,7 @@ from service.api.auth import Authentication, AuthState
 from service.api.guards import RequestGuards
 from service.api.openapi import api_routes, build_openapi
 from service.api.problems import install_error_handler
+from service.api.uploads import remove_stale_uploads
 from service.deliveries import DeliveryStore
 from service.keys import KeyStore
 from service.links import make_link_signer
@@ -56,6 +58,9 @@ def open_backends(settings: Settings) -> tuple[JobStore, JobQueue]:
             # Another process created the table at the same moment ("already exists", or a
             # busy snapshot); the second run finds the schema at head and does nothing.
             upgrade(store.engine)
+    removed = remove_stale_uploads(settings.scratch_path)
+    if removed:
+        logging.getLogger(__name__).info("removed %d stale upload copies from scratch", removed)
     return store, JobQueue(settings)
 
 

@@ -20,8 +20,10 @@ decoded format, never from the client's file name.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import time
 import uuid
 from collections.abc import AsyncGenerator
 from pathlib import Path
@@ -226,6 +228,25 @@ _decoding = anyio.CapacityLimiter(DECODE_SLOTS)
 SPOOL_CHUNK_BYTES = 1024 * 1024
 
 
+# Scratch copies are named so; one left by a process that died mid-request is removed when an
+# API starts (after this long: another API process may share the folder and be mid-upload).
+SPOOL_PREFIX = "upload-"
+STALE_SPOOL_SECONDS = 3600.0
+
+
+def remove_stale_uploads(scratch: Path, older_than: float = STALE_SPOOL_SECONDS) -> int:
+    """Remove the scratch copies of uploads older than ``older_than`` seconds (a process
+    killed mid-request leaves its copy); returns how many."""
+    removed = 0
+    limit = time.time() - older_than
+    for path in scratch.glob(f"{SPOOL_PREFIX}*"):
+        with contextlib.suppress(OSError):
+            if path.stat().st_mtime < limit:
+                path.unlink()
+                removed += 1
+    return removed
+
+
 def spool(source: BinaryIO, target: Path) -> tuple[int, str]:
     """Copy ``source`` (from its start) to ``target`` in chunks; returns its size and sha256.
     A partial file is removed if the copy fails (a full disk)."""
@@ -252,7 +273,7 @@ async def _image(part: object, role: str, max_pixels: int, scratch: Path) -> Ima
     if not part.size and not part.filename:
         # A browser form with no file chosen sends an empty, unnamed part: no file.
         return None
-    path = scratch / f"upload-{uuid.uuid4().hex}-{role}"
+    path = scratch / f"{SPOOL_PREFIX}{uuid.uuid4().hex}-{role}"
     size, sha256 = await run_in_threadpool(spool, part.file, path)
     try:
         async with _decoding:

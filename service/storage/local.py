@@ -4,6 +4,7 @@ under the files folder, so the layout is the one :class:`service.files.JobFiles`
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import os
 import shutil
@@ -51,7 +52,7 @@ class LocalStorage(Storage):
                 os.replace(path, target)
                 return
             except OSError as exc:
-                if exc.errno != 18:  # EXDEV: another file system, copy instead
+                if exc.errno != errno.EXDEV:  # another file system: copy instead
                     raise
         handle, temporary = tempfile.mkstemp(prefix=".put-", dir=target.parent)
         try:

@@ -251,3 +251,27 @@ def test_live_a_client_gone_inside_the_spec_creates_no_job(live: LiveServer) -> 
     live.send(head(len(body)), cut_inside_the_spec(body), half_close=True)
     wait_for(lambda: live.posts_done == 1, timeout=20, what="the server to finish the request")
     assert live.jobs() == []
+
+
+def test_an_api_starting_removes_upload_copies_a_dead_process_left(tmp_path) -> None:
+    """A process killed mid-upload leaves its scratch copy; the next API to start removes it
+    once it is old (a fresh one may be another API process's upload in progress)."""
+    import os
+    import time
+
+    from api_helpers import api_client, make_settings
+
+    settings = make_settings(tmp_path)
+    settings.scratch_path.mkdir(parents=True)
+    stale = settings.scratch_path / "upload-0123-foreground"
+    fresh = settings.scratch_path / "upload-4567-foreground"
+    other = settings.scratch_path / "jobs"
+    for path in (stale, fresh):
+        path.write_bytes(b"part of an upload")
+    other.mkdir()
+    hours_ago = time.time() - 2 * 3600
+    os.utime(stale, (hours_ago, hours_ago))
+    with api_client(settings) as client:
+        assert client.get("/healthz").status_code == 200
+    assert not stale.exists()
+    assert fresh.exists() and other.is_dir()
