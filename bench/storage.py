@@ -228,7 +228,8 @@ def upload_peak_rss(service: Service, uploads: int, image: bytes) -> tuple[float
             response = client.post(
                 f"{service.url}/v1/jobs",
                 files={"foreground": ("big.png", image, "image/png")},
-                data={"spec": json.dumps({"frames": 2, "hold": 0})},
+                # A small output: the upload and its checks are measured, not the render.
+                data={"spec": json.dumps({"frames": 2, "hold": 0, "width": 480, "height": 480})},
             )
             if response.status_code != 202:
                 errors.append(response.text[:200])
@@ -253,6 +254,9 @@ def main() -> int:
     parser.add_argument("--ttfb-requests", type=int, default=40)
     parser.add_argument("--uploads", type=int, default=20)
     parser.add_argument("--upload-mb", type=float, default=40)
+    parser.add_argument(
+        "--parts", nargs="+", choices=("jobs", "ttfb", "rss"), default=["jobs", "ttfb", "rss"]
+    )
     args = parser.parse_args()
 
     folder = Path(tempfile.mkdtemp(prefix="overture-bench-storage-"))
@@ -267,72 +271,81 @@ def main() -> int:
     wait_until(lambda: httpx.get(f"{s3}/moto-api/", timeout=2).status_code < 500, 60, "moto")
     print(f"# {os.cpu_count()} cores; moto's S3 server on loopback; logs in {folder}")
     try:
-        # 1. jobs per minute
-        print(
-            f"\n## jobs/min: {args.jobs} jobs of {SIZE[0]}x{SIZE[1]}, 48+12 frames mp4, 2 workers"
-        )
-        rates = {}
-        for kind in ("local", "s3"):
-            service = Service(procs, f"jobs-{kind}", s3=s3 if kind == "s3" else None)
-            rates[kind] = jobs_per_minute(service, args.jobs)
-            procs.stop(service.proc)
-            print(f"{kind:>6}: {rates[kind]:6.1f} jobs/min", flush=True)
-        print(f"  S3 / local: {rates['s3'] / rates['local']:.2f}x")
-
-        # 2. time to first byte of a video download
-        print(f"\n## time to first byte of GET /video, median of {args.ttfb_requests}")
-        big = picture(1280, 720, noise=True)
-        local = Service(procs, "ttfb-local", s3=None, workers=1)
-        remote = Service(procs, "ttfb-s3", s3=s3, workers=1)
-        with httpx.Client(timeout=60) as client:
-            local_id = local.submit(client, big, BIG_SPEC)
-            remote_id = remote.submit(client, big, BIG_SPEC)
-            (local_job,) = local.wait_done(client, [local_id])
-            remote.wait_done(client, [remote_id])
-        proxy = Service(
-            procs,
-            "ttfb-proxy",
-            s3=None,
-            command="api",
-            data_dir=remote.data_dir,
-            OVERTURE_STORAGE_URL=remote.env["OVERTURE_STORAGE_URL"],
-            OVERTURE_S3_ENDPOINT_URL=s3,
-            OVERTURE_S3_PROXY="true",
-        )
-        size = local_job["output"]["bytes"]  # type: ignore[index]
-        baseline = first_byte_seconds(f"{local.url}/v1/jobs/{local_id}/video", args.ttfb_requests)
-        presigned = first_byte_seconds(
-            f"{remote.url}/v1/jobs/{remote_id}/video", args.ttfb_requests
-        )
-        proxied = first_byte_seconds(f"{proxy.url}/v1/jobs/{remote_id}/video", args.ttfb_requests)
-        print(f"  video of {size / MB:.1f} MB")
-        print(f"  local file (baseline): {baseline * 1000:6.2f} ms")
-        print(f"  307 + presigned GET:   {presigned * 1000:6.2f} ms  {presigned / baseline:5.2f}x")
-        print(f"  proxied through API:   {proxied * 1000:6.2f} ms  {proxied / baseline:5.2f}x")
-        print(f"  presigned / proxied:   {presigned / proxied:5.2f}x")
-        for service in (proxy, remote, local):
-            procs.stop(service.proc)
-
-        # 3. the API's memory under simultaneous uploads
-        side = int((args.upload_mb * MB / 3) ** 0.5)
-        image = picture(side, side, noise=True)
-        in_flight = args.uploads * len(image) / MB
-        print(
-            f"\n## API RSS: {args.uploads} clients upload {len(image) / MB:.1f} MB each "
-            f"({side}x{side} PNG) at once: {in_flight:.0f} MB in flight"
-        )
-        for kind in ("local", "s3"):
-            api = Service(procs, f"rss-{kind}", s3=s3 if kind == "s3" else None, command="api")
-            idle, peak, seconds = upload_peak_rss(api, args.uploads, image)
-            print(
-                f"{kind:>6}: idle {idle:6.1f} MB, peak {peak:6.1f} MB (+{peak - idle:6.1f} MB) "
-                f"= {(peak - idle) / in_flight:5.1%} of the bytes in flight; {seconds:5.1f} s",
-                flush=True,
-            )
-            procs.stop(api.proc)
+        if "jobs" in args.parts:
+            jobs_part(procs, s3, args.jobs)
+        if "ttfb" in args.parts:
+            ttfb_part(procs, s3, args.ttfb_requests)
+        if "rss" in args.parts:
+            rss_part(procs, s3, args.uploads, args.upload_mb)
     finally:
         procs.close()
     return 0
+
+
+def jobs_part(procs: Processes, s3: str, jobs: int) -> None:
+    # 1. jobs per minute
+    print(f"\n## jobs/min: {jobs} jobs of {SIZE[0]}x{SIZE[1]}, 48+12 frames mp4, 2 workers")
+    rates = {}
+    for kind in ("local", "s3"):
+        service = Service(procs, f"jobs-{kind}", s3=s3 if kind == "s3" else None)
+        rates[kind] = jobs_per_minute(service, jobs)
+        procs.stop(service.proc)
+        print(f"{kind:>6}: {rates[kind]:6.1f} jobs/min", flush=True)
+    print(f"  S3 / local: {rates['s3'] / rates['local']:.2f}x")
+
+
+def ttfb_part(procs: Processes, s3: str, requests: int) -> None:
+    # 2. time to first byte of a video download
+    print(f"\n## time to first byte of GET /video, median of {requests}")
+    big = picture(1280, 720, noise=True)
+    local = Service(procs, "ttfb-local", s3=None, workers=1)
+    remote = Service(procs, "ttfb-s3", s3=s3, workers=1)
+    with httpx.Client(timeout=60) as client:
+        local_id = local.submit(client, big, BIG_SPEC)
+        remote_id = remote.submit(client, big, BIG_SPEC)
+        (local_job,) = local.wait_done(client, [local_id])
+        remote.wait_done(client, [remote_id])
+    proxy = Service(
+        procs,
+        "ttfb-proxy",
+        s3=None,
+        command="api",
+        data_dir=remote.data_dir,
+        OVERTURE_STORAGE_URL=remote.env["OVERTURE_STORAGE_URL"],
+        OVERTURE_S3_ENDPOINT_URL=s3,
+        OVERTURE_S3_PROXY="true",
+    )
+    size = local_job["output"]["bytes"]  # type: ignore[index]
+    baseline = first_byte_seconds(f"{local.url}/v1/jobs/{local_id}/video", requests)
+    presigned = first_byte_seconds(f"{remote.url}/v1/jobs/{remote_id}/video", requests)
+    proxied = first_byte_seconds(f"{proxy.url}/v1/jobs/{remote_id}/video", requests)
+    print(f"  video of {size / MB:.1f} MB")
+    print(f"  local file (baseline): {baseline * 1000:6.2f} ms")
+    print(f"  307 + presigned GET:   {presigned * 1000:6.2f} ms  {presigned / baseline:5.2f}x")
+    print(f"  proxied through API:   {proxied * 1000:6.2f} ms  {proxied / baseline:5.2f}x")
+    print(f"  presigned / proxied:   {presigned / proxied:5.2f}x")
+    for service in (proxy, remote, local):
+        procs.stop(service.proc)
+
+
+def rss_part(procs: Processes, s3: str, uploads: int, upload_mb: float) -> None:
+    # 3. the API's memory under simultaneous uploads
+    side = int((upload_mb * MB / 3) ** 0.5)
+    image = picture(side, side, noise=True)
+    in_flight = uploads * len(image) / MB
+    print(
+        f"\n## API RSS: {uploads} clients upload {len(image) / MB:.1f} MB each "
+        f"({side}x{side} PNG) at once: {in_flight:.0f} MB in flight"
+    )
+    for kind in ("local", "s3"):
+        api = Service(procs, f"rss-{kind}", s3=s3 if kind == "s3" else None, command="api")
+        idle, peak, seconds = upload_peak_rss(api, uploads, image)
+        print(
+            f"{kind:>6}: idle {idle:6.1f} MB, peak {peak:6.1f} MB (+{peak - idle:6.1f} MB) "
+            f"= {(peak - idle) / in_flight:5.1%} of the bytes in flight; {seconds:5.1f} s",
+            flush=True,
+        )
+        procs.stop(api.proc)
 
 
 if __name__ == "__main__":

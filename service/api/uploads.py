@@ -20,16 +20,18 @@ decoded format, never from the client's file name.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import functools
 import hashlib
 import os
 import time
 import uuid
 from collections.abc import AsyncGenerator
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import BinaryIO
 
-import anyio
 from fastapi import Request
 from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
@@ -37,7 +39,7 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 from starlette.requests import ClientDisconnect
 
 from engine.errors import EngineError
-from engine.media import probe_image
+from engine.media import ImageInfo, probe_image
 from service.errors import (
     BadRequest,
     LimitExceeded,
@@ -219,11 +221,26 @@ async def read_job_form(
         await form.close()
 
 
-# At most this many uploads are decoded at once by one API process: a decode is CPU-bound
-# (more at once than cores gains nothing) and holds the image's pixels, so this is what bounds
-# the API's memory when many clients upload at once (bench/storage.py measures it).
+# At most this many uploads are decoded at once by one API process, always by the same
+# threads: a decode is CPU-bound (more at once than cores gains nothing) and holds the
+# image's pixels, so this is what bounds the API's memory when many clients upload at once
+# (bench/storage.py measures it). The same threads, not just as many: glibc gives each thread
+# its own malloc arena, which keeps what a decode freed; decodes spread over the whole
+# request thread pool would leave an image's worth in each of its arenas.
 DECODE_SLOTS = max(2, os.cpu_count() or 1)
-_decoding = anyio.CapacityLimiter(DECODE_SLOTS)
+
+
+@functools.cache
+def _decoders() -> ThreadPoolExecutor:
+    """The decoding threads (made on first use, not at import)."""
+    return ThreadPoolExecutor(DECODE_SLOTS, thread_name_prefix="decode")
+
+
+async def _probe(path: Path, max_pixels: int) -> ImageInfo:
+    loop = asyncio.get_running_loop()
+    return await loop.run_in_executor(_decoders(), probe_image, path, max_pixels)
+
+
 # Copying a part to the scratch folder: reads of this size, never the part at once.
 SPOOL_CHUNK_BYTES = 1024 * 1024
 
@@ -276,8 +293,7 @@ async def _image(part: object, role: str, max_pixels: int, scratch: Path) -> Ima
     path = scratch / f"{SPOOL_PREFIX}{uuid.uuid4().hex}-{role}"
     size, sha256 = await run_in_threadpool(spool, part.file, path)
     try:
-        async with _decoding:
-            info = await run_in_threadpool(probe_image, path, max_pixels)
+        info = await _probe(path, max_pixels)
     except EngineError as exc:  # too many pixels (limit-exceeded), not an image (invalid-image)
         path.unlink(missing_ok=True)
         raise as_service_error(exc, field=role) from None
