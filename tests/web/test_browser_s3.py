@@ -2,7 +2,8 @@
 (moto's S3 server): the video, thumbnails and sprite load through the API's 307 to presigned
 URLs of another origin (which the page's Content-Security-Policy allows, and only that one),
 the WebVTT is fetched through the redirect (the bucket's CORS), and the download keeps its
-name. With ``OVERTURE_S3_PROXY=true`` the same page gets every byte from the API itself.
+name. (``OVERTURE_S3_PROXY=true``, where the page is served like local files, is tested at
+the API: tests/service/test_api_s3.py; here a browser would show nothing new for its time.)
 """
 
 from __future__ import annotations
@@ -100,11 +101,10 @@ def s3_service(
             process.wait()
 
 
-@pytest.mark.parametrize("proxy", [False, True], ids=["presigned", "proxied"])
 def test_a_finished_overture_plays_scrubs_and_downloads_from_the_bucket(
-    proxy: bool, browser: Any, s3_service: Callable[[bool], str], s3_server: Any, images: Any
+    browser: Any, s3_service: Callable[[bool], str], s3_server: Any, images: Any
 ) -> None:
-    base = s3_service(proxy)
+    base = s3_service(False)
     context = browser.new_context(base_url=base, viewport={"width": 1280, "height": 900})
     errors = PageErrors()
     try:
@@ -150,15 +150,12 @@ def test_a_finished_overture_plays_scrubs_and_downloads_from_the_bucket(
 
         from_storage = [(u, s) for u, s in answers if u.startswith(s3_server.endpoint)]
         redirects = [u for u, s in answers if s == 307 and u.startswith(base)]
-        if proxy:
-            assert from_storage == [] and redirects == [], "every byte through the API"
-        else:
-            # The media came from the bucket, through the API's redirects.
-            assert any("/video" in u for u in redirects), redirects
-            assert any("/thumbnails.vtt" in u for u in redirects), redirects
-            assert any("overture.mp4" in u and s in (200, 206) for u, s in from_storage)
-            assert any("thumbnails.vtt" in u and s == 200 for u, s in from_storage)
-            assert any("sprite.jpg" in u for u, _ in from_storage)
+        # The media came from the bucket, through the API's redirects.
+        assert any("/video" in u for u in redirects), redirects
+        assert any("/thumbnails.vtt" in u for u in redirects), redirects
+        assert any("overture.mp4" in u and s in (200, 206) for u, s in from_storage)
+        assert any("thumbnails.vtt" in u and s == 200 for u, s in from_storage)
+        assert any("sprite.jpg" in u for u, _ in from_storage)
         assert not errors, "the page reported errors:\n" + "\n".join(errors)
     finally:
         context.close()
