@@ -150,3 +150,24 @@ def test_keys_that_could_leave_the_folder_are_refused(tmp_path: Path) -> None:
     for key in ("../x", "/etc/passwd", "a/../../b", "", "a\\b"):
         with pytest.raises(ValueError):
             storage.stat(key)
+
+
+def test_storage_url_names_the_folder_or_the_bucket(tmp_path: Path) -> None:
+    from pydantic import ValidationError
+
+    from service.settings import Settings
+    from service.storage import open_storage
+
+    folder = Settings(data_dir=tmp_path, storage_url=f"file://{tmp_path}/elsewhere")
+    assert folder.storage_kind == "file" and folder.files_path == tmp_path / "elsewhere"
+    local = open_storage(folder)
+    assert isinstance(local, LocalStorage) and local.root == tmp_path / "elsewhere"
+    assert Settings(data_dir=tmp_path).files_path == tmp_path / "files"  # unset: as before
+    bucket = Settings(data_dir=tmp_path, storage_url="s3://media/overture/prod/")
+    remote = open_storage(bucket)
+    assert isinstance(remote, S3Storage)
+    assert (remote.bucket, remote.prefix) == ("media", "overture/prod")
+    assert remote.object_key(job_key(JOB, "overture.mp4")).startswith("overture/prod/ab/")
+    for wrong in ("http://example.com/x", "s3:///no-bucket", "file://", "media/prefix"):
+        with pytest.raises(ValidationError):
+            Settings(data_dir=tmp_path, storage_url=wrong)
