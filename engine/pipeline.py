@@ -273,7 +273,7 @@ def render_overture(
                 frames_module, fg, bg, steps, rest, (width, height), channels, max_image_pixels
             )
         else:
-            frames = frames_module.iter_frames(fg, bg, spec, channels=channels)
+            frames = frames_module.iter_frames(fg, bg, steps[0], channels=channels)
         del fg, bg  # the renderer keeps what it needs
         if thumbnails is not None:
             sheet = media.ThumbnailWriter(

@@ -141,3 +141,12 @@ def test_more_steps_than_images_is_refused_before_anything_is_written(tmp_path: 
         render_overture([png(noise(0)), png(noise(1))], tmp_path / "seq.mp4", spec)
     assert caught.value.field == "steps"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_one_image_with_one_step_takes_that_step(tmp_path: Path) -> None:
+    spec = OvertureSpec(frames=3, hold=1, steps=({"axis": "horizontal", "hold": 2},))
+    result = render_overture(png(noise(0)), tmp_path / "one.zip", spec)
+    frames = read_zip(result.output)
+    alone = OvertureSpec(frames=3, hold=2, axis="horizontal")
+    want = np.stack(list(iter_frames(noise(0), None, alone)))
+    np.testing.assert_array_equal(frames, want)
