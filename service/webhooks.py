@@ -57,7 +57,7 @@ from service.store import JobStore
 
 logger = logging.getLogger("overture.webhooks")
 
-POLL_SECONDS = 0.2
+POLL_SECONDS = 0.1  # one indexed read of the due deliveries: cheap, and the latency
 TIMEOUT_SECONDS = 10.0
 LEASE_SECONDS = 60.0
 SENDERS = 4

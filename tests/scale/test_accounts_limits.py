@@ -44,7 +44,7 @@ def test_rate_and_quota_hold_across_two_api_processes(make_cluster, scaled_env) 
     reader, submitter, bystander = (keys.create(name).key for name in ("r", "s", "b"))
     if "postgresql" in cluster.env["OVERTURE_QUEUE_URL"]:
         # The database's windows are whole minutes: start well inside one.
-        wait_for(lambda: time.time() % 60 < 40, timeout=25, what="a fresh minute")
+        wait_for(lambda: time.time() % 60 < 52, timeout=10, what="room left in the minute")
 
     # Rate: 1.5 times the limit at once, alternating between the two API processes.
     with ThreadPoolExecutor(8) as pool:
