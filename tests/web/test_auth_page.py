@@ -65,9 +65,11 @@ def test_the_page_asks_for_a_key_once_and_plays_through_signed_links(
         authorized = []
         page.on(
             "request",
-            lambda r: authorized.append(r.url)
-            if r.headers.get("authorization") == f"Bearer {key}"
-            else None,
+            lambda r: (
+                authorized.append(r.url)
+                if r.headers.get("authorization") == f"Bearer {key}"
+                else None
+            ),
         )
         page.goto("/")
         dialog = page.get_by_role("dialog", name="API key")
