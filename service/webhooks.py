@@ -37,11 +37,11 @@ import hmac
 import json
 import logging
 import os
+import queue
 import random
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime
 from typing import Any
 
@@ -124,21 +124,28 @@ class WebhookSender:
         self.senders = senders
         self._stop = threading.Event()
         self._busy = threading.Semaphore(senders)
-        self._pool: ThreadPoolExecutor | None = None
+        self._work: queue.SimpleQueue[Delivery] = queue.SimpleQueue()
         self._thread: threading.Thread | None = None
         self._signer: Any = None
 
     def start(self) -> None:
         _ForkGuard.install()
-        self._pool = ThreadPoolExecutor(self.senders, thread_name_prefix="overture-webhook")
+        # Daemon threads (not a ThreadPoolExecutor, whose threads the interpreter joins at
+        # exit): an attempt in flight never holds up the shutdown bound.
+        for index in range(self.senders):
+            threading.Thread(
+                target=self._send_loop, name=f"overture-webhook-{index}", daemon=True
+            ).start()
         self._thread = threading.Thread(target=self._run, name="overture-webhooks", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         """Stop claiming; attempts in flight are abandoned to their lease (sent again)."""
         self._stop.set()
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def _send_loop(self) -> None:
+        while True:
+            self._deliver_released(self._work.get())
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -167,9 +174,8 @@ class WebhookSender:
             raise
         for _ in range(free - len(due)):
             self._busy.release()
-        assert self._pool is not None
         for delivery in due:
-            self._pool.submit(self._deliver_released, delivery)
+            self._work.put(delivery)
         return len(due)
 
     def _deliver_released(self, delivery: Delivery) -> None:
