@@ -154,6 +154,9 @@ class RedisRateLimiter:
 
         self.limit = limit
         self.item = RateLimitItemPerMinute(limit, namespace=f"{prefix}-rate")
+        # limits spells a Redis socket redis+unix://, huey unix://.
+        if url.startswith("unix://"):
+            url = "redis+" + url
         self.limiter = FixedWindowRateLimiter(RedisStorage(url))
 
     def hit_now(self, bucket: str) -> RateState:
