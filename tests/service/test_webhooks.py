@@ -100,26 +100,28 @@ def test_a_pending_delivery_is_sent_after_the_whole_service_restarts(start_servi
         assert [a["status_code"] for a in listed[0]["attempts"]][-1] == 200
 
 
-@pytest.mark.parametrize(
-    "url",
-    [
-        "http://127.0.0.1:9/hook",
-        "http://localhost/hook",
-        "http://10.1.2.3/hook",
-        "http://192.168.0.10/hook",
-        "http://169.254.169.254/latest/meta-data",
-        "http://[::1]/hook",
-        "http://[::ffff:127.0.0.1]/hook",
-        "http://224.0.0.1/hook",
-        "http://0.0.0.0/hook",
-        "ftp://example.com/hook",
-        "file:///etc/passwd",
-        "http://user:pw@example.com/hook",
-    ],
+REFUSED_URLS = (
+    "http://127.0.0.1:9/hook",
+    "http://localhost/hook",
+    "http://10.1.2.3/hook",
+    "http://192.168.0.10/hook",
+    "http://169.254.169.254/latest/meta-data",
+    "http://[::1]/hook",
+    "http://[::ffff:127.0.0.1]/hook",
+    "http://224.0.0.1/hook",
+    "http://0.0.0.0/hook",
+    "http://100.64.0.1/hook",
+    "ftp://example.com/hook",
+    "file:///etc/passwd",
+    "http://user:pw@example.com/hook",
 )
-def test_a_private_or_odd_webhook_url_is_refused_at_submit(client, url: str) -> None:
-    body = assert_problem(submit(client, {"webhook_url": url}), 422, "validation-error")
-    assert body["field"] == "webhook_url"
+
+
+def test_a_private_or_odd_webhook_url_is_refused_at_submit(client) -> None:
+    for url in REFUSED_URLS:
+        body = assert_problem(submit(client, {"webhook_url": url}), 422, "validation-error")
+        assert body["field"] == "webhook_url", url
+    assert client.get("/v1/jobs").json()["items"] == []  # nothing was stored
 
 
 def _delivery_of(settings: Settings, url: str, store: JobStore):
