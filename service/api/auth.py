@@ -153,7 +153,8 @@ class AuthState:
         self._cache[digest] = (found, now + CACHE_SECONDS)
         if found is not None and self._touched.get(found.id, -TOUCH_SECONDS) + TOUCH_SECONDS <= now:
             self._touched[found.id] = now
-            await self._run(self.keys.touch, found.id)
+            # A write, which may wait for another process's lock: never on the event loop.
+            await anyio.to_thread.run_sync(self.keys.touch, found.id)
         return found
 
 
