@@ -60,7 +60,15 @@ def start_service(
     data_dir: Path, port: int, workers: int | None, api_processes: int
 ) -> subprocess.Popen[bytes]:
     env = {k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")}
-    env.update({"OVERTURE_DATA_DIR": str(data_dir), "OVERTURE_MAX_QUEUED_JOBS": "1000"})
+    env.update(
+        {
+            "OVERTURE_DATA_DIR": str(data_dir),
+            "OVERTURE_MAX_QUEUED_JOBS": "1000",
+            # A load generator is one client far over any sensible per-address rate limit
+            # (still counted on every request, as in production; bench/accounts.py too).
+            "OVERTURE_RATE_LIMIT_PER_MINUTE": "1000000000",
+        }
+    )
     if workers:
         env["OVERTURE_WORKERS"] = str(workers)
     log = (data_dir.parent / "serve.log").open("wb")

@@ -64,10 +64,16 @@ _UPSERT = sa.text(
 )
 
 
-# A process takes up to this many requests of a bucket's budget from the database at once
-# while more than SAFE_MARGIN are left, and one at a time after that.
-BATCH = 10
-SAFE_MARGIN = 4 * BATCH
+# A process takes up to ``batch_size(limit)`` requests of a bucket's budget from the database
+# at once while more than four batches are left, and one at a time after that: one write
+# (a commit, ~1-2 ms on SQLite) then serves a batch of requests.
+MAX_BATCH = 50
+
+
+def batch_size(limit: int) -> int:
+    """2 % of the limit, 1..:data:`MAX_BATCH` (so at most 2 % of a budget can sit unused in
+    one process while another is refused)."""
+    return max(1, min(MAX_BATCH, limit // 50))
 
 
 @dataclass
@@ -83,12 +89,12 @@ class _Lease:
 
 class SqlRateLimiter:
     """Counters in the job database: one atomic upsert takes a process's next requests of a
-    bucket's window (:data:`BATCH` at once while far from the limit, then one by one), so
+    bucket's window (:func:`batch_size` at once while far from the limit, then one by one), so
     that the limit is never passed by all processes together while most requests cost no
     write. Within a window the count only grows, so once it is over the limit the rest of
-    the window is refused without asking again. The price: a process may hold up to
-    ``BATCH - 1`` unused requests of a budget that another process then cannot have, until
-    the window ends (never more than the limit is let through)."""
+    the window is refused without asking again. The price: a process may hold up to a
+    batch less one of unused requests that another process then cannot have, until the
+    window ends (never more than the limit is let through)."""
 
     def __init__(
         self, engine: Engine, limit: int, *, inline: bool, clock: Callable[[], float] = time.time
@@ -115,7 +121,8 @@ class SqlRateLimiter:
                 self._leases = {k: v for k, v in self._leases.items() if v.window == window}
             lease = self._leases[bucket] = _Lease(window)
         if not lease.exceeded and lease.allowance <= 0:
-            amount = BATCH if self.limit - lease.counted > SAFE_MARGIN else 1
+            batch = batch_size(self.limit)
+            amount = batch if self.limit - lease.counted > 4 * batch else 1
             if self.inline:
                 count = self.take(bucket, window, amount)
             else:

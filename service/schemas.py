@@ -10,6 +10,7 @@ are read from the engine's dataclasses and the thumbnail width range from :class
 
 from __future__ import annotations
 
+import functools
 from datetime import UTC, datetime
 from typing import Any, Literal
 
@@ -232,18 +233,27 @@ def eta_seconds(record: JobRecord, now: float) -> float | None:
 
 
 def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:
-    """The job's signed links, valid for the signer's ``seconds`` from ``now``."""
-    expires = signer.expiry(now)
-    links = {"events": signer.link(record.id, "events", expires)}
+    """The job's signed links, valid for the signer's ``seconds`` from ``now`` (the same for
+    a minute: kept in a small cache, as GET /v1/jobs/{id} answers them on every poll)."""
     output = record.output
-    if record.status == "succeeded" and output is not None and not record.is_expired(now):
-        links["video"] = signer.link(record.id, "video", expires)
+    with_outputs = (
+        record.status == "succeeded" and output is not None and not record.is_expired(now)
+    )
+    kinds: tuple[str, ...] = ("events",)
+    if with_outputs and output is not None:
+        kinds += ("video",)
         if output.get("thumbnails"):
-            links["thumbnails"] = signer.link(record.id, "thumbnails", expires)
+            kinds += ("thumbnails",)
         if output.get("sprite"):
-            links["sprite"] = signer.link(record.id, "sprite", expires)
-            links["vtt"] = signer.link(record.id, "vtt", expires)
-    return SignedLinks(**links)
+            kinds += ("sprite", "vtt")
+    return _signed_links(signer, record.id, signer.expiry(now), kinds)
+
+
+@functools.lru_cache(maxsize=4096)
+def _signed_links(
+    signer: LinkSigner, job_id: str, expires: int, kinds: tuple[str, ...]
+) -> SignedLinks:
+    return SignedLinks(**{kind: signer.link(job_id, kind, expires) for kind in kinds})
 
 
 def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = None) -> Job:

@@ -7,11 +7,11 @@ import asyncio
 
 import pytest
 
-from service.ratelimit import BATCH, SqlRateLimiter
+from service.ratelimit import SqlRateLimiter, batch_size
 from service.store import JobStore
 
 
-@pytest.mark.parametrize("limit", [7, 250])  # one by one / batched while far from the limit
+@pytest.mark.parametrize("limit", [7, 1000])  # one by one / batched while far from the limit
 def test_two_limiters_share_one_budget(store: JobStore, limit: int) -> None:
     now = [1_000_020.0]  # 20 s into a window
     limiters = [
@@ -24,7 +24,7 @@ def test_two_limiters_share_one_budget(store: JobStore, limit: int) -> None:
 
     allowed = asyncio.run(run())
     assert sum(allowed) <= limit
-    assert sum(allowed) >= limit - (BATCH - 1)  # at most a batch left unused in one process
+    assert sum(allowed) >= limit - (batch_size(limit) - 1)  # a batch left in one process, at most
     assert allowed[-1] is False
     assert asyncio.run(limiters[0].hit("key:b")).exceeded is False  # another bucket
     now[0] += 60  # the next window starts afresh
