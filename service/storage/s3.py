@@ -97,6 +97,7 @@ class S3Storage(Storage):
         self.prefix = prefix.strip("/")
         self.endpoint_url = endpoint_url
         self.public_endpoint_url = public_endpoint_url or endpoint_url
+        self._public_origin: str | None = None
         session = boto3.session.Session()
         # Path-style addressing for an endpoint of our own (MinIO and moto have no DNS per
         # bucket); AWS picks virtual-hosted style itself.
@@ -235,10 +236,11 @@ class S3Storage(Storage):
 
     @property
     def public_origin(self) -> str:
-        if self.public_endpoint_url:
-            return _origin(self.public_endpoint_url)
-        # AWS: the host boto3 signs for (virtual-hosted style, the bucket's region).
-        return _origin(self.presign("origin-probe", seconds=60))
+        if self._public_origin is None:
+            # AWS: the host boto3 signs for (virtual-hosted style, the bucket's region).
+            url = self.public_endpoint_url or self.presign("origin-probe", seconds=60)
+            self._public_origin = _origin(url)
+        return self._public_origin
 
     def close(self) -> None:
         self.client.close()
