@@ -14,16 +14,16 @@ from __future__ import annotations
 
 import secrets
 from collections.abc import AsyncIterator, Iterator
-from email.utils import formatdate, parsedate_to_datetime
+from email.utils import formatdate
 
 from fastapi import Request, Response
 from fastapi.responses import RedirectResponse, StreamingResponse
 from starlette.concurrency import iterate_in_threadpool, run_in_threadpool
 
-from service.api.http_headers import byte_ranges, etag_matches, not_modified
+from service.api.http_headers import byte_ranges, not_modified
 from service.errors import NotFound
 from service.settings import Settings
-from service.storage import ObjectMissing, Storage, StoredObject
+from service.storage import ObjectMissing, Storage
 
 # As the local files: outputs never change once written, but a client revalidates.
 CACHE_CONTROL = "private, max-age=0, must-revalidate"
@@ -73,7 +73,7 @@ async def proxied_response(
         return unchanged
     http_range = request.headers.get("range")
     ranges = byte_ranges(http_range, info.size) if http_range is not None else None
-    if ranges is not None and not _if_range_holds(request.headers.get("if-range"), info):
+    if ranges is not None and not _if_range_holds(request.headers.get("if-range"), headers):
         ranges = None
     head = request.method == "HEAD"
     if not ranges:
@@ -116,18 +116,13 @@ async def proxied_response(
     )
 
 
-def _if_range_holds(header: str | None, info: StoredObject) -> bool:
-    """RFC 9110 13.1.5: no If-Range, or one naming the current ETag (strong comparison) or
-    a date not before the object's: serve the range; otherwise the whole object."""
+def _if_range_holds(header: str | None, headers: dict[str, str]) -> bool:
+    """RFC 9110 13.1.5, as Starlette's FileResponse applies it to local files: no If-Range,
+    or one equal to the current ETag or Last-Modified, serves the range; another (the client's
+    copy is stale) the whole object."""
     if header is None:
         return True
-    header = header.strip()
-    if header.startswith(('"', "W/")):
-        return not header.startswith("W/") and etag_matches(header, info.etag)
-    try:
-        return int(info.modified) <= parsedate_to_datetime(header).timestamp()
-    except (TypeError, ValueError):
-        return False
+    return header.strip() in (headers["ETag"], headers["Last-Modified"])
 
 
 def _stream(storage: Storage, key: str, start: int, stop: int | None) -> AsyncIterator[bytes]:

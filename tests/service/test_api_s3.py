@@ -243,6 +243,9 @@ def test_proxied_downloads_stream_with_ranges_and_validators(
     assert stale.status_code == 200 and stale.content == data
     fresh = client.get(url, headers={"Range": "bytes=0-3", "If-Range": etag})
     assert fresh.status_code == 206 and fresh.content == data[:4]
+    modified = whole.headers["last-modified"]
+    dated = client.get(url, headers={"Range": "bytes=0-3", "If-Range": modified})
+    assert dated.status_code == 206 and dated.content == data[:4]
     assert_problem(client.get(url, headers={"Range": "bytes=zz"}), 400, "bad-request")
     assert_problem(
         client.get(url, headers={"Range": f"bytes={len(data) + 5}-"}), 416, "range-not-satisfiable"
