@@ -278,6 +278,19 @@ def service_render(client: httpx.Client, image: bytes) -> tuple[float, float, fl
     return elapsed, started - created, _time(job["finished_at"]) - started
 
 
+def settle(client: httpx.Client, job_id: str, headers: dict[str, str] | None = None) -> None:
+    """Wait until the job is final, so that its render does not share the measurement's CPU."""
+    deadline = time.monotonic() + 120
+    while client.get(f"/v1/jobs/{job_id}", headers=headers).json()["status"] not in (
+        "succeeded",
+        "failed",
+        "canceled",
+    ):
+        if time.monotonic() > deadline:
+            raise SystemExit(f"job {job_id} did not finish")
+        time.sleep(0.05)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--webhook-jobs", type=int, default=20)
@@ -348,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
                         files={"foreground": ("fg.png", png(32, 24, 1), "image/png")},
                         data={"spec": json.dumps(SMALL)},
                     ).json()["id"]
+                    settle(client, job_id)
                 job_url = f"{url}/v1/jobs/{job_id}"
                 asyncio.run(_rate(job_url, 1.0, args.connections))  # warm-up
                 health = asyncio.run(_rate(f"{url}/healthz", args.duration, args.connections))
@@ -366,6 +380,7 @@ def main(argv: list[str] | None = None) -> int:
                         files={"foreground": ("fg.png", png(32, 24, 2), "image/png")},
                         data={"spec": json.dumps(SMALL)},
                     ).json()["id"]
+                    settle(client, own, {"Authorization": f"Bearer {key}"})
                 own_url = f"{url}/v1/jobs/{own}"  # the key's own job (the row's owner checked)
                 on = asyncio.run(_rate(own_url, args.duration, args.connections, bearer))
                 print(
