@@ -17,7 +17,7 @@ test:
 
 lint:
 	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check . && \
-	$(VENV)/bin/lint-imports && $(VENV)/bin/mypy engine service
+	$(VENV)/bin/lint-imports && $(VENV)/bin/mypy engine service overture_client
 
 bench:
 	$(VENV)/bin/python bench/engine.py && $(VENV)/bin/python bench/render.py && \

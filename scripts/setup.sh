@@ -26,4 +26,4 @@ fi
 "$VENV/bin/python" -m engine.build_kernels
 # Byte-compiled once here: where PYTHONDONTWRITEBYTECODE is set, every process (each CLI
 # render, each worker) would otherwise compile the project's modules again.
-"$VENV/bin/python" -m compileall -q engine service
+"$VENV/bin/python" -m compileall -q engine service overture_client

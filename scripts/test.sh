@@ -9,5 +9,5 @@ bash scripts/services.sh
 "$VENV/bin/ruff" format --check .
 # The architecture contracts and the type check, both configured in pyproject.toml.
 "$VENV/bin/lint-imports"
-"$VENV/bin/mypy" engine service
+"$VENV/bin/mypy" engine service overture_client
 exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider "$@"
