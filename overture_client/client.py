@@ -74,7 +74,8 @@ class Client:
             except httpx.TransportError as exc:
                 delay = self.retry.delay(attempt, None) if _http.may_retry(request) else None
                 if delay is None:
-                    raise ConnectionFailed(f"{request.method} {request.url}: {exc!r}") from exc
+                    reason = str(exc) or type(exc).__name__
+                    raise ConnectionFailed(f"cannot reach {request.url}: {reason}") from exc
                 cause: httpx.Response | Exception = exc
             else:
                 if response.status_code < 400:

@@ -1,9 +1,11 @@
 """The ``overture`` command line: parses arguments and hands them to plain functions.
 
-Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``serve``, ``api``,
-``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi`` (the HTTP
-API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or bad input,
-1 an unexpected failure (or, for ``openapi --check``, a stale document).
+Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``submit`` and ``jobs``
+(a service's client, see :mod:`service.cli.submit`, :mod:`service.cli.jobs`), ``serve``,
+``api``, ``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi``
+(the HTTP API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or
+bad input (a service's refusal too), 1 an unexpected failure (or a failed job, or for
+``openapi --check`` a stale document).
 
 ``python -m service.cli`` (:mod:`service.cli.__main__`) is how the service starts its child
 processes; each subcommand's module imports what it runs only in its handler, so that building
@@ -23,7 +25,7 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from service.cli import openapi, render, serve
+    from service.cli import jobs, openapi, render, serve, submit
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -32,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     render.add_parser(commands)
+    submit.add_parser(commands)
+    jobs.add_parser(commands)
     serve.add_parsers(commands)
     openapi.add_parser(commands)
     return parser
