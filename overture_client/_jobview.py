@@ -33,7 +33,6 @@ class JobView:
     STREAM_ATTEMPTS = 3
     #: With no byte for this long (the service sends a comment every 15 s), reconnect.
     STREAM_READ_SECONDS = 25.0
-    CHUNK_BYTES = 1 << 16
 
     def __init__(self, info: JobInfo) -> None:
         self.info = info
@@ -123,9 +122,11 @@ class DownloadState:
 
     def headers(self) -> dict[str, str]:
         """The request's headers: the rest of the file after a drop."""
+        # identity: a Range counts the bytes as stored, so they are written as they come.
+        headers = {"Accept-Encoding": "identity"}
         if not self.written:
-            return {}
-        headers = {"Range": f"bytes={self.written}-"}
+            return headers
+        headers["Range"] = f"bytes={self.written}-"
         if self.etag is not None and not self.etag.startswith("W/"):
             headers["If-Range"] = self.etag  # a changed file comes whole (200), not spliced
         return headers

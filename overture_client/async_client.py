@@ -294,7 +294,7 @@ class AsyncJob(JobView):
                 cause: Exception | None = None
                 try:
                     state.start(response, out)
-                    async for chunk in response.aiter_bytes(self.CHUNK_BYTES):
+                    async for chunk in response.aiter_raw():
                         state.write(out, chunk)
                     if state.complete():
                         break

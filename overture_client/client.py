@@ -291,7 +291,7 @@ class Job(JobView):
                 cause: Exception | None = None
                 try:
                     state.start(response, out)
-                    for chunk in response.iter_bytes(self.CHUNK_BYTES):
+                    for chunk in response.iter_raw():
                         state.write(out, chunk)
                     if state.complete():
                         break

@@ -1,0 +1,73 @@
+"""Fixtures of the client's tests: the REAL ``overture serve`` (one for the whole folder, and
+one with tight limits), a fault proxy in front of it, and small images.
+
+``service``
+    A :class:`ServiceProcess` (auth off, one worker, the short lease settings), started once
+    for every test of ``tests/client``; tests only add jobs to it and never count what others
+    left, except through the jobs they made.
+``limited_service``
+    The same with ``OVERTURE_MAX_QUEUED_JOBS=1`` (a second queued job gets the service's own
+    429 ``queue-full``) and ``OVERTURE_MAX_ATTEMPTS=1`` (a job whose worker is killed fails
+    ``worker-lost`` at once).
+``proxy``
+    A :class:`FaultProxy` in front of ``service`` (closed at teardown).
+``png``
+    ``png(width, height, seed=0)``: PNG bytes of noise with a red band (noise, so that an mp4
+    of it is large enough to cut in the middle).
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fault_proxy import FaultProxy
+from PIL import Image
+from service_process import FAST_RECOVERY, ServiceProcess
+
+
+def _start(root: Path, env: dict[str, str]) -> ServiceProcess:
+    (root / "logs").mkdir(parents=True)
+    return ServiceProcess(root / "data", {**FAST_RECOVERY, **env}, root / "logs")
+
+
+@pytest.fixture(scope="session")
+def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceProcess]:
+    process = _start(tmp_path_factory.mktemp("client-service"), {})
+    try:
+        yield process.start()
+    finally:
+        process.close()
+
+
+@pytest.fixture(scope="session")
+def limited_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceProcess]:
+    env = {"OVERTURE_MAX_QUEUED_JOBS": "1", "OVERTURE_MAX_ATTEMPTS": "1"}
+    process = _start(tmp_path_factory.mktemp("client-limited"), env)
+    try:
+        yield process.start()
+    finally:
+        process.close()
+
+
+@pytest.fixture
+def proxy(service: ServiceProcess) -> Iterator[FaultProxy]:
+    fault_proxy = FaultProxy(service.port)
+    yield fault_proxy
+    fault_proxy.close()
+
+
+def png_bytes(width: int, height: int, seed: int = 0) -> bytes:
+    pixels = np.random.default_rng(seed).integers(0, 256, size=(height, width, 3), dtype=np.uint8)
+    pixels[:, : width // 4] = (250, 20, 20)
+    buffer = io.BytesIO()
+    Image.fromarray(pixels).save(buffer, format="PNG")
+    return buffer.getvalue()
+
+
+@pytest.fixture
+def png() -> Callable[..., bytes]:
+    return png_bytes
