@@ -1,0 +1,129 @@
+"""``overture submit`` and ``overture jobs`` end to end: the real command against the real
+service, with the exit statuses a pipeline checks (0 done, 2 refused, 1 failed)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from PIL import Image
+from service_process import wait_for
+
+pytestmark = pytest.mark.e2e
+REPO = Path(__file__).resolve().parents[2]
+
+
+def overture(*args: str, server: str | None = None, **popen: Any) -> Any:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OVERTURE_")}
+    if server is not None:
+        env["OVERTURE_SERVER"] = server
+    command = [sys.executable, "-m", "service.cli", *args]
+    if popen.pop("background", False):
+        return subprocess.Popen(command, cwd=REPO, env=env, text=True, **popen)
+    return subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture
+def image(tmp_path: Path, png: Any) -> Path:
+    path = tmp_path / "fg.png"
+    path.write_bytes(png(40, 30, 70))
+    return path
+
+
+def test_submit_renders_on_the_service_and_writes_the_output(
+    service: Any, image: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out.gif"
+    done = overture(
+        "submit", str(image), "--frames", "4", "--hold", "1", "--background-color", "red",
+        "--server", service.url, "-o", str(out),
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith(f"wrote {out}: 5 frames, 40x30")
+    with Image.open(out) as gif:
+        assert (gif.n_frames, gif.size) == (5, (40, 30))
+    # Not a terminal: one line per status for the log.
+    assert "succeeded" in done.stderr.splitlines()[-1]
+
+
+def test_no_wait_then_the_jobs_commands(service: Any, image: Path, tmp_path: Path) -> None:
+    queued = overture("submit", str(image), "--frames", "3", "--no-wait", server=service.url)
+    assert queued.returncode == 0, queued.stderr
+    job_id = queued.stdout.strip()
+    assert len(job_id) == 32
+    wait_for(lambda: service.job(job_id)["status"] == "succeeded", timeout=60)
+
+    got = overture("jobs", "get", job_id, server=service.url)
+    assert got.returncode == 0 and json.loads(got.stdout)["spec"]["frames"] == 3
+    listed = overture("jobs", "list", "--limit", "100", "--status", "succeeded", server=service.url)
+    assert listed.returncode == 0 and any(
+        line.startswith(job_id) for line in listed.stdout.splitlines()
+    )
+    out = tmp_path / "again.mp4"
+    downloaded = overture("jobs", "download", job_id, "-o", str(out), "--server", service.url)
+    assert downloaded.returncode == 0, downloaded.stderr
+    assert out.stat().st_size == service.job(job_id)["output"]["bytes"]
+    deleted = overture("jobs", "delete", job_id, server=service.url)
+    assert deleted.returncode == 0
+    missing = overture("jobs", "get", job_id, server=service.url)
+    assert missing.returncode == 2
+    assert missing.stderr.strip() == f"overture jobs get: error: no job {job_id!r}"
+
+
+def test_a_refused_request_prints_the_problems_detail_and_exits_2(
+    service: Any, image: Path, tmp_path: Path
+) -> None:
+    refused = overture(
+        "submit", str(image), "--frames", "1", "-o", str(tmp_path / "x.mp4"), server=service.url
+    )
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == "overture submit: error: frames must be an integer >= 2, got 1"
+    assert not (tmp_path / "x.mp4").exists()
+    # Mistakes found before any request: the usage, then one line.
+    for args, message in [
+        (["-o", str(tmp_path / "x.mp4")], "no service given"),
+        (["-o", str(tmp_path / "frames")], "a service writes one file"),
+        (["--server", service.url], "-o/--output"),
+    ]:
+        mistake = overture("submit", str(image), *args)
+        assert mistake.returncode == 2
+        assert mistake.stderr.startswith("usage: overture submit")
+        assert message in mistake.stderr.splitlines()[-1]
+
+
+def test_a_failed_job_exits_1_with_its_error(
+    limited_service: Any, image: Path, tmp_path: Path
+) -> None:
+    # One attempt only (OVERTURE_MAX_ATTEMPTS=1): a job whose worker dies fails worker-lost.
+    big = tmp_path / "big.png"
+    Image.new("RGB", (320, 240), "blue").save(big)
+    command = overture(
+        "submit", str(big), "--frames", "1500", "--hold", "0", "-o", str(tmp_path / "y.mp4"),
+        server=limited_service.url, background=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+
+        def rendering() -> str | None:
+            jobs = limited_service.client.get("/v1/jobs?status=running").json()["items"]
+            return jobs[0]["id"] if jobs and jobs[0]["progress"]["frames_done"] > 0 else None
+
+        job_id = wait_for(rendering, timeout=60, what="the submitted job to render")
+        owner = limited_service.store().get(job_id).lease_owner
+        os.kill(int(owner.split(":")[1]), signal.SIGKILL)
+        stdout, stderr = command.communicate(timeout=60)
+    finally:
+        if command.poll() is None:
+            command.kill()
+    assert command.returncode == 1, stderr
+    assert stderr.splitlines()[-1] == (
+        f"overture submit: error: job {job_id} failed: worker-lost: "
+        + limited_service.job(job_id)["error"]["detail"]
+    )
+    assert not (tmp_path / "y.mp4").exists()
