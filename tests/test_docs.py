@@ -1,5 +1,5 @@
 """The documents a newcomer reads stay complete: docs/design.md names every module of the
-engine and the service in its folder (and none that is gone), and the README's settings table
+engine, the service and the client in its folder (and none that is gone), and the README's settings table
 lists every ``OVERTURE_`` setting."""
 
 from __future__ import annotations
@@ -10,6 +10,7 @@ from pathlib import Path
 from service.settings import Settings
 
 REPO = Path(__file__).resolve().parents[1]
+PACKAGES = ("engine", "service", "overture_client")
 
 
 def layout_paths() -> set[str]:
@@ -35,13 +36,13 @@ def layout_paths() -> set[str]:
 def test_design_layout_names_every_module_in_its_folder() -> None:
     modules = {
         str(path.relative_to(REPO))
-        for package in ("engine", "service")
+        for package in PACKAGES
         for path in (REPO / package).rglob("*.py")
         if "migrations" not in path.parts
     }
     listed = layout_paths()
     assert sorted(modules - listed) == [], "modules missing from docs/design.md's layout"
-    stale = {p for p in listed if p.endswith(".py") and p.split("/")[0] in ("engine", "service")}
+    stale = {p for p in listed if p.endswith(".py") and p.split("/")[0] in PACKAGES}
     assert sorted(stale - modules) == [], "docs/design.md's layout names modules that are gone"
 
 
