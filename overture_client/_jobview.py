@@ -89,6 +89,10 @@ class JobView:
     def parse_event(event: ServerSentEvent) -> JobInfo:
         return JobInfo.model_validate_json(event.data)
 
+    def _poster_link(self) -> str:
+        # A service from before posters: its path is the same, it answers 404.
+        return self.links.poster or f"{self.links.self}/poster"
+
     def new_download(self) -> DownloadState:
         return DownloadState(self.id)
 

@@ -323,6 +323,10 @@ class AsyncJob(JobView):
         """The sprite sheet (JPEG): every frame's thumbnail in a grid."""
         return await self._media(self.links.sprite)
 
+    async def poster(self) -> bytes:
+        """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""
+        return await self._media(self._poster_link())
+
     async def vtt(self) -> str:
         """The WebVTT track mapping each frame's time range to its tile of the sprite."""
         return (await self.client.request("GET", self.links.vtt)).text

@@ -314,6 +314,10 @@ class Job(JobView):
         """The sprite sheet (JPEG): every frame's thumbnail in a grid."""
         return self._media(self.links.sprite)
 
+    def poster(self) -> bytes:
+        """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""
+        return self._media(self._poster_link())
+
     def vtt(self) -> str:
         """The WebVTT track mapping each frame's time range to its tile of the sprite."""
         return self.client.request("GET", self.links.vtt).text

@@ -82,12 +82,16 @@ class JobOutput(_Model):
 
 
 class JobLinks(_Model):
+    """Where a job's parts are (paths on the service). Links a later version of the API added
+    are optional here, so that the client also reads a service from before them."""
+
     self: str
     events: str
     video: str
     thumbnails: str
     sprite: str
     vtt: str
+    poster: str | None = None
 
 
 class JobInfo(_Model):

@@ -1,6 +1,6 @@
 """The documents a newcomer reads stay complete: docs/design.md names every module of the
-engine, the service and the client in its folder (and none that is gone), and the README's settings table
-lists every ``OVERTURE_`` setting."""
+engine, the service and the client in its folder (and none that is gone), and the README's
+settings table lists every ``OVERTURE_`` setting."""
 
 from __future__ import annotations
 

@@ -104,6 +104,9 @@ def submit(args: argparse.Namespace) -> int:
         finally:
             bar.finish()
         written = job.download(args.output)
+        poster = getattr(args, "poster", None)  # an overture option where the engine has posters
+        if poster is not None:
+            Path(poster).write_bytes(job.poster())
     output = job.output
     assert output is not None
     print(

@@ -64,6 +64,7 @@ def test_submit_wait_download_and_the_outputs(client: Client, png: Any, tmp_path
     with Image.open(io.BytesIO(job.sprite())) as sprite:
         assert sprite.format == "JPEG" and sprite.width >= next(iter(sizes))[0]
     assert job.vtt().startswith("WEBVTT")
+    assert job.poster()[:3] == b"\xff\xd8\xff"  # JPEG
 
 
 @pytest.mark.parametrize("kind", ["path", "bytes", "file", "pil", "spec-model"])
