@@ -157,3 +157,10 @@ class FaultProxy:
             fault.used.set()
         elif fault is not None:
             conn.sendall(held)  # a cut past the end of the body: the whole answer
+
+
+def redirect_answer(status: int, location: str) -> bytes:
+    return (
+        f"HTTP/1.1 {status} Temporary Redirect\r\nLocation: {location}\r\n"
+        "Content-Length: 0\r\nConnection: close\r\n\r\n"
+    ).encode()

@@ -3,8 +3,10 @@ service, with the exit statuses a pipeline checks (0 done, 2 refused, 1 failed).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -50,6 +52,29 @@ def test_submit_renders_on_the_service_and_writes_the_output(
         assert (gif.n_frames, gif.size) == (5, (40, 30))
     # Not a terminal: one line per status for the log.
     assert "succeeded" in done.stderr.splitlines()[-1]
+
+
+def test_on_a_terminal_the_progress_bar_shows_the_services_eta(
+    service: Any, tmp_path: Path
+) -> None:
+    big = tmp_path / "big.png"
+    Image.new("RGB", (320, 240), "green").save(big)
+    master, slave = os.openpty()
+    command = overture(
+        "submit", str(big), "--frames", "1500", "--hold", "0", "-o", str(tmp_path / "bar.mp4"),
+        server=service.url, background=True, stdout=subprocess.PIPE, stderr=slave,
+    )  # fmt: skip
+    os.close(slave)
+    seen = b""
+    with contextlib.suppress(OSError):  # EIO once the command has exited
+        while chunk := os.read(master, 4096):
+            seen += chunk
+    os.close(master)
+    assert command.wait(timeout=60) == 0
+    text = seen.decode()
+    frames = re.findall(r"\] +(\d+)/1500 frames  running  ETA (\d+) s", text)
+    assert frames, text
+    assert text.rstrip().endswith("1500/1500 frames  succeeded")
 
 
 def test_no_wait_then_the_jobs_commands(service: Any, image: Path, tmp_path: Path) -> None:

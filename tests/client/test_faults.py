@@ -11,7 +11,7 @@ from typing import Any
 
 import httpx
 import pytest
-from fault_proxy import Fault, FaultProxy, problem_answer
+from fault_proxy import Fault, FaultProxy, problem_answer, redirect_answer
 from service_process import wait_for
 
 from overture_client import Client, RateLimitedError, RetryPolicy
@@ -43,6 +43,48 @@ def test_a_download_cut_mid_body_resumes_with_range(
     ]
     assert [seen.status for seen in asked] == [200, 206, 206]
     assert all(seen.headers.get("if-range") for seen in asked[1:])
+
+
+def test_a_redirect_to_another_origin_is_followed_without_the_key_and_resumes_there(
+    service: Any, proxy: FaultProxy, png: Any, tmp_path: Any
+) -> None:
+    # "storage" stands for a presigned storage URL: another origin (localhost, not
+    # 127.0.0.1) in front of the same service, where the video is cut once mid-body.
+    storage = FaultProxy(service.port)
+    try:
+        with Client(proxy.url, api_key="ov_example") as client:
+            job = client.submit(png(320, 240, 6), spec={"frames": 16, "hold": 0, "format": "mp4"})
+            job.wait(timeout=60)
+            video = job.links.video
+            elsewhere = f"http://localhost:{storage.port}{video}"
+            for _ in range(2):
+                proxy.add(Fault("GET", video, "answer", raw=redirect_answer(307, elsewhere)))
+            cut = storage.add(Fault("GET", video, "cut", after=30_000))
+            written = job.download(tmp_path / "redirected.mp4")
+        assert cut.used.is_set()
+        assert written.read_bytes() == service.client.get(video).content
+        at_service = proxy.requests("GET", video)
+        assert [s.headers.get("authorization") for s in at_service] == ["Bearer ov_example"] * 2
+        at_storage = storage.requests("GET", video)
+        assert [s.headers.get("range") for s in at_storage] == [None, "bytes=30000-"]
+        assert all("authorization" not in s.headers for s in at_storage)
+        assert [s.status for s in at_storage] == [200, 206]
+    finally:
+        storage.close()
+
+
+def test_a_redirect_within_the_origin_keeps_the_key(
+    proxy: FaultProxy, png: Any, tmp_path: Any
+) -> None:
+    with Client(proxy.url, api_key="ov_example") as client:
+        job = client.submit(png(32, 24, 7), spec={"frames": 2, "hold": 0, "format": "gif"})
+        job.wait(timeout=60)
+        proxy.add(
+            Fault("GET", job.links.sprite, "answer", raw=redirect_answer(302, job.links.sprite))
+        )
+        assert job.sprite()[:3] == b"\xff\xd8\xff"
+    asked = proxy.requests("GET", job.links.sprite)
+    assert [s.headers.get("authorization") for s in asked] == ["Bearer ov_example"] * 2
 
 
 def test_a_503_with_retry_after_is_retried_and_the_submit_keeps_its_key(
