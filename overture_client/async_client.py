@@ -18,7 +18,15 @@ from overture_client._http import RetryPolicy, SpecInput
 from overture_client._jobview import JobView, download_target, outcome
 from overture_client.errors import ConnectionFailed, NotFoundError, WaitTimeout
 from overture_client.inputs import ImageInput
-from overture_client.models import JobInfo, JobList, JobStatus, ThumbnailList
+from overture_client.models import (
+    JobInfo,
+    JobList,
+    JobStatus,
+    Me,
+    ThumbnailList,
+    WebhookDeliveries,
+    WebhookDelivery,
+)
 
 RetryHook = Callable[[int, float, "httpx.Response | Exception"], None]
 #: ``on_progress(job)``: a plain function or a coroutine function.
@@ -137,6 +145,10 @@ class AsyncClient:
             "POST", "/v1/jobs", files=files, data=data, headers={"Idempotency-Key": key}
         )
         return self._job(await self.send(request))
+
+    async def me(self) -> Me:
+        """Whether the service asks for keys now, and which key this client sends."""
+        return Me.model_validate_json((await self.request("GET", "/v1/me")).content)
 
     async def get(self, job_id: str) -> AsyncJob:
         return self._job(await self.request("GET", f"/v1/jobs/{job_id}"))
@@ -322,6 +334,16 @@ class AsyncJob(JobView):
     async def sprite(self) -> bytes:
         """The sprite sheet (JPEG): every frame's thumbnail in a grid."""
         return await self._media(self.links.sprite)
+
+    async def webhooks(self) -> list[WebhookDelivery]:
+        """The job's webhook deliveries (one per event) with their attempts."""
+        response = await self.client.request("GET", f"{self.links.self}/webhooks")
+        return WebhookDeliveries.model_validate_json(response.content).items
+
+    async def redeliver(self) -> list[WebhookDelivery]:
+        """Send the job's webhook again (same webhook-id: receivers deduplicate on it)."""
+        response = await self.client.request("POST", f"{self.links.self}/webhooks/redeliver")
+        return WebhookDeliveries.model_validate_json(response.content).items
 
     async def poster(self) -> bytes:
         """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""

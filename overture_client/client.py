@@ -19,7 +19,15 @@ from overture_client._http import RetryPolicy, SpecInput
 from overture_client._jobview import JobView, download_target, outcome
 from overture_client.errors import ConnectionFailed, NotFoundError, WaitTimeout
 from overture_client.inputs import ImageInput
-from overture_client.models import JobInfo, JobList, JobStatus, ThumbnailList
+from overture_client.models import (
+    JobInfo,
+    JobList,
+    JobStatus,
+    Me,
+    ThumbnailList,
+    WebhookDeliveries,
+    WebhookDelivery,
+)
 
 RetryHook = Callable[[int, float, "httpx.Response | Exception"], None]
 
@@ -136,6 +144,10 @@ class Client:
             "POST", "/v1/jobs", files=files, data=data, headers={"Idempotency-Key": key}
         )
         return self._job(self.send(request))
+
+    def me(self) -> Me:
+        """Whether the service asks for keys now, and which key this client sends."""
+        return Me.model_validate_json((self.request("GET", "/v1/me")).content)
 
     def get(self, job_id: str) -> Job:
         return self._job(self.request("GET", f"/v1/jobs/{job_id}"))
@@ -313,6 +325,16 @@ class Job(JobView):
     def sprite(self) -> bytes:
         """The sprite sheet (JPEG): every frame's thumbnail in a grid."""
         return self._media(self.links.sprite)
+
+    def webhooks(self) -> list[WebhookDelivery]:
+        """The job's webhook deliveries (one per event) with their attempts."""
+        response = self.client.request("GET", f"{self.links.self}/webhooks")
+        return WebhookDeliveries.model_validate_json(response.content).items
+
+    def redeliver(self) -> list[WebhookDelivery]:
+        """Send the job's webhook again (same webhook-id: receivers deduplicate on it)."""
+        response = self.client.request("POST", f"{self.links.self}/webhooks/redeliver")
+        return WebhookDeliveries.model_validate_json(response.content).items
 
     def poster(self) -> bytes:
         """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""

@@ -46,6 +46,8 @@ class JobSpec(_Model):
     easing: str | None = None
     format: str | None = None
     thumbnail_width: int | None = None
+    webhook_url: str | None = None
+    retention_seconds: int | None = None
 
     def to_request(self) -> dict[str, Any]:
         """The fields to send: the ones set, unknown extras included."""
@@ -94,6 +96,17 @@ class JobLinks(_Model):
     poster: str | None = None
 
 
+class SignedLinks(_Model):
+    """Expiring links that need no key (``...?expires=...&signature=...``); ``thumbnails`` is
+    a template with ``{k}`` for the frame's index."""
+
+    events: str
+    video: str | None = None
+    sprite: str | None = None
+    vtt: str | None = None
+    thumbnails: str | None = None
+
+
 class JobInfo(_Model):
     """A job as ``GET /v1/jobs/{id}`` answers it."""
 
@@ -109,6 +122,9 @@ class JobInfo(_Model):
     updated_at: datetime
     output: JobOutput | None
     links: JobLinks
+    # From the accounts' version of the API on; None from a service before it.
+    expires_at: datetime | None = None
+    signed_links: SignedLinks | None = None
 
     @property
     def is_final(self) -> bool:
@@ -123,6 +139,43 @@ class JobList(_Model):
 class ThumbnailList(_Model):
     count: int
     items: list[str]
+
+
+class KeyInfo(_Model):
+    id: str
+    name: str
+    admin: bool
+
+
+class Me(_Model):
+    """``GET /v1/me``: whether the service asks for keys now, and the key of the request."""
+
+    auth: Literal["on", "off"]
+    key: KeyInfo | None
+
+
+class WebhookAttempt(_Model):
+    attempted_at: datetime
+    status_code: int | None
+    error: str | None
+    duration_seconds: float
+
+
+class WebhookDelivery(_Model):
+    """One event of a job's webhook and its attempts; ``id`` is the ``webhook-id`` header."""
+
+    id: str
+    type: str
+    url: str
+    state: Literal["pending", "delivered", "failed"]
+    attempts: list[WebhookAttempt]
+    next_attempt_at: datetime | None
+    created_at: datetime
+    delivered_at: datetime | None
+
+
+class WebhookDeliveries(_Model):
+    items: list[WebhookDelivery]
 
 
 class ProblemItem(_Model):
@@ -159,6 +212,12 @@ SCHEMAS: dict[str, type[BaseModel]] = {
     "JobLinks": JobLinks,
     "JobList": JobList,
     "ThumbnailList": ThumbnailList,
+    "SignedLinks": SignedLinks,
+    "KeyInfo": KeyInfo,
+    "Me": Me,
+    "WebhookAttempt": WebhookAttempt,
+    "WebhookDelivery": WebhookDelivery,
+    "WebhookDeliveries": WebhookDeliveries,
     "Problem": Problem,
     "ProblemItem": ProblemItem,
 }

@@ -2,10 +2,10 @@
 
 Subcommands: ``render`` (engine only, see :mod:`service.cli.render`), ``submit`` and ``jobs``
 (a service's client, see :mod:`service.cli.submit`, :mod:`service.cli.jobs`), ``serve``,
-``api``, ``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`) and ``openapi``
-(the HTTP API's document, see :mod:`service.cli.openapi`). Exit status 2 is a usage error or
-bad input (a service's refusal too), 1 an unexpected failure (or a failed job, or for
-``openapi --check`` a stale document).
+``api``, ``worker``, ``migrate`` (the service, see :mod:`service.cli.serve`), ``openapi``
+(the HTTP API's document, see :mod:`service.cli.openapi`) and ``keys`` (API keys, see
+:mod:`service.cli.keys`). Exit status 2 is a usage error or bad input (a service's refusal
+too), 1 an unexpected failure (or a failed job, or for ``openapi --check`` a stale document).
 
 ``python -m service.cli`` (:mod:`service.cli.__main__`) is how the service starts its child
 processes; each subcommand's module imports what it runs only in its handler, so that building
@@ -25,7 +25,7 @@ from collections.abc import Sequence
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from service.cli import jobs, openapi, render, serve, submit
+    from service.cli import jobs, keys, openapi, render, serve, submit
 
     parser = argparse.ArgumentParser(
         prog="overture",
@@ -38,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     jobs.add_parser(commands)
     serve.add_parsers(commands)
     openapi.add_parser(commands)
+    keys.add_parser(commands)
     return parser
 
 
