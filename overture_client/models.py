@@ -23,6 +23,19 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="allow", frozen=True)
 
 
+class SequenceStep(_Model):
+    """One step of a sequence (image k entering over image k-1); a field left out takes the
+    spec's own value."""
+
+    axis: str | None = None
+    direction: str | None = None
+    edge: str | None = None
+    sign: int | None = None
+    frames: int | None = None
+    hold: int | None = None
+    easing: str | None = None
+
+
 class JobSpec(_Model):
     """The overture to render, named like the command line's options; a field left out takes
     the service's default (the paper's choices). ``format`` is a plain string here, not the
@@ -44,7 +57,11 @@ class JobSpec(_Model):
     sign: int | None = None
     angles: list[float] | None = None
     easing: str | None = None
+    steps: list[SequenceStep] | None = None
     format: str | None = None
+    codec: str | None = None
+    crf: int | None = None
+    preset: str | int | None = None
     thumbnail_width: int | None = None
     webhook_url: str | None = None
     retention_seconds: int | None = None
@@ -74,6 +91,8 @@ class JobErrorInfo(_Model):
 
 class JobOutput(_Model):
     format: str
+    #: The index of the frame the poster shows (None from a service before posters).
+    poster: int | None = None
     width: int
     height: int
     frames: int
@@ -206,6 +225,7 @@ class Problem(_Model):
 SCHEMAS: dict[str, type[BaseModel]] = {
     "Job": JobInfo,
     "JobSpec": JobSpec,
+    "SequenceStep": SequenceStep,
     "Progress": Progress,
     "JobErrorInfo": JobErrorInfo,
     "JobOutput": JobOutput,

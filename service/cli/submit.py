@@ -17,7 +17,7 @@ from typing import Any
 
 from engine.errors import EngineError
 from engine.media.formats import FILE_FORMATS, output_format
-from service.cli.options import add_overture_options, spec_fields
+from service.cli.options import add_overture_options, output_fields, spec_fields
 from service.cli.remote import ProgressBar, UsageError, add_server_options, connect, run_reporting
 from service.cli.render import output_path_problem
 
@@ -37,6 +37,13 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     parser.add_argument("-o", "--output", metavar="OUT", help="the video file to write")
     add_overture_options(parser)
+    parser.add_argument(
+        "--poster",
+        type=Path,
+        metavar="FILE",
+        help="also download the poster, the first frame of the whole image (JPEG; PNG when "
+        "transparent)",
+    )
     add_server_options(parser)
     parser.add_argument(
         "--no-wait", action="store_true", help="print the job id once it is queued, and exit"
@@ -54,8 +61,8 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def job_spec(args: argparse.Namespace) -> dict[str, Any]:
-    """The job's spec from the command line: the overture's options given, the format of
-    ``-o``'s suffix, the thumbnail width when given."""
+    """The job's spec from the command line: the overture's and the output's options given
+    (codec, crf, preset, thumbnail width), the format of ``-o``'s suffix."""
     fields: dict[str, Any] = spec_fields(args)
     if args.output is not None:
         try:
@@ -66,8 +73,7 @@ def job_spec(args: argparse.Namespace) -> dict[str, Any]:
             suffixes = ", ".join("." + f for f in FILE_FORMATS)
             raise UsageError(f"a service writes one file: give -o a suffix ({suffixes})")
         fields["format"] = fmt
-    if args.thumbnail_width is not None:
-        fields["thumbnail_width"] = args.thumbnail_width
+    fields.update(output_fields(args))
     return fields
 
 
@@ -79,8 +85,8 @@ def run(args: argparse.Namespace) -> int:
 def submit(args: argparse.Namespace) -> int:
     if args.output is None and not args.no_wait:
         raise UsageError("the following argument is required: -o/--output (or --no-wait)")
-    if args.output is not None:
-        problem = output_path_problem(args.output)
+    for place in (args.output, args.poster):
+        problem = None if place is None else output_path_problem(place)
         if problem is not None:
             raise UsageError(problem)
     spec = job_spec(args)
@@ -104,9 +110,8 @@ def submit(args: argparse.Namespace) -> int:
         finally:
             bar.finish()
         written = job.download(args.output)
-        poster = getattr(args, "poster", None)  # an overture option where the engine has posters
-        if poster is not None:
-            Path(poster).write_bytes(job.poster())
+        if args.poster is not None:
+            args.poster.write_bytes(job.poster())
     output = job.output
     assert output is not None
     print(

@@ -38,18 +38,24 @@ def image(tmp_path: Path, png: Any) -> Path:
     return path
 
 
-def test_submit_renders_on_the_service_and_writes_the_output(
-    service: Any, image: Path, tmp_path: Path
+def test_submit_renders_a_sequence_on_the_service_and_writes_the_output(
+    service: Any, image: Path, tmp_path: Path, png: Any
 ) -> None:
-    out = tmp_path / "out.gif"
+    second = tmp_path / "second.png"
+    second.write_bytes(png(40, 30, 71))
+    out, poster = tmp_path / "out.gif", tmp_path / "poster.jpg"
     done = overture(
-        "submit", str(image), "--frames", "4", "--hold", "1", "--background-color", "red",
-        "--server", service.url, "-o", str(out),
+        "submit", str(image), str(second), "--frames", "4", "--hold", "1",
+        "--background-color", "red", "--poster", str(poster), "--server", service.url,
+        "-o", str(out),
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith(f"wrote {out}: 5 frames, 40x30")
+    # Two images: two overtures of 4 + 1 frames, the second over the first.
+    assert done.stdout.startswith(f"wrote {out}: 10 frames, 40x30")
     with Image.open(out) as gif:
-        assert (gif.n_frames, gif.size) == (5, (40, 30))
+        assert (gif.n_frames, gif.size) == (10, (40, 30))
+    with Image.open(poster) as still:
+        assert (still.format, still.size) == ("JPEG", (40, 30))
     # Not a terminal: one line per status for the log.
     assert "succeeded" in done.stderr.splitlines()[-1]
 
@@ -78,14 +84,24 @@ def test_on_a_terminal_the_progress_bar_shows_the_services_eta(
 
 
 def test_no_wait_then_the_jobs_commands(service: Any, image: Path, tmp_path: Path) -> None:
-    queued = overture("submit", str(image), "--frames", "3", "--no-wait", server=service.url)
+    queued = overture(
+        "submit", str(image), "--frames", "3", "--crf", "30", "--preset", "ultrafast",
+        "--no-wait", server=service.url,
+    )  # fmt: skip
     assert queued.returncode == 0, queued.stderr
     job_id = queued.stdout.strip()
     assert len(job_id) == 32
     wait_for(lambda: service.job(job_id)["status"] == "succeeded", timeout=60)
 
     got = overture("jobs", "get", job_id, server=service.url)
-    assert got.returncode == 0 and json.loads(got.stdout)["spec"]["frames"] == 3
+    assert got.returncode == 0
+    spec = json.loads(got.stdout)["spec"]
+    assert (spec["frames"], spec["crf"], spec["preset"], spec["format"]) == (
+        3,
+        30,
+        "ultrafast",
+        "mp4",
+    )
     listed = overture("jobs", "list", "--limit", "100", "--status", "succeeded", server=service.url)
     assert listed.returncode == 0 and any(
         line.startswith(job_id) for line in listed.stdout.splitlines()

@@ -92,6 +92,13 @@ def test_each_kind_of_input_is_uploaded(
     assert job.output.format == "gif"
 
 
+def test_a_list_of_foregrounds_is_a_sequence(client: Client, png: Any) -> None:
+    images = [png(32, 24, seed) for seed in (40, 41, 42)]
+    job = client.submit(images, spec={"frames": 3, "hold": 1, "format": "gif"}).wait(timeout=60)
+    assert job.output is not None and job.output.frames == 3 * 4
+    assert job.progress.frames_total == 12
+
+
 def test_get_and_list_with_its_pages(client: Client, png: Any) -> None:
     made = [client.submit(png(16, 16, seed), spec=SMALL).id for seed in range(5)]
     assert client.get(made[0]).id == made[0]
