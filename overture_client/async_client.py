@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import time
 from collections.abc import AsyncIterator, Awaitable, Callable, Sequence
 from pathlib import Path
@@ -185,14 +186,13 @@ class AsyncClient:
         return self._job(response) if response.status_code == 202 else job
 
     async def delete(self, job_id: str) -> None:
-        """Delete a job and its files (a queued or running one is canceled first)."""
-        for _ in range(2):
-            try:
-                response = await self.request("DELETE", f"/v1/jobs/{job_id}")
-            except NotFoundError:
-                return  # deleted by a retry of ours, or by someone else: gone all the same
-            if response.status_code == 204:
-                return
+        """Delete a job and its files (a queued or running one is canceled first); an unknown
+        job (or another key's) is :class:`NotFoundError`."""
+        response = await self.request("DELETE", f"/v1/jobs/{job_id}")
+        if response.status_code == 202:  # it was canceled: now delete it
+            # Deleted meanwhile by someone else: gone all the same.
+            with contextlib.suppress(NotFoundError):
+                await self.request("DELETE", f"/v1/jobs/{job_id}")
 
 
 class AsyncJob(JobView):

@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -184,14 +185,13 @@ class Client:
         return self._job(response) if response.status_code == 202 else job
 
     def delete(self, job_id: str) -> None:
-        """Delete a job and its files (a queued or running one is canceled first)."""
-        for _ in range(2):
-            try:
-                response = self.request("DELETE", f"/v1/jobs/{job_id}")
-            except NotFoundError:
-                return  # deleted by a retry of ours, or by someone else: gone all the same
-            if response.status_code == 204:
-                return
+        """Delete a job and its files (a queued or running one is canceled first); an unknown
+        job (or another key's) is :class:`NotFoundError`."""
+        response = self.request("DELETE", f"/v1/jobs/{job_id}")
+        if response.status_code == 202:  # it was canceled: now delete it
+            # Deleted meanwhile by someone else: gone all the same.
+            with contextlib.suppress(NotFoundError):
+                self.request("DELETE", f"/v1/jobs/{job_id}")
 
 
 class Job(JobView):

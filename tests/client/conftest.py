@@ -9,6 +9,10 @@ one with tight limits), a fault proxy in front of it, and small images.
     The same with ``OVERTURE_MAX_QUEUED_JOBS=1`` (a second queued job gets the service's own
     429 ``queue-full``) and ``OVERTURE_MAX_ATTEMPTS=1`` (a job whose worker is killed fails
     ``worker-lost`` at once).
+``auth_service``
+    The same with ``OVERTURE_AUTH=required`` (every request needs a key), at most 2 active
+    jobs per key, and webhooks allowed to loopback receivers; ``new_key(name)`` makes a key
+    with ``overture keys create`` and returns ``(key, webhook secret)``.
 ``proxy``
     A :class:`FaultProxy` in front of ``service`` (closed at teardown).
 ``png``
@@ -19,6 +23,7 @@ one with tight limits), a fault proxy in front of it, and small images.
 from __future__ import annotations
 
 import io
+import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -26,7 +31,7 @@ import numpy as np
 import pytest
 from fault_proxy import FaultProxy
 from PIL import Image
-from service_process import FAST_RECOVERY, ServiceProcess
+from service_process import FAST_RECOVERY, OVERTURE, REPO, ServiceProcess
 
 
 def _start(root: Path, env: dict[str, str]) -> ServiceProcess:
@@ -51,6 +56,40 @@ def limited_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Servic
         yield process.start()
     finally:
         process.close()
+
+
+@pytest.fixture(scope="session")
+def auth_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceProcess]:
+    env = {
+        "OVERTURE_AUTH": "required",
+        "OVERTURE_MAX_ACTIVE_JOBS_PER_KEY": "2",
+        "OVERTURE_WEBHOOK_ALLOW_PRIVATE": "true",
+        "OVERTURE_WEBHOOK_RETRY_SECONDS": "0.5",
+    }
+    process = _start(tmp_path_factory.mktemp("client-auth"), env)
+    try:
+        yield process.start()
+    finally:
+        process.close()
+
+
+@pytest.fixture
+def new_key(auth_service: ServiceProcess) -> Callable[[str], tuple[str, str]]:
+    def create(name: str) -> tuple[str, str]:
+        done = subprocess.run(
+            [*OVERTURE, "keys", "create", "--name", name],
+            cwd=REPO,
+            env=auth_service.env,
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert done.returncode == 0, done.stderr
+        key_line, secret_line = done.stdout.splitlines()[-2:]
+        assert key_line.startswith("key: ov_") and secret_line.startswith("webhook-secret: whsec_")
+        return key_line.split(": ", 1)[1], secret_line.split(": ", 1)[1]
+
+    return create
 
 
 @pytest.fixture

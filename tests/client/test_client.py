@@ -125,7 +125,8 @@ def test_cancel_a_running_job_and_delete_jobs(client: Client, png: Any) -> None:
     with pytest.raises(NotFoundError) as gone:
         client.get(long_job.id)
     assert gone.value.status == 404 and gone.value.slug == "not-found"
-    client.delete(long_job.id)  # already gone: nothing to do
+    with pytest.raises(NotFoundError):
+        client.delete(long_job.id)  # already gone
 
     running = client.submit(png(160, 120, 1), spec={"frames": 1500, "hold": 0, "format": "mp4"})
     client.delete(running.id)  # canceled, then deleted
