@@ -83,7 +83,18 @@ def test_on_a_terminal_the_progress_bar_shows_the_services_eta(
     assert text.rstrip().endswith("1500/1500 frames  succeeded")
 
 
-def test_no_wait_then_the_jobs_commands(service: Any, image: Path, tmp_path: Path) -> None:
+def in_process(capsys: Any, *args: str) -> tuple[int, str, str]:
+    """The same ``main`` as the installed command, in this process (no interpreter start)."""
+    from service.cli import main
+
+    status = main(list(args))
+    out, err = capsys.readouterr()
+    return status, out, err
+
+
+def test_no_wait_then_the_jobs_commands(
+    service: Any, image: Path, tmp_path: Path, capsys: Any, monkeypatch: Any
+) -> None:
     queued = overture(
         "submit", str(image), "--frames", "3", "--crf", "30", "--preset", "ultrafast",
         "--no-wait", server=service.url,
@@ -93,32 +104,32 @@ def test_no_wait_then_the_jobs_commands(service: Any, image: Path, tmp_path: Pat
     assert len(job_id) == 32
     wait_for(lambda: service.job(job_id)["status"] == "succeeded", timeout=60)
 
-    got = overture("jobs", "get", job_id, server=service.url)
-    assert got.returncode == 0
-    spec = json.loads(got.stdout)["spec"]
+    monkeypatch.setenv("OVERTURE_SERVER", service.url)
+    status, out, _ = in_process(capsys, "jobs", "get", job_id)
+    assert status == 0
+    spec = json.loads(out)["spec"]
     assert (spec["frames"], spec["crf"], spec["preset"], spec["format"]) == (
         3,
         30,
         "ultrafast",
         "mp4",
     )
-    listed = overture("jobs", "list", "--limit", "100", "--status", "succeeded", server=service.url)
-    assert listed.returncode == 0 and any(
-        line.startswith(job_id) for line in listed.stdout.splitlines()
-    )
-    out = tmp_path / "again.mp4"
-    downloaded = overture("jobs", "download", job_id, "-o", str(out), "--server", service.url)
-    assert downloaded.returncode == 0, downloaded.stderr
-    assert out.stat().st_size == service.job(job_id)["output"]["bytes"]
-    deleted = overture("jobs", "delete", job_id, server=service.url)
-    assert deleted.returncode == 0
-    missing = overture("jobs", "get", job_id, server=service.url)
-    assert missing.returncode == 2
-    assert missing.stderr.strip() == f"overture jobs get: error: no job {job_id!r}"
+    status, out, _ = in_process(capsys, "jobs", "list", "--limit", "100", "--status", "succeeded")
+    assert status == 0 and any(line.startswith(job_id) for line in out.splitlines())
+    target = tmp_path / "again.mp4"
+    assert in_process(capsys, "jobs", "download", job_id, "-o", str(target))[0] == 0
+    assert target.stat().st_size == service.job(job_id)["output"]["bytes"]
+    assert in_process(capsys, "jobs", "delete", job_id)[:2] == (0, f"deleted {job_id}\n")
+    status, _, err = in_process(capsys, "jobs", "get", job_id)
+    assert status == 2
+    assert err.strip() == f"overture jobs get: error: no job {job_id!r}"
+    running = service.submit(image.read_bytes(), {"frames": 1500, "hold": 0})
+    status, out, _ = in_process(capsys, "jobs", "cancel", running["id"])
+    assert status == 0 and out.split()[:2] == [running["id"], "canceled"]
 
 
 def test_a_refused_request_prints_the_problems_detail_and_exits_2(
-    service: Any, image: Path, tmp_path: Path
+    service: Any, image: Path, tmp_path: Path, capsys: Any, monkeypatch: Any
 ) -> None:
     refused = overture(
         "submit", str(image), "--frames", "1", "-o", str(tmp_path / "x.mp4"), server=service.url
@@ -132,10 +143,11 @@ def test_a_refused_request_prints_the_problems_detail_and_exits_2(
         (["-o", str(tmp_path / "frames")], "a service writes one file"),
         (["--server", service.url], "-o/--output"),
     ]:
-        mistake = overture("submit", str(image), *args)
-        assert mistake.returncode == 2
-        assert mistake.stderr.startswith("usage: overture submit")
-        assert message in mistake.stderr.splitlines()[-1]
+        monkeypatch.delenv("OVERTURE_SERVER", raising=False)
+        status, _, err = in_process(capsys, "submit", str(image), *args)
+        assert status == 2
+        assert err.startswith("usage: overture submit")
+        assert message in err.splitlines()[-1]
 
 
 def test_a_failed_job_exits_1_with_its_error(
