@@ -21,6 +21,8 @@ from service.cli.options import add_overture_options, output_fields, spec_fields
 from service.cli.remote import ProgressBar, UsageError, add_server_options, connect, run_reporting
 from service.cli.render import output_path_problem
 
+INTERRUPTED = 130
+
 
 def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``submit`` subcommand to ``subparsers`` (its handler is :func:`run`)."""
@@ -106,12 +108,20 @@ def submit(args: argparse.Namespace) -> int:
         bar = ProgressBar(sys.stderr)
         bar(job)
         try:
-            job.wait(timeout=args.timeout, on_progress=bar)
-        finally:
-            bar.finish()
-        written = job.download(args.output)
-        if args.poster is not None:
-            args.poster.write_bytes(job.poster())
+            try:
+                job.wait(timeout=args.timeout, on_progress=bar)
+            finally:
+                bar.finish()
+            written = job.download(args.output)
+            if args.poster is not None:
+                args.poster.write_bytes(job.poster())
+        except KeyboardInterrupt:
+            print(
+                f"{args.parser.prog}: interrupted; job {job.id} goes on "
+                f"(overture jobs cancel {job.id} stops it)",
+                file=sys.stderr,
+            )
+            return INTERRUPTED
     output = job.output
     assert output is not None
     print(

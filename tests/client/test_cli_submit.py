@@ -180,3 +180,34 @@ def test_a_failed_job_exits_1_with_its_error(
         + limited_service.job(job_id)["error"]["detail"]
     )
     assert not (tmp_path / "y.mp4").exists()
+
+
+def test_ctrl_c_leaves_the_job_running_and_says_how_to_stop_it(
+    limited_service: Any, tmp_path: Path
+) -> None:
+    big = tmp_path / "big.png"
+    Image.new("RGB", (320, 240), "navy").save(big)
+    command = overture(
+        "submit", str(big), "--frames", "1500", "--hold", "0", "-o", str(tmp_path / "z.mp4"),
+        server=limited_service.url, background=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+
+        def running() -> str | None:
+            jobs = limited_service.client.get("/v1/jobs?status=running").json()["items"]
+            return jobs[0]["id"] if jobs else None
+
+        job_id = wait_for(running, timeout=60, what="the submitted job to run")
+        command.send_signal(signal.SIGINT)
+        _, stderr = command.communicate(timeout=60)
+    finally:
+        if command.poll() is None:
+            command.kill()
+    assert command.returncode == 130
+    assert stderr.splitlines()[-1] == (
+        f"overture submit: interrupted; job {job_id} goes on "
+        f"(overture jobs cancel {job_id} stops it)"
+    )
+    assert limited_service.job(job_id)["status"] in ("running", "succeeded")
+    limited_service.client.delete(f"/v1/jobs/{job_id}")
