@@ -47,8 +47,9 @@ from overture_client.models import (
     Progress,
     SignedLinks,
     WebhookDelivery,
+    WebhookEvent,
 )
-from overture_client.webhooks import sign_webhook, verify_webhook
+from overture_client.webhooks import sign_webhook, verify_webhook, verify_webhook_event
 
 __all__ = [
     "ApiError",
@@ -83,7 +84,9 @@ __all__ = [
     "ValidationError",
     "WaitTimeout",
     "WebhookDelivery",
+    "WebhookEvent",
     "WebhookVerificationError",
     "sign_webhook",
     "verify_webhook",
+    "verify_webhook_event",
 ]

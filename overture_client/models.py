@@ -197,6 +197,15 @@ class WebhookDeliveries(_Model):
     items: list[WebhookDelivery]
 
 
+class WebhookEvent(_Model):
+    """A webhook delivery's body: ``type`` is ``job.succeeded``, ``job.failed`` or
+    ``job.canceled`` (a string, so that a later event type needs no new client)."""
+
+    type: str
+    timestamp: datetime
+    data: JobInfo
+
+
 class ProblemItem(_Model):
     field: str
     message: str
@@ -238,6 +247,7 @@ SCHEMAS: dict[str, type[BaseModel]] = {
     "WebhookAttempt": WebhookAttempt,
     "WebhookDelivery": WebhookDelivery,
     "WebhookDeliveries": WebhookDeliveries,
+    "WebhookEvent": WebhookEvent,
     "Problem": Problem,
     "ProblemItem": ProblemItem,
 }

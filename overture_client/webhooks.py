@@ -19,6 +19,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from overture_client.errors import WebhookVerificationError
+from overture_client.models import WebhookEvent
 
 SECRET_PREFIX = "whsec_"
 #: How far a delivery's timestamp may be from now, either way (a replay guard).
@@ -92,3 +93,18 @@ def verify_webhook(
         return json.loads(raw)
     except ValueError:
         raise WebhookVerificationError("the verified body is not JSON") from None
+
+
+def verify_webhook_event(
+    body: bytes | str,
+    headers: Mapping[str, str],
+    secret: str | bytes,
+    *,
+    tolerance: float = TOLERANCE_SECONDS,
+    now: float | None = None,
+) -> WebhookEvent:
+    """:func:`verify_webhook`, the body read as the service's :class:`WebhookEvent` (its
+    ``data`` the job, as ``GET /v1/jobs/{id}`` answers it)."""
+    return WebhookEvent.model_validate(
+        verify_webhook(body, headers, secret, tolerance=tolerance, now=now)
+    )

@@ -11,8 +11,9 @@ one with tight limits), a fault proxy in front of it, and small images.
     ``worker-lost`` at once).
 ``auth_service``
     The same with ``OVERTURE_AUTH=required`` (every request needs a key), at most 2 active
-    jobs per key, and webhooks allowed to loopback receivers; ``new_key(name)`` makes a key
-    with ``overture keys create`` and returns ``(key, webhook secret)``.
+    jobs and 120 requests a minute per key, and webhooks allowed to loopback receivers.
+``new_key(name)``
+    A key made with ``overture keys create`` on ``auth_service``: ``(key, webhook secret)``.
 ``proxy``
     A :class:`FaultProxy` in front of ``service`` (closed at teardown).
 ``png``
@@ -63,6 +64,7 @@ def auth_service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServicePr
     env = {
         "OVERTURE_AUTH": "required",
         "OVERTURE_MAX_ACTIVE_JOBS_PER_KEY": "2",
+        "OVERTURE_RATE_LIMIT_PER_MINUTE": "120",
         "OVERTURE_WEBHOOK_ALLOW_PRIVATE": "true",
         "OVERTURE_WEBHOOK_RETRY_SECONDS": "0.5",
     }

@@ -13,7 +13,14 @@ from typing import Any
 import pytest
 from service_process import REPO, wait_for
 
-from overture_client import AsyncClient, AuthenticationError, Client, NotFoundError
+from overture_client import (
+    AsyncClient,
+    AuthenticationError,
+    Client,
+    NotFoundError,
+    RateLimitedError,
+    RetryPolicy,
+)
 
 pytestmark = pytest.mark.e2e
 SMALL = {"frames": 3, "hold": 1, "format": "gif", "thumbnail_width": 16}
@@ -142,3 +149,26 @@ def test_overture_submit_with_a_key_and_without(
     job_id = with_env.stdout.strip()
     with Client(auth_service.url, api_key=key) as client:
         wait_for(lambda: client.get(job_id).status == "succeeded", timeout=60)
+
+
+def test_the_request_rate_limit_is_a_429_carrying_its_limit(
+    auth_service: Any, new_key: Any
+) -> None:
+    key, _ = new_key("rate")
+    # Retry-After is the rest of the minute's window: this client does not wait for it.
+    with Client(auth_service.url, api_key=key, retry=RetryPolicy(retries=0)) as client:
+        answered = 0
+        with pytest.raises(RateLimitedError) as limited:
+            for _ in range(400):
+                client.me()
+                answered += 1
+    assert answered >= 120
+    assert (limited.value.slug, limited.value.limit, limited.value.limit_value) == (
+        "rate-limited",
+        "rate_limit_per_minute",
+        120,
+    )
+    assert limited.value.retry_after is not None and 1 <= limited.value.retry_after <= 60
+    # The retry policy would wait for it, up to its bound, with a jitter of at most 10 %.
+    wait = RetryPolicy().delay(0, limited.value.retry_after)
+    assert wait is not None and limited.value.retry_after <= wait <= 1.1 * limited.value.retry_after
