@@ -289,32 +289,36 @@ class AsyncJob(JobView):
 
     async def download(self, path: str | Path, *, resumes: int = 5) -> Path:
         """Write the video to ``path`` (a folder: under the output's file name); the path
-        written. Streamed to ``<path>.part`` and renamed when whole; after a dropped
-        connection the rest is asked for with ``Range`` (and ``If-Range``, so a changed file
-        starts over), at most ``resumes`` times. Redirects are followed (without the API key
+        written. Streamed to ``<path>.part``, renamed when whole, removed on a failure; after a
+        dropped connection the rest is asked for with ``Range`` (and ``If-Range``, so a changed
+        file starts over), at most ``resumes`` times. Redirects are followed (without the API key
         when they leave the service's origin)."""
         target = download_target(Path(path), self.info)
         part = target.with_name(target.name + ".part")
         state = self.new_download()
-        # The file is written in the event loop's thread: chunks of 64 KiB to a local disk.
-        with part.open("wb") as out:
-            while True:
-                request = self.client._http.build_request(
-                    "GET", self.links.video, headers=state.headers()
-                )
-                response = await self.client.send(request, stream=True, follow_redirects=True)
-                cause: Exception | None = None
-                try:
-                    state.start(response, out)
-                    async for chunk in response.aiter_raw():
-                        state.write(out, chunk)
-                    if state.complete():
-                        break
-                except httpx.TransportError as exc:
-                    cause = exc
-                finally:
-                    await response.aclose()
-                state.dropped(resumes, cause)
+        # The file is written in the event loop's thread: network-sized chunks to a local disk.
+        try:
+            with part.open("wb") as out:
+                while True:
+                    request = self.client._http.build_request(
+                        "GET", self.links.video, headers=state.headers()
+                    )
+                    response = await self.client.send(request, stream=True, follow_redirects=True)
+                    cause: Exception | None = None
+                    try:
+                        state.start(response, out)
+                        async for chunk in response.aiter_raw():
+                            state.write(out, chunk)
+                        if state.complete():
+                            break
+                    except httpx.TransportError as exc:
+                        cause = exc
+                    finally:
+                        await response.aclose()
+                    state.dropped(resumes, cause)
+        except BaseException:
+            part.unlink(missing_ok=True)  # nothing half-written is left behind
+            raise
         part.replace(target)
         return target
 

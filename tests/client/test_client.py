@@ -134,7 +134,9 @@ def test_cancel_a_running_job_and_delete_jobs(client: Client, png: Any) -> None:
         client.get(running.id)
 
 
-def test_refusals_are_exceptions_carrying_the_problem(client: Client, png: Any) -> None:
+def test_refusals_are_exceptions_carrying_the_problem(
+    client: Client, png: Any, tmp_path: Path
+) -> None:
     with pytest.raises(ValidationError) as refused:
         client.submit(png(16, 16), spec={"frames": 1})
     assert (refused.value.status, refused.value.slug, refused.value.field) == (
@@ -155,8 +157,9 @@ def test_refusals_are_exceptions_carrying_the_problem(client: Client, png: Any) 
 
     queued = client.submit(png(160, 120, 2), spec={"frames": 1500, "hold": 0, "format": "mp4"})
     with pytest.raises(ConflictError) as early:
-        queued.download("never.mp4")
+        queued.download(tmp_path / "never.mp4")
     assert early.value.slug == "job-not-done"
+    assert list(tmp_path.iterdir()) == []  # no .part left behind
     client.delete(queued.id)
 
 
