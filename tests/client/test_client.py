@@ -6,6 +6,8 @@ carrying their problem."""
 from __future__ import annotations
 
 import io
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -171,3 +173,29 @@ def test_the_same_idempotency_key_gives_the_same_job(client: Client, png: Any) -
     with pytest.raises(ValidationError) as reused:
         client.submit(png(16, 16, 10), spec=SMALL, idempotency_key="client-test-key")
     assert reused.value.slug == "idempotency-key-reused"
+
+
+def test_the_client_works_without_pillow_numpy_or_the_project(
+    service: Any, png: Any, tmp_path: Path
+) -> None:
+    # A process where only httpx and pydantic (and the standard library) can be imported.
+    image = tmp_path / "in.png"
+    image.write_bytes(png(24, 16, 50))
+    script = f"""
+import sys
+class Blocked:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {{"PIL", "numpy", "engine", "service", "fastapi", "sqlalchemy"}}:
+            raise ImportError(f"{{name}} is not installed here")
+sys.meta_path.insert(0, Blocked())
+from overture_client import Client
+with Client({service.url!r}) as client:
+    job = client.submit(open({str(image)!r}, "rb").read(), spec={{"frames": 2, "format": "gif"}})
+    print(job.wait(timeout=60).download({str(tmp_path / "out.gif")!r}).stat().st_size)
+"""
+    done = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120,
+        cwd=Path(__file__).resolve().parents[2],
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert int(done.stdout) == (tmp_path / "out.gif").stat().st_size > 0
