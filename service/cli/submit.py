@@ -11,15 +11,19 @@ detail in one line, exit 2; the job failing: its error, exit 1 (see :mod:`servic
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from engine.errors import EngineError
 from engine.media.formats import FILE_FORMATS, output_format
 from service.cli.options import add_overture_options, output_fields, spec_fields
 from service.cli.remote import ProgressBar, UsageError, add_server_options, connect, run_reporting
 from service.cli.render import output_path_problem
+
+if TYPE_CHECKING:
+    from overture_client import Job
 
 INTERRUPTED = 130
 
@@ -39,6 +43,12 @@ def add_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     parser.add_argument("-o", "--output", metavar="OUT", help="the video file to write")
     add_overture_options(parser)
+    parser.add_argument(
+        "--thumbnails",
+        type=Path,
+        metavar="DIR",
+        help="also download a thumbnail per frame and sprite.jpg into DIR (as overture render)",
+    )
     parser.add_argument(
         "--poster",
         type=Path,
@@ -87,8 +97,8 @@ def run(args: argparse.Namespace) -> int:
 def submit(args: argparse.Namespace) -> int:
     if args.output is None and not args.no_wait:
         raise UsageError("the following argument is required: -o/--output (or --no-wait)")
-    for place in (args.output, args.poster):
-        problem = None if place is None else output_path_problem(place)
+    for place, folder in ((args.output, False), (args.thumbnails, True), (args.poster, False)):
+        problem = None if place is None else output_path_problem(place, folder=folder)
         if problem is not None:
             raise UsageError(problem)
     spec = job_spec(args)
@@ -113,6 +123,8 @@ def submit(args: argparse.Namespace) -> int:
             finally:
                 bar.finish()
             written = job.download(args.output)
+            if args.thumbnails is not None:
+                write_thumbnails(job, args.thumbnails)
             if args.poster is not None:
                 args.poster.write_bytes(job.poster())
         except KeyboardInterrupt:
@@ -129,3 +141,17 @@ def submit(args: argparse.Namespace) -> int:
         f"{output.fps:g} fps, {output.duration:.2f} s (job {job.id})"
     )
     return 0
+
+
+def write_thumbnails(job: Job, folder: Path) -> None:
+    """The job's thumbnails as ``{k:05d}.<suffix>`` and its sprite as ``sprite.jpg`` in
+    ``folder``, the names ``overture render --thumbnails`` gives them."""
+    from overture_client import NotFoundError
+    from overture_client.inputs import media_type_of
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for k, data in enumerate(job.thumbnails()):
+        (folder / f"{k:05d}{media_type_of(data)[1]}").write_bytes(data)
+    # A sheet that would pass the service's sprite limits is not made (404): none to write.
+    with contextlib.suppress(NotFoundError):
+        (folder / "sprite.jpg").write_bytes(job.sprite())

@@ -47,7 +47,7 @@ def test_submit_renders_a_sequence_on_the_service_and_writes_the_output(
     done = overture(
         "submit", str(image), str(second), "--frames", "4", "--hold", "1",
         "--background-color", "red", "--poster", str(poster), "--server", service.url,
-        "-o", str(out),
+        "--thumbnails", str(tmp_path / "thumbs"), "-o", str(out),
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     # Two images: two overtures of 4 + 1 frames, the second over the first.
@@ -56,6 +56,8 @@ def test_submit_renders_a_sequence_on_the_service_and_writes_the_output(
         assert (gif.n_frames, gif.size) == (10, (40, 30))
     with Image.open(poster) as still:
         assert (still.format, still.size) == ("JPEG", (40, 30))
+    names = sorted(p.name for p in (tmp_path / "thumbs").iterdir())
+    assert names == [f"{k:05d}.jpg" for k in range(10)] + ["sprite.jpg"]
     # Not a terminal: one line per status for the log.
     assert "succeeded" in done.stderr.splitlines()[-1]
 
