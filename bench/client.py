@@ -80,6 +80,18 @@ def with_command(url: str, image: Path, spec: dict[str, object], out: Path) -> N
         raise SystemExit(f"overture submit failed: {done.stderr}")
 
 
+def command_start(url: str, job_id: str) -> float:
+    """Seconds of ``overture jobs get ID``: one GET, so about the command's own start."""
+    started = time.perf_counter()
+    done = subprocess.run(
+        [str(Path(sys.executable).parent / "overture"), "jobs", "get", job_id, "--server", url],
+        capture_output=True,
+        cwd=REPO,
+    )
+    assert done.returncode == 0, done.stderr
+    return time.perf_counter() - started
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--rounds", type=int, default=5)
@@ -89,6 +101,7 @@ def main() -> None:
     spec: dict[str, object] = {"frames": args.frames, "hold": 0, "format": "mp4"}
     ways = {"httpx by hand": by_hand, "Client": with_library, "overture submit": with_command}
     times: dict[str, list[float]] = {name: [] for name in ways}
+    starts: list[float] = []
     with tempfile.TemporaryDirectory() as folder:
         root = Path(folder)
         image = root / "sunrise-1080p.png"
@@ -109,6 +122,9 @@ def main() -> None:
                     ways[name](url, image, spec, out)
                     times[name].append(time.perf_counter() - started)
                     assert out.stat().st_size > 0
+                with httpx.Client(base_url=url) as http:
+                    last = http.get("/v1/jobs", params={"limit": 1}).json()["items"][0]["id"]
+                starts.append(command_start(url, last))
         finally:
             bench_service.stop_service(proc)  # type: ignore[attr-defined]
     base = statistics.median(times["httpx by hand"])
@@ -116,6 +132,8 @@ def main() -> None:
     for name, values in times.items():
         median = statistics.median(values)
         print(f"{name:>16}: median {median:6.3f} s   ratio {median / base:5.3f}x to httpx by hand")
+    start = statistics.median(starts)
+    print(f"the command's own start (overture jobs get, one GET): median {start:6.3f} s")
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 The same overture options as ``overture render`` (one definition: :mod:`service.cli.options`),
 sent as the job's spec; the output format follows ``-o``'s suffix as in ``render``. Uploads
 the images, follows the job's event stream with a progress bar (its ETA is the service's),
-downloads the video to ``-o`` and exits 0. The service refusing the request: its problem's
+downloads the video to ``-o`` (and with ``--thumbnails DIR`` / ``--poster FILE`` those, as
+``render`` writes them) and exits 0. The service refusing the request: its problem's
 detail in one line, exit 2; the job failing: its error, exit 1 (see :mod:`service.cli.remote`).
 ``--no-wait`` prints the job id and exits.
 """
