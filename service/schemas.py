@@ -11,6 +11,7 @@ are read from the engine's dataclasses and the thumbnail width range from :class
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from pathlib import PurePosixPath
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -123,6 +124,14 @@ class Job(BaseModel):
     updated_at: datetime
     output: JobOutput | None
     links: JobLinks
+    foreground_name: str | None = Field(
+        default=None,
+        description="The uploaded foreground's file name, for display only (at most 120 "
+        "characters, no path); null when the client gave none.",
+    )
+    background_name: str | None = Field(
+        default=None, description="The uploaded background's file name, as foreground_name."
+    )
 
 
 class JobList(BaseModel):
@@ -174,8 +183,13 @@ def job_links(job_id: str) -> JobLinks:
     )
 
 
-def video_filename(job_id: str, format: str) -> str:
-    return f"overture-{job_id}{OUTPUT_FORMATS[format].suffix}"
+def video_filename(job_id: str, format: str, foreground_name: str | None = None) -> str:
+    """The download's name: ``<foreground's stem>-overture.<ext>`` (``chelsea-overture.mp4``)
+    when the upload had a name, else ``overture-<job id>.<ext>``."""
+    suffix = OUTPUT_FORMATS[format].suffix
+    stem = PurePosixPath(foreground_name).stem if foreground_name else ""
+    stem = "".join(ch for ch in stem if ch not in '"\\').strip(" .")[:80]
+    return f"{stem}-overture{suffix}" if stem else f"overture-{job_id}{suffix}"
 
 
 def _time(seconds: float | None) -> datetime | None:
@@ -210,7 +224,9 @@ def job_from_record(record: JobRecord, now: float) -> Job:
             fps=out["fps"],
             duration=out["duration"],
             bytes=out["bytes"],
-            filename=video_filename(record.id, out["format"]),
+            filename=video_filename(
+                record.id, out["format"], record.inputs.get("foreground_name")
+            ),
         )
     error = None
     if record.error is not None:
@@ -235,4 +251,6 @@ def job_from_record(record: JobRecord, now: float) -> Job:
         updated_at=_time(record.updated_at),  # type: ignore[arg-type]
         output=output,
         links=job_links(record.id),
+        foreground_name=record.inputs.get("foreground_name"),
+        background_name=record.inputs.get("background_name"),
     )

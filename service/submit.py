@@ -61,6 +61,8 @@ class ImageUpload:
     role: str
     data: bytes
     info: ImageInfo
+    #: The file name the client gave, made safe for display only (:func:`display_name`).
+    name: str | None = None
 
     @property
     def extension(self) -> str:
@@ -70,6 +72,25 @@ class ImageUpload:
     @property
     def size(self) -> tuple[int, int]:
         return (self.info.width, self.info.height)
+
+
+#: The longest file name a job keeps for display (longer ones keep their end: the extension).
+MAX_NAME_CHARS = 120
+
+
+def display_name(filename: str | None) -> str | None:
+    """The upload's file name as a label, never a path: the last component of either kind of
+    slash, without control characters, at most :data:`MAX_NAME_CHARS` (None when empty).
+
+    Only shown to people (the page's library, the download name's stem); files are always
+    stored under names of the job's own (:class:`service.files.JobFiles`)."""
+    if not filename:
+        return None
+    base = filename.replace("\\", "/").rsplit("/", 1)[-1]
+    clean = "".join(ch for ch in base if ch.isprintable()).strip()
+    if clean in ("", ".", ".."):
+        return None
+    return clean if len(clean) <= MAX_NAME_CHARS else "…" + clean[-(MAX_NAME_CHARS - 1) :]
 
 
 @dataclass(frozen=True)
@@ -194,11 +215,41 @@ def parse_spec(text: str | None) -> JobRequest:
     try:
         return JobRequest.from_mapping(data)
     except EngineError as exc:
+        errors = field_errors(data) or [{"field": exc.field or "spec", "message": exc.message}]
         raise ValidationFailed(
-            exc.message, field=exc.field or "spec", value=_jsonable(exc.value)
+            exc.message,
+            field=errors[0]["field"],
+            errors=errors,
+            value=_jsonable(exc.value),
         ) from None
     except (TypeError, ValueError) as exc:  # a value of a kind the engine did not expect
         raise ValidationFailed(f"invalid spec: {exc}", field="spec") from None
+
+
+# Fields whose rules depend on another one: each is checked together with its partner.
+_CHECKED_TOGETHER: dict[str, tuple[str, ...]] = {
+    "width": ("width", "height"),
+    "height": ("width", "height"),
+    "edge": ("axis", "edge"),
+}
+
+
+def field_errors(data: dict[str, Any]) -> list[dict[str, str]]:
+    """Every invalid field of ``data`` at once, not only the first the engine meets: each
+    field is validated alone (with the field it depends on), so ``frames=1, hold=-1, fps=0``
+    names all three. Empty when no field is invalid by itself (a rule across fields)."""
+    errors: dict[str, str] = {}
+    for name in data:
+        together = _CHECKED_TOGETHER.get(name, (name,))
+        try:
+            JobRequest.from_mapping({key: data[key] for key in together if key in data})
+        except EngineError as exc:
+            field = exc.field or name
+            if field in together and field not in errors:
+                errors[field] = exc.message
+        except (TypeError, ValueError) as exc:
+            errors.setdefault(name, f"invalid value: {exc}")
+    return [{"field": field, "message": message} for field, message in errors.items()]
 
 
 def _jsonable(value: object) -> Any:
@@ -372,6 +423,8 @@ def store_job(
     try:
         for upload in uploads:
             inputs[upload.role] = _write_input(files, upload)
+            if upload.name is not None:
+                inputs[f"{upload.role}_name"] = upload.name
         job, created = store.create(
             request.to_mapping(),
             inputs,

@@ -113,7 +113,7 @@ async def video(
         request,
         folder / output["video"],
         MEDIA_TYPES[output["format"]],
-        filename=video_filename(job.id, output["format"]),
+        filename=video_filename(job.id, output["format"], job.inputs.get("foreground_name")),
         disposition="inline" if inline else "attachment",
     )
 

@@ -34,7 +34,7 @@ from service.errors import (
     ValidationFailed,
     as_service_error,
 )
-from service.submit import ImageUpload, JobForm
+from service.submit import ImageUpload, JobForm, display_name
 
 FILE_FIELDS: tuple[str, ...] = ("foreground", "background")
 TEXT_FIELDS: tuple[str, ...] = ("spec",)
@@ -181,4 +181,4 @@ async def _image(part: object, role: str, max_pixels: int) -> ImageUpload | None
         info = await run_in_threadpool(probe_image, data, max_pixels)
     except EngineError as exc:  # too many pixels (limit-exceeded), not an image (invalid-image)
         raise as_service_error(exc, field=role) from None
-    return ImageUpload(role=role, data=data, info=info)
+    return ImageUpload(role=role, data=data, info=info, name=display_name(part.filename))

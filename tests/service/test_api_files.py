@@ -64,7 +64,9 @@ def test_finished_job_describes_its_output(finished: Finished) -> None:
     assert job["finished_at"] is not None and job["error"] is None
     out = job["output"]
     assert out["format"] == "mp4" and out["frames"] == 8 and out["fps"] == 10
-    assert out["filename"] == f"overture-{finished.id}.mp4"
+    # Named after the uploaded foreground (foreground.png): foreground-overture.mp4.
+    assert out["filename"] == "foreground-overture.mp4"
+    assert job["foreground_name"] == "foreground.png"
     assert out["duration"] == pytest.approx(0.8)
 
 
@@ -73,7 +75,7 @@ def test_video_is_the_mp4_with_its_frames(finished: Finished) -> None:
     assert response.status_code == 200
     assert response.headers["content-type"] == "video/mp4"
     assert response.headers["content-disposition"] == (
-        f'attachment; filename="overture-{finished.id}.mp4"'
+        'attachment; filename="foreground-overture.mp4"'
     )
     assert response.headers["accept-ranges"] == "bytes"
     assert response.headers["etag"] and response.headers["last-modified"]
@@ -102,7 +104,7 @@ def test_head_of_a_missing_thumbnail_or_job_is_404(finished: Finished) -> None:
 def test_video_inline(finished: Finished) -> None:
     response = finished.client.get(finished.base + "/video?inline=1")
     assert response.headers["content-disposition"].startswith("inline;")
-    assert f"overture-{finished.id}.mp4" in response.headers["content-disposition"]
+    assert "foreground-overture.mp4" in response.headers["content-disposition"]
 
 
 @pytest.mark.parametrize(
@@ -270,7 +272,7 @@ def test_other_formats_have_their_type_and_extension(client, fmt: str, media_typ
     response = client.get(f"/v1/jobs/{job_id}/video")
     assert response.status_code == 200
     assert response.headers["content-type"] == media_type
-    assert f'filename="overture-{job_id}.{fmt}"' in response.headers["content-disposition"]
+    assert f'filename="foreground-overture.{fmt}"' in response.headers["content-disposition"]
     if fmt == "zip":
         assert len(zipfile.ZipFile(io.BytesIO(response.content)).namelist()) == 4
     else:
