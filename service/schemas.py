@@ -224,9 +224,7 @@ def job_from_record(record: JobRecord, now: float) -> Job:
             fps=out["fps"],
             duration=out["duration"],
             bytes=out["bytes"],
-            filename=video_filename(
-                record.id, out["format"], record.inputs.get("foreground_name")
-            ),
+            filename=video_filename(record.id, out["format"], record.inputs.get("foreground_name")),
         )
     error = None
     if record.error is not None:

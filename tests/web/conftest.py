@@ -130,7 +130,7 @@ def make_page(browser, server_url: str, page_errors: PageErrors):
         page.on("pageerror", lambda exc: page_errors.append(f"uncaught: {exc}"))
         page.on("console", lambda msg: _console(msg, page_errors))
         page.goto("/")
-        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.angle")
+        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.frames")
         return page
 
     yield open_page
@@ -162,7 +162,8 @@ def _pattern(width: int, height: int, seed: int, floor: int = 0) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Small input files: two 96x64 RGB PNGs, a 192x128 picture, an HTML page named bad.png."""
+    """Input files: two 96x64 RGB PNGs, a 192x128 picture (also as chelsea.png), a 4000x2100
+    one (huge.png), an HTML page named bad.png."""
     folder = tmp_path_factory.mktemp("web-images")
     paths = {
         "foreground": folder / "foreground.png",
@@ -176,6 +177,11 @@ def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     paths["bad"].write_text("<!doctype html><html><body>not an image</body></html>\n")
     paths["picture"] = folder / "picture.png"
     _picture(192, 128).save(paths["picture"])
+    paths["chelsea"] = folder / "chelsea.png"  # a name the download is named after
+    _picture(192, 128).save(paths["chelsea"])
+    # Over the default max_output_pixels (8294400) by itself: the service refuses it.
+    paths["huge"] = folder / "huge.png"
+    Image.new("RGB", (4000, 2100), (40, 90, 160)).save(paths["huge"])
     return paths
 
 

@@ -1,23 +1,28 @@
 """The front end in a real browser (Debian's chromium) against the real ``overture serve``.
 
-What a person does on the page: choose images (picker or drag and drop), set options or a
-paper preset, judge the instant preview, submit, watch the progress, play the result, hover the
-timeline, browse the frames, download, reopen and delete jobs; with the keyboard, on a phone.
+What a person does on the page (issue 14): drop, paste or choose an image, judge the live
+preview of the whole overture, pick a preset card, render, trust the progress (through an
+outage: the service process is really stopped and started again), play the result, browse its
+frames, download it, edit its settings again, and keep a library; with the keyboard alone, on
+a phone, in the dark theme; axe-core finds no serious or critical violation in each state.
+One service and one browser serve every test but the outage's (which needs its own process).
 """
 
 from __future__ import annotations
 
 import base64
-import io
 import json
+import re
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+from axe_playwright_python.sync_playwright import Axe
 from PIL import Image
+from service_process import FAST_RECOVERY, ServiceProcess
 
+from engine.frames import render_frame
 from engine.schedule import skew_angles
 from engine.spec import OvertureSpec
 
@@ -90,38 +95,67 @@ def canvas_pixels(page) -> np.ndarray:
     return np.array(data["px"], np.uint8).reshape(data["h"], data["w"], 4)
 
 
-def set_angle(page, degrees: int) -> None:
-    """Move the preview slider (the keyboard's way is tested on its own, and is slower)."""
-    page.get_by_label("Angle φ").fill(str(degrees))
+def show_frame(page, k: int) -> None:
+    """Pause the preview on frame k (its scrubber, as a person drags it)."""
+    preview_settled(page)
+    page.get_by_label("Preview frame").fill(str(k))
     page.wait_for_function(
-        f"() => document.getElementById('preview-canvas').dataset.angle === '{degrees}'"
+        f"() => document.getElementById('preview-canvas').dataset.frame === '{k}'"
     )
 
 
-def drop_file(page, zone_id: str, path: Path) -> None:
-    """Drag and drop a file onto a drop zone (a DataTransfer holding a File, as the OS gives)."""
+def choose_foreground(page, path: Path) -> None:
+    page.locator("#f-foreground").set_input_files(path)
+    page.wait_for_function(
+        "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
+    )
+
+
+def drop_file(page, selector: str, path: Path) -> None:
+    """Drag and drop a file onto an element (a DataTransfer holding a File, as the OS gives)."""
     page.evaluate(
-        """([zoneId, b64, name]) => {
+        """([selector, b64, name]) => {
             const bytes = Uint8Array.from(atob(b64), (ch) => ch.charCodeAt(0));
             const transfer = new DataTransfer();
             transfer.items.add(new File([bytes], name, {type: 'image/png'}));
-            const zone = document.getElementById(zoneId);
+            const target = document.querySelector(selector);
             for (const type of ['dragenter', 'dragover', 'drop']) {
-                zone.dispatchEvent(new DragEvent(type, {dataTransfer: transfer, bubbles: true,
-                                                        cancelable: true}));
+                target.dispatchEvent(new DragEvent(type, {dataTransfer: transfer, bubbles: true,
+                                                          cancelable: true}));
             }
         }""",
-        [zone_id, base64.b64encode(path.read_bytes()).decode(), path.name],
+        [selector, base64.b64encode(path.read_bytes()).decode(), path.name],
     )
 
 
-def api_post(page, server_url: str, files: dict[str, Path], spec: dict):
-    multipart = {
-        name: {"name": path.name, "mimeType": "image/png", "buffer": path.read_bytes()}
-        for name, path in files.items()
-    }
-    multipart["spec"] = json.dumps(spec)
-    return page.request.post(f"{server_url}/v1/jobs", multipart=multipart)
+def fill(page, **values) -> None:
+    for name, value in values.items():
+        control = page.locator(f"#f-{name}")
+        if control.evaluate("(el) => el.tagName") == "SELECT":
+            control.select_option(str(value))
+        else:
+            control.fill(str(value))
+
+
+def open_advanced(page) -> None:
+    page.evaluate("document.getElementById('advanced').open = true")
+
+
+def render_button(page):
+    return page.get_by_role("button", name=re.compile(r"^Render"))
+
+
+def wait_final(page, timeout: float = 60_000) -> str:
+    page.wait_for_function(
+        "() => ['succeeded', 'failed', 'canceled']"
+        ".includes(document.getElementById('progress-panel').dataset.status)",
+        timeout=timeout,
+    )
+    return page.locator("#progress-panel").get_attribute("data-status")
+
+
+def current_job_id(page) -> str:
+    return page.evaluate("decodeURIComponent(location.hash.slice('#job='.length))")
 
 
 def wait_job(page, server_url: str, job_id: str, timeout: float = 90) -> dict:
@@ -134,468 +168,612 @@ def wait_job(page, server_url: str, job_id: str, timeout: float = 90) -> dict:
         time.sleep(0.2)  # polling interval of the status condition
 
 
-def wait_until_rendered(page) -> None:
-    """Wait for the progress panel to show a final status; it must be success."""
-    page.wait_for_function(
-        "() => ['succeeded', 'failed', 'canceled']"
-        ".includes(document.getElementById('progress-panel').dataset.status)",
-        timeout=60_000,
-    )
-    assert page.locator("#progress-panel").get_attribute("data-status") == "succeeded", (
-        page.locator("#general-message").text_content()
-    )
-
-
-def wait_for_own_preview(page) -> None:
-    page.wait_for_function(
-        "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
-    )
-
-
-def no_horizontal_scroll(page) -> None:
-    widths = page.evaluate(
-        "({scroll: document.documentElement.scrollWidth, view: window.innerWidth})"
-    )
-    assert widths["scroll"] <= widths["view"], widths
-
-
-# The page as it loads.
-
-
-def test_page_offers_every_option_with_the_api_defaults(page):
-    values = page.evaluate(
-        """() => Object.fromEntries([...document.getElementById('job-form').elements]
-              .filter((el) => el.name && el.type !== 'file').map((el) => [el.name, el.value]))"""
-    )
-    assert values == {
-        "background_color": "#000000",
-        "axis": "vertical",
-        "direction": "in",
-        "edge": "left",
-        "sign": "1",
-        "easing": "linear",
-        "angles": "",
-        "frames": "24",
-        "hold": "12",
-        "lead": "0",
-        "fps": "24",
-        "interpolation": "nearest",
-        "composite": "mask",
-        "fit": "contain",
-        "format": "mp4",
-        "width": "",
-        "height": "",
-        "thumbnail_width": "160",
-    }
-    assert page.evaluate(
-        "[...document.getElementById('f-format').options].map((o) => o.value)"
-    ) == ["mp4", "webm", "avi", "gif", "zip"]
-    page.get_by_label("Axis").select_option("horizontal")
-    assert page.evaluate("[...document.getElementById('f-edge').options].map((o) => o.value)") == [
-        "top",
-        "bottom",
+def axe_check(page, state: str) -> None:
+    """axe-core finds no serious or critical violation in this state of the page."""
+    results = Axe().run(page)
+    bad = [
+        (v["id"], v["impact"], [n["target"] for n in v["nodes"]][:3])
+        for v in results.response["violations"]
+        if v["impact"] in ("serious", "critical")
     ]
-    assert page.get_by_label("Fixed edge").input_value() == "top"
+    assert bad == [], f"{state}: {bad}"
 
 
-def test_every_control_has_a_label_and_is_reachable_by_keyboard(page):
-    unlabelled = page.evaluate(
-        """() => [...document.querySelectorAll('input, select, textarea, button, [role=slider]')]
-              .filter((el) => !(el.labels && el.labels.length) && !el.getAttribute('aria-label')
-                              && !el.textContent.trim())
-              .map((el) => el.id || el.outerHTML.slice(0, 80))"""
+def relative_luminance(rgb) -> float:
+    def channel(c):
+        c = c / 255
+        return c / 12.92 if c <= 0.03928 else ((c + 0.055) / 1.055) ** 2.4
+
+    r, g, b = (channel(c) for c in rgb)
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b
+
+
+def contrast(a, b) -> float:
+    la, lb = sorted((relative_luminance(a), relative_luminance(b)), reverse=True)
+    return (la + 0.05) / (lb + 0.05)
+
+
+def css_rgb(text: str) -> tuple[int, int, int]:
+    return tuple(int(float(v)) for v in re.findall(r"[\d.]+", text)[:3])
+
+
+@pytest.fixture
+def errors_of(page_errors):
+    return page_errors
+
+
+def new_page(browser, server_url, page_errors, *, width=1440, height=900, **options):
+    context = browser.new_context(
+        base_url=server_url, viewport={"width": width, "height": height}, **options
     )
-    assert unlabelled == []
-    reached = set()
-    page.locator("body").focus()
-    for _ in range(60):
-        page.keyboard.press("Tab")
-        reached.add(page.evaluate("document.activeElement.id || document.activeElement.innerText"))
-    for wanted in [
-        "f-foreground",
-        "f-background",
-        "f-background_color",
-        "f-axis",
-        "f-frames",
-        "f-format",
-        "f-thumbnail_width",
-        "submit",
-        "preview-angle",
-        "Paper movie 1",
-    ]:
-        assert wanted in reached, wanted
-    # The slider moves by the arrow keys, and the preview follows.
-    slider = page.get_by_label("Angle φ")
-    slider.focus()
-    slider.press("ArrowLeft")
-    slider.press("ArrowLeft")
-    page.wait_for_function("() => document.getElementById('preview-canvas').dataset.angle === '58'")
-    # The focused control shows a ring.
-    page.get_by_role("button", name="Paper movie 1").focus()
-    page.keyboard.press("Shift+Tab")
-    page.keyboard.press("Tab")
-    outline = page.evaluate("getComputedStyle(document.activeElement).outlineStyle")
-    assert outline == "solid"
-
-
-def test_paper_presets_fill_the_form_by_keyboard(page):
-    page.get_by_role("button", name="Paper movie 1").focus()
-    page.keyboard.press("Enter")
-    form = page.locator("#job-form")
-    assert form.get_by_label("Axis").input_value() == "vertical"
-    assert form.get_by_label("Direction").input_value() == "in"
-    assert form.get_by_label("Skew frames (N1)").input_value() == "7"
-    assert form.get_by_label("Hold frames (N2)").input_value() == "3"
-    assert form.get_by_label("Lead frames").input_value() == "0"
-    assert form.get_by_label("Background colour").input_value() == "#ff0000"
-    assert "= 10 frames" in page.locator("#frame-summary").text_content()
-
-    page.get_by_role("button", name="Paper movie 2").focus()
-    page.keyboard.press(" ")
-    assert form.get_by_label("Lead frames").input_value() == "3"
-    assert form.get_by_label("Skew frames (N1)").input_value() == "7"
-    assert form.get_by_label("Hold frames (N2)").input_value() == "3"
-    assert form.get_by_label("Composite").input_value() == "paper-xor"
-    assert "= 13 frames" in page.locator("#frame-summary").text_content()
-    assert "needs a background image" in page.locator("#preset-note").text_content()
-
-
-# The instant preview against the paper's equations.
-
-
-@pytest.mark.parametrize(
-    ("axis", "edge", "sign", "phi"),
-    [("vertical", "left", 1, 30), ("horizontal", "bottom", -1, 20), ("vertical", "right", -1, 75)],
-)
-def test_preview_is_the_papers_shear_over_the_colour(page, images, axis, edge, sign, phi):
-    fg = np.asarray(Image.open(images["foreground"]).convert("RGB"))
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    wait_for_own_preview(page)
-    page.get_by_label("Background colour").fill("#ff0000")
-    page.get_by_label("Axis").select_option(axis)
-    page.get_by_label("Fixed edge").select_option(edge)
-    page.get_by_label("Sign").select_option(str(sign))
-    set_angle(page, phi)
-    shown = canvas_pixels(page)
-    expected = reference_frame(fg, phi, axis, edge, sign, color=(255, 0, 0))
-    assert shown.shape == (64, 96, 4)
-    np.testing.assert_array_equal(shown[..., :3], expected)
-    assert (shown[..., 3] == 255).all()
-
-
-def test_preview_changes_with_the_slider_and_composites_a_dropped_background(page, images):
-    fg = np.asarray(Image.open(images["foreground"]).convert("RGB"))
-    bg = np.asarray(Image.open(images["background"]).convert("RGB"))
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    drop_file(page, "background-zone", images["background"])
-    page.wait_for_function("() => document.getElementById('background-preview').complete")
-    assert page.locator("#background-preview").is_visible()
-    assert page.get_by_role("button", name="Remove background image").is_visible()
-
-    set_angle(page, 60)
-    at_60 = canvas_pixels(page)
-    np.testing.assert_array_equal(
-        at_60[..., :3], reference_frame(fg, 60, "vertical", "left", 1, background=bg)
+    page = context.new_page()
+    page.set_default_timeout(15_000)
+    page.on("pageerror", lambda exc: page_errors.append(f"uncaught: {exc}"))
+    page.on(
+        "console",
+        lambda m: (
+            page_errors.append(f"console: {m.text}")
+            if m.type == "error" and not m.text.startswith("Failed to load resource")
+            else None
+        ),
     )
-    set_angle(page, 45)
-    at_45 = canvas_pixels(page)
-    assert (at_45 != at_60).any()
-    np.testing.assert_array_equal(
-        at_45[..., :3], reference_frame(fg, 45, "vertical", "left", 1, background=bg)
-    )
-    page.get_by_label("Composite").select_option("paper-xor")
-    page.wait_for_function(
-        "() => document.getElementById('preview-canvas').dataset.composite === 'paper-xor'"
-    )
-    xor = canvas_pixels(page)
-    np.testing.assert_array_equal(
-        xor[..., :3],
-        reference_frame(fg, 45, "vertical", "left", 1, background=bg, composite="paper-xor"),
-    )
-    # The paper's artefact: a zero channel of the foreground lets the background through.
-    assert (xor != at_45).any()
+    page.goto("/")
+    page.wait_for_function("() => document.getElementById('preview-canvas').dataset.frames")
+    return page
 
 
-@pytest.mark.parametrize(
-    ("frames", "direction", "easing"), [(4, "in", "linear"), (5, "out", "ease-in")]
-)
-def test_playing_the_preview_steps_through_the_engines_skew_angles(page, frames, direction, easing):
-    form = page.locator("#job-form")
-    form.get_by_label("Skew frames (N1)").fill(str(frames))
-    form.get_by_label("Direction").select_option(direction)
-    form.get_by_label("Easing").select_option(easing)
-    play = page.get_by_role("button", name="Play the skew frames")
-    play.focus()  # the edit's change event fires here
-    # Let the redraws the edit asked for happen, then record every angle drawn from now on.
+# One finished render, shared by the tests of the result (a desktop page and its requests).
+
+
+@pytest.fixture(scope="module")
+def finished(browser, server_url, images):
+    errors: list[str] = []
+    page = new_page(browser, server_url, errors)
+    requests: list[str] = []
+    posts: list[dict] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.on(
+        "request",
+        lambda r: posts.append(r.headers) if r.method == "POST" and "/v1/jobs" in r.url else None,
+    )
+    choose_foreground(page, images["chelsea"])
+    fill(page, background_color="#202830", frames=4, hold=2, fps=12, format="mp4")
+    open_advanced(page)
+    fill(page, thumbnail_width=80)
+    button = render_button(page)
+    assert (button.text_content() or "").startswith("Render")
     page.evaluate(
-        """async () => {
-            await new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)));
-            const canvas = document.getElementById('preview-canvas');
-            window.shownAngles = [];
-            new MutationObserver(() => window.shownAngles.push(Number(canvas.dataset.angle)))
-                .observe(canvas, {attributes: true, attributeFilter: ['data-angle']});
-        }"""
+        "() => { window.focused = []; document.addEventListener('focusin',"
+        " (e) => window.focused.push(e.target.id)); }"
     )
-    play.press("Enter")
-    page.get_by_role("button", name="Stop").wait_for()
-    play.wait_for()
-    spec = OvertureSpec(frames=frames, direction=direction, easing=easing)
-    np.testing.assert_allclose(page.evaluate("window.shownAngles"), skew_angles(spec), atol=0.01)
+    # Three submits as fast as they come: two clicks and the form's own submit (Enter).
+    page.evaluate(
+        """() => { const b = document.getElementById('submit'); b.click(); b.click();
+                   document.getElementById('job-form').requestSubmit(); }"""
+    )
+    page.get_by_role("progressbar").wait_for(state="attached")
+    status = wait_final(page)
+    focus_after_submit = page.evaluate("window.focused.includes('progress-panel')")
+    job_id = current_job_id(page)
+    page.get_by_role("option", name="Frame 6 of 6").wait_for()
+    yield {
+        "page": page,
+        "requests": requests,
+        "posts": posts,
+        "job_id": job_id,
+        "status": status,
+        "focus_after_submit": focus_after_submit,
+        "errors": errors,
+    }
+    page.context.close()
+    assert not errors, errors
 
 
-# Refusals, shown next to the field concerned.
+# Defect 8 (and what should be: one job per submit, with an Idempotency-Key).
 
 
-def test_submitting_without_a_foreground_asks_for_one_without_a_request(page):
+def test_fast_clicks_make_one_job_with_an_idempotency_key(finished, server_url):
+    assert finished["status"] == "succeeded"
+    assert len(finished["posts"]) == 1, finished["posts"]
+    assert finished["posts"][0].get("idempotency-key")
+    page = finished["page"]
+    listed = page.request.get(f"{server_url}/v1/jobs?limit=100").json()["items"]
+    assert [j["id"] for j in listed if j["foreground_name"] == "chelsea.png"] == [
+        finished["job_id"]
+    ]
+
+
+# Defect 3: focus moves to the progress on submit and to the result at the end; the strip is
+# one Tab stop with the arrow keys inside.
+
+
+def test_focus_follows_the_render_and_the_strip_is_one_tab_stop(finished):
+    page = finished["page"]
+    assert finished["focus_after_submit"]
+    assert page.evaluate("document.activeElement.id") == "result-panel"
+    strip = page.locator("#thumb-strip")
+    tabbable = page.evaluate(
+        """() => [...document.querySelectorAll('#thumb-strip, #thumb-strip *')]
+              .filter((el) => el.tabIndex >= 0).length"""
+    )
+    assert tabbable == 1
+    strip.focus()
+    strip.press("Home")
+    strip.press("ArrowRight")
+    strip.press("ArrowRight")
+    assert page.get_by_role("option", name="Frame 3 of 6").get_attribute("aria-selected") == "true"
+    page.wait_for_function(
+        "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
+    )
+    strip.press("End")
+    assert page.get_by_role("option", name="Frame 6 of 6").get_attribute("aria-selected") == "true"
+
+
+# Defect 4 and the result: the poster frame at rest, the controls, the download's name.
+
+
+def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, server_url):
+    page = finished["page"]
+    page.locator(f"#job-list [data-job-id='{finished['job_id']}'] [data-action='open']").click()
+    page.wait_for_function("() => document.getElementById('result-video').readyState >= 2")
+    # frames 4, hold 2, in: frame 3 (the skew at 0 degrees) shows the whole picture.
+    page.wait_for_function(
+        "() => Math.abs(document.getElementById('result-video').currentTime - 3.5 / 12) < 0.01"
+    )
+    video = page.locator("#result-video")
+    assert video.evaluate("(v) => v.paused && v.loop")
+    assert "/thumbnails/3" in video.get_attribute("poster")
+    page.get_by_role("button", name="Previous frame").click()
+    page.wait_for_function(
+        "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
+    )
+    page.get_by_role("button", name="Next frame").click()
+    page.get_by_label("Playback speed").select_option("0.5")
+    assert video.evaluate("(v) => v.playbackRate") == 0.5
+    page.get_by_role("button", name="Loop").click()
+    assert not video.evaluate("(v) => v.loop")
+    page.get_by_role("button", name="Loop").click()
+    assert page.get_by_role("button", name="Full screen").is_enabled()
+    with page.expect_download() as download:
+        page.get_by_role("link", name=re.compile("^Download")).click()
+    assert download.value.suggested_filename == "chelsea-overture.mp4"
+    assert Path(download.value.path()).stat().st_size > 0
+
+
+# Defect 9: the strip is drawn from the sprite sheet, not one request per frame.
+
+
+def test_the_strip_comes_from_the_sprite_sheet(finished):
+    page = finished["page"]
+    thumbs = [u for u in finished["requests"] if re.search(r"/thumbnails/\d+$", u)]
+    assert len(set(thumbs)) <= 1, thumbs  # the poster only (the player's and the library's)
+    assert any(u.endswith("/sprite.jpg") for u in finished["requests"])
+    assert page.locator("#thumb-strip").get_attribute("data-source") == "sprite"
+    tile = page.get_by_role("option", name="Frame 2 of 6")
+    assert "sprite.jpg" in tile.evaluate("(t) => t.style.backgroundImage")
+
+
+# Defect 5: the percentage (progressbar, title) and no "about less than a second".
+
+
+def test_progress_has_a_percentage_in_the_bar_and_the_title(finished):
+    page = finished["page"]
+    page.wait_for_function("() => document.title.startsWith('Done')")
+    bar = page.locator("#progress-bar[role=progressbar]")
+    assert bar.get_attribute("aria-valuenow") == "100"
+    assert page.locator("#progress-percent").text_content() == "100%"
+    assert "less than a second" not in page.content()
+
+
+# Defect 10: the library shows a picture, the file name, a status of its own colour; "Edit
+# these settings" restores the spec and the images.
+
+
+def test_library_items_and_edit_these_settings(finished):
+    page = finished["page"]
+    item = page.locator(f"#job-list [data-job-id='{finished['job_id']}']")
+    item.wait_for()
+    assert item.locator(".job-name").text_content() == "chelsea.png"
+    assert item.locator(".job-picture img").evaluate("(i) => i.complete && i.naturalWidth > 0")
+    assert item.locator(".status").text_content() == "Done"
+    colours = page.evaluate(
+        """() => Object.fromEntries(['queued', 'running', 'succeeded', 'failed', 'canceled']
+              .map((s) => { const e = document.createElement('span');
+                  e.className = `status status-${s}`; document.body.append(e);
+                  const c = getComputedStyle(e).color; e.remove(); return [s, c]; }))"""
+    )
+    assert len(set(colours.values())) == 5, colours
+    fill(page, frames=9)
+    page.get_by_role("button", name="Edit these settings").click()
+    assert page.locator("#f-frames").input_value() == "4"
+    assert page.locator("#f-hold").input_value() == "2"
+    assert page.locator("#f-fps").input_value() == "12"
+    assert page.locator("#f-background_color").input_value() == "#202830"
+    assert page.locator("#foreground-name").text_content() == "chelsea.png"
+
+
+def test_axe_finished(finished):
+    axe_check(finished["page"], "finished")
+
+
+# Defect 6: every invalid field at once, in the browser before any upload; a sane summary.
+
+
+def test_every_invalid_field_is_reported_at_once_without_an_upload(make_page, images):
+    page = make_page(1440, 900)
     posts = []
     page.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
-    page.get_by_role("button", name="Render overture").click()
-    error = page.locator("#error-foreground")
-    error.wait_for(state="visible")
-    assert "foreground" in error.text_content()
+    choose_foreground(page, images["foreground"])
+    fill(page, frames=1, hold=-1, fps=0)
+    assert "-1" not in page.locator("#frame-summary").text_content()
+    render_button(page).click()
+    summary = page.locator("#error-summary")
+    summary.wait_for()
+    assert page.evaluate("document.activeElement.id") == "error-summary"
+    texts = {f: page.locator(f"#error-{f}").text_content() for f in ("frames", "hold", "fps")}
+    assert "Skew frames must be a whole number from 2 to 2000" in texts["frames"]
+    assert "Held frames must be a whole number from 0" in texts["hold"]
+    assert "Frames per second must be a number from 0.01 to 240" in texts["fps"]
+    for field in ("frames", "hold", "fps"):
+        assert page.locator(f"#f-{field}").get_attribute("aria-invalid") == "true"
+    assert summary.locator("li").count() == 3
     assert posts == []
+    axe_check(page, "error")
 
 
-def test_a_file_that_is_no_image_shows_the_services_error_at_the_foreground(page, images):
-    page.get_by_label("Foreground image").set_input_files(images["bad"])
-    with page.expect_response(
-        lambda r: r.url.endswith("/v1/jobs") and r.request.method == "POST"
-    ) as answer:
-        page.get_by_role("button", name="Render overture").click()
-    assert answer.value.status == 422
-    assert answer.value.headers["content-type"].startswith("application/problem+json")
-    problem = answer.value.json()
-    assert problem["type"].endswith("/invalid-image")
-
-    error = page.locator("#error-foreground")
-    error.wait_for(state="visible")
-    shown = error.text_content()
-    assert problem["detail"] in shown or any(
-        e["message"] in shown for e in problem.get("errors", []) if e["field"] == "foreground"
+def test_the_service_reports_every_invalid_field_at_once(page, images, server_url):
+    answer = page.request.post(
+        f"{server_url}/v1/jobs",
+        multipart={
+            "foreground": {
+                "name": "f.png",
+                "mimeType": "image/png",
+                "buffer": images["foreground"].read_bytes(),
+            },
+            "spec": json.dumps({"frames": 1, "hold": -1, "fps": 0}),
+        },
     )
-    assert page.get_by_label("Foreground image").get_attribute("aria-invalid") == "true"
+    assert answer.status == 422
+    assert {e["field"] for e in answer.json()["errors"]} == {"frames", "hold", "fps"}
+
+
+# Defect 7: the service's refusals in plain words, at the field.
+
+
+def test_service_refusals_are_shown_in_plain_words(make_page, images):
+    page = make_page(1440, 900)
+    page.locator("#f-foreground").set_input_files(images["bad"])
+    render_button(page).click()
+    page.wait_for_function(
+        "() => document.getElementById('error-foreground').textContent.includes('not a picture')"
+    )
+    error = page.locator("#error-foreground")
+    assert "is not a picture the service can read" in error.text_content()
+    page.locator("#f-foreground").set_input_files(images["huge"])
+    choose_wait = "() => document.getElementById('foreground-name').textContent === 'huge.png'"
+    page.wait_for_function(choose_wait)
+    render_button(page).click()
+    page.wait_for_function(
+        "() => document.getElementById('error-foreground').textContent.includes('megapixels')"
+    )
+    text = page.locator("#error-foreground").text_content()
+    assert "The video would be 4000 × 2100 pixels" in text and "pixels is over" not in text
     assert page.locator("#progress-panel").is_hidden()
 
 
-def test_a_bad_spec_value_shows_the_services_error_at_its_field(page, images, server_url):
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    page.get_by_label("Skew frames (N1)").fill("1")
-    page.get_by_role("button", name="Render overture").click()
-    error = page.locator("#error-frames")
-    error.wait_for(state="visible")
-    assert "frames" in error.text_content()
-    assert page.get_by_label("Skew frames (N1)").get_attribute("aria-invalid") == "true"
-    assert page.locator("#error-foreground").is_hidden()
+# Defect 11: labels that fit, a visible focus ring, a skip link that goes somewhere, quiet
+# announcements, and a file dropped anywhere is taken.
 
 
-# A render from start to finish.
-
-
-def test_render_progress_player_frames_sprite_hover_and_download(
-    page, images, server_url, screenshot
-):
-    requests = []
-    page.on("request", lambda request: requests.append(request.url))
-    page.get_by_label("Foreground image").set_input_files(images["picture"])
-    page.get_by_label("Background colour").fill("#202830")
-    form = page.locator("#job-form")
-    form.get_by_label("Skew frames (N1)").fill("4")
-    form.get_by_label("Hold frames (N2)").fill("2")
-    form.get_by_label("Frames per second").fill("12")
-    form.get_by_label("Thumbnail width").fill("80")
-    set_angle(page, 40)
-    page.get_by_role("button", name="Render overture").click()
-
-    wait_until_rendered(page)
-    bar = page.locator("#progress-bar")
-    assert bar.evaluate("(b) => [b.value, b.max]") == [6, 6]
-    assert "6 of 6 frames" in page.locator("#progress-text").text_content()
-    assert any(url.endswith("/events") for url in requests), "the event stream was not used"
-
-    video = page.locator("#result-video")
-    page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
-    meta = video.evaluate("(v) => ({d: v.duration, w: v.videoWidth, h: v.videoHeight})")
-    assert abs(meta["d"] - 6 / 12) <= 1 / 12 + 1e-3, meta
-    assert (meta["w"], meta["h"]) == (192, 128)
-    assert video.evaluate("(v) => v.currentSrc").endswith("/video?inline=1")
-
-    strip = page.locator("#thumb-strip .strip-frame img")
+def test_labels_fit_focus_ring_contrast_skip_link_and_drop_anywhere(make_page, images):
+    page = make_page(1440, 900)
+    open_advanced(page)
+    cut = page.evaluate(
+        """() => { const c = document.createElement('canvas').getContext('2d');
+            return [...document.querySelectorAll('#job-form select')].flatMap((s) => {
+              c.font = getComputedStyle(s).font;
+              const room = s.clientWidth - 34;  // padding and the arrow
+              return [...s.options].filter((o) => c.measureText(o.text).width > room)
+                                   .map((o) => `${s.id}: ${o.text}`); }); }"""
+    )
+    assert cut == []
+    page.keyboard.press("Tab")
+    assert page.evaluate("document.activeElement.className") == "skip-link"
+    page.keyboard.press("Enter")
+    assert page.evaluate("document.activeElement.id") == "stage"
+    page.keyboard.press("Tab")
+    ring = page.evaluate(
+        "() => { const s = getComputedStyle(document.activeElement);"
+        " return [s.outlineStyle, s.outlineWidth, s.outlineColor]; }"
+    )
+    assert ring[0] == "solid" and float(ring[1].rstrip("px")) >= 2
+    # The ring is drawn 2 px outside the control: over the page or a panel.
+    for background in ("--bg", "--panel"):
+        colour = page.evaluate(
+            f"getComputedStyle(document.documentElement).getPropertyValue('{background}')"
+        )
+        assert contrast(css_rgb(ring[2]), hex_rgb(colour)) >= 3, background
+    live = page.evaluate(
+        "[...document.querySelectorAll('[aria-live], [role=status], [role=alert]')]"
+        ".map((e) => e.id)"
+    )
+    assert set(live) <= {"announcer", "connection-banner"}, live
+    drop_file(page, ".site-header", images["foreground"])
     page.wait_for_function(
-        "() => [...document.querySelectorAll('#thumb-strip img')]"
-        ".filter((i) => i.naturalWidth).length === 6"
+        "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
     )
-    assert strip.count() == 6
-    page.get_by_role("button", name="Frame 3 of 6").click()
-    assert page.locator("#frame-large").is_visible()
-    assert page.locator("#frame-large figcaption").text_content().startswith("Frame 3 of 6")
+    assert page.url.split("#")[0].endswith("/")  # still the page, not the dropped file
+    assert page.locator("#foreground-name").text_content() == "foreground.png"
+    drop_file(page, "#background-source", images["background"])
     page.wait_for_function(
-        "() => { const v = document.getElementById('result-video');"
-        " return Math.abs(v.currentTime - 2.5 / 12) < 0.01 && !v.seeking && v.readyState >= 2; }"
+        "() => document.getElementById('background-name').textContent === 'background.png'"
     )
 
-    job_id = page.evaluate("decodeURIComponent(location.hash.slice('#job='.length))")
-    vtt = page.request.get(f"{server_url}/v1/jobs/{job_id}/thumbnails.vtt").text()
-    cues = [line for line in vtt.splitlines() if "#xywh=" in line]
-    assert len(cues) == 6
-    track = page.locator("#scrub-track")
-    box = track.bounding_box()
-    track.hover(position={"x": box["width"] * 0.7, "y": box["height"] / 2})  # t = 0.35 s: frame 4
-    tip = page.locator("#scrub-tip")
-    tip.wait_for(state="visible")
-    x, y, w, h = (int(v) for v in cues[4].split("#xywh=")[1].split(","))
-    tile = page.locator("#scrub-tile").evaluate(
-        "(t) => ({img: t.style.backgroundImage, pos: t.style.backgroundPosition,"
-        " w: t.style.width, h: t.style.height})"
-    )
-    assert "sprite.jpg" in tile["img"]
-    assert tile["pos"] == f"{-x}px {-y}px"
-    assert (tile["w"], tile["h"]) == (f"{w}px", f"{h}px")
-    screenshot(page, "finished.png", readme=True)
 
-    page.get_by_role("button", name="Play", exact=True).click()
-    page.wait_for_function("() => document.getElementById('result-video').ended")
-    assert page.get_by_role("button", name="Play", exact=True).is_visible()
+def hex_rgb(text: str) -> tuple[int, int, int]:
+    text = text.strip().lstrip("#")
+    return tuple(int(text[i : i + 2], 16) for i in (0, 2, 4))
 
-    # The timeline by keyboard: Home, then one frame on; its tile shows as on hover.
-    track.focus()
-    track.press("Home")
-    track.press("ArrowRight")
-    page.wait_for_function(
-        "() => Math.abs(document.getElementById('result-video').currentTime - 1.5 / 12) < 0.01"
-    )
-    assert "frame 2 of 6" in track.get_attribute("aria-valuetext")
-    x, y, _, _ = (int(v) for v in cues[1].split("#xywh=")[1].split(","))
-    assert page.locator("#scrub-tile").evaluate("(t) => t.style.backgroundPosition") == (
-        f"{-x}px {-y}px"
-    )
 
-    with page.expect_download() as download:
-        page.get_by_role("link", name="Download").click()
-    assert download.value.suggested_filename == f"overture-{job_id}.mp4"
-    saved = download.value.path()
-    assert Path(saved).stat().st_size > 0
-
-    item = page.locator(f"#job-list [data-job-id='{job_id}']")
-    item.wait_for()
-    assert item.get_attribute("data-status") == "succeeded"
+# What it should be: the preview plays the whole overture, follows every control, with the
+# engine's interpolation.
 
 
 @pytest.mark.parametrize(
-    ("preset", "background", "total", "index"),
-    [("Paper movie 1", False, 10, 2), ("Paper movie 2", True, 13, 5)],
+    ("axis", "edge", "sign", "interpolation", "k"),
+    [
+        ("vertical", "left", 1, "nearest", 2),
+        ("horizontal", "bottom", -1, "bilinear", 3),
+        ("vertical", "right", -1, "bicubic", 1),
+    ],
 )
-def test_paper_movie_renders_the_frame_the_preview_showed(
-    page, images, server_url, preset, background, total, index
-):
-    """The presets end to end, and the preview's shear and composite equal to the engine's,
-    pixel for pixel: the paper's figures 6 and 8 are the 60 degree frames, the 3rd of movie 1
-    (over red) and the 6th of movie 2 (paper-xor over an image)."""
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    if background:
-        page.get_by_label("Background image").set_input_files(images["background"])
-        page.locator("#background-preview").wait_for()
-    page.get_by_role("button", name=preset).click()
-    page.get_by_label("Format").select_option("zip")  # PNG frames: lossless, comparable
-    set_angle(page, 60)
-    shown = canvas_pixels(page)[..., :3]
-    page.get_by_role("button", name="Render overture").click()
-    wait_until_rendered(page)
-    assert f"{total} of {total} frames" in page.locator("#progress-text").text_content()
-    page.locator("#thumb-strip .strip-frame").nth(total - 1).wait_for()
-    assert page.locator("#thumb-strip .strip-frame").count() == total
-    assert "zip" in page.locator("#player-note").text_content()
-
-    href = page.get_by_role("link", name="Download").get_attribute("href")
-    archive = zipfile.ZipFile(io.BytesIO(page.request.get(f"{server_url}{href}").body()))
-    names = sorted(archive.namelist())
-    assert len(names) == total
-    frame = np.asarray(Image.open(io.BytesIO(archive.read(names[index]))).convert("RGB"))
-    np.testing.assert_array_equal(frame, shown)
-
-
-def test_progress_falls_back_to_polling_when_the_event_stream_fails(page, images):
-    page.route("**/events", lambda route: route.abort())  # a proxy that refuses streams
-    polls = []
-    page.on(
-        "request",
-        lambda r: polls.append(r.url) if r.method == "GET" and "/v1/jobs/" in r.url else None,
+def test_preview_frame_equals_the_engines(page, images, axis, edge, sign, interpolation, k):
+    fg = np.asarray(Image.open(images["foreground"]).convert("RGB"))
+    choose_foreground(page, images["foreground"])
+    open_advanced(page)
+    fill(
+        page,
+        background_color="#ff0000",
+        axis=axis,
+        edge=edge,
+        sign=sign,
+        interpolation=interpolation,
+        frames=6,
+        hold=2,
+        lead=1,
     )
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    form = page.locator("#job-form")
-    form.get_by_label("Skew frames (N1)").fill("2")
-    form.get_by_label("Hold frames (N2)").fill("0")
-    page.get_by_role("button", name="Render overture").click()
-    wait_until_rendered(page)
-    job_id = page.evaluate("decodeURIComponent(location.hash.slice('#job='.length))")
-    assert any(url.endswith(f"/v1/jobs/{job_id}") for url in polls)
-    assert page.locator("#progress-bar").evaluate("(b) => [b.value, b.max]") == [2, 2]
+    show_frame(page, k + 1)  # after the one lead frame
+    shown = canvas_pixels(page)[..., :3].astype(int)
+    spec = OvertureSpec(
+        axis=axis,
+        edge=edge,
+        sign=sign,
+        interpolation=interpolation,
+        frames=6,
+        hold=2,
+        lead=1,
+        background_color="#ff0000",
+    )
+    expected = np.asarray(render_frame(fg, None, spec, float(skew_angles(spec)[k]))).astype(int)
+    assert shown.shape == expected.shape
+    assert np.abs(shown - expected).max() <= (0 if interpolation == "nearest" else 2)
 
 
-def test_cancel_a_running_job_from_the_progress_panel(page, images):
-    # Long enough (1900 frames of 1280 x 720) that it is still running when the button is
-    # pressed; the worker stops between frames.
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    form = page.locator("#job-form")
-    form.get_by_label("Skew frames (N1)").fill("1900")
-    form.get_by_label("Hold frames (N2)").fill("0")
-    form.get_by_role("spinbutton", name="Width (px, optional)").fill("1280")
-    form.get_by_role("spinbutton", name="Height (px, optional)").fill("720")
-    page.get_by_role("button", name="Render overture").click()
+def test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops(page, images):
+    choose_foreground(page, images["foreground"])
+    fill(page, frames=3, hold=2, lead=2, fps=20)
+    preview_settled(page)
+    assert page.locator("#preview-canvas").get_attribute("data-frames") == "7"
+    seen = page.evaluate(
+        """() => new Promise((done) => {
+            const c = document.getElementById('preview-canvas'); const seen = [];
+            const t0 = performance.now();
+            new MutationObserver(() => {
+                seen.push([Number(c.dataset.frame), performance.now() - t0]);
+                if (seen.length >= 12) done(seen); })
+              .observe(c, {attributes: true, attributeFilter: ['data-frame']}); })"""
+    )
+    order = [k for k, _ in seen]
+    assert any(a > b for a, b in zip(order, order[1:], strict=False)), order  # it loops
+    assert set(order) == set(range(7)), order
+    elapsed = (seen[-1][1] - seen[0][1]) / (len(seen) - 1)
+    assert 30 <= elapsed <= 80, elapsed  # 50 ms a frame at 20 fps
+
+
+def test_presets_are_cards_with_a_selected_state(page):
+    cards = page.locator("#preset-cards .card")
+    assert cards.count() >= 4
+    assert (
+        page.get_by_role("button", name=re.compile("^Skew in")).get_attribute("aria-pressed")
+        == "true"
+    )
+    page.get_by_role("button", name=re.compile("^Paper movie 1")).click()
+    assert (
+        page.get_by_role("button", name=re.compile("^Paper movie 1")).get_attribute("aria-pressed")
+        == "true"
+    )
+    assert (
+        page.get_by_role("button", name=re.compile("^Skew in")).get_attribute("aria-pressed")
+        == "false"
+    )
+    assert page.locator("#f-frames").input_value() == "7"
+    assert "10 frames in all" in page.locator("#frame-summary").text_content()
+    assert not page.locator("#advanced").evaluate("(d) => d.open")
+    assert page.locator("#f-sign").is_hidden()
+
+
+# Defect 2 and the phone: the preview first, Render in reach, the progress in view after it.
+
+
+def test_phone_preview_first_and_progress_in_view_after_render(
+    browser, server_url, images, page_errors
+):
+    page = new_page(browser, server_url, page_errors, width=375, height=812)
+    stage, form = (page.locator(s).bounding_box() for s in ("#stage", "#job-form"))
+    assert stage["y"] < form["y"]
+    choose_foreground(page, images["foreground"])
+    fill(page, frames=2, hold=0)
+    page.mouse.wheel(0, 2000)
+    box = page.locator("#submit").bounding_box()
+    assert box["y"] >= 0 and box["y"] + box["height"] <= 812
+    render_button(page).click()
+    page.get_by_role("progressbar").wait_for()
+    page.wait_for_function(
+        """() => { const r = document.getElementById('progress-bar').getBoundingClientRect();
+                   const bar = document.getElementById('render-bar').getBoundingClientRect();
+                   return r.top >= 0 && r.bottom <= bar.top; }"""
+    )
+    assert wait_final(page) == "succeeded"
+    widths = page.evaluate("({s: document.documentElement.scrollWidth, v: innerWidth})")
+    assert widths["s"] <= widths["v"], widths
+    page.context.close()
+
+
+def test_no_layout_shift_at_820_px(browser, server_url, images, page_errors):
+    page = new_page(browser, server_url, page_errors, width=820, height=1000)
+    page.evaluate(
+        """() => { window.shift = 0; new PerformanceObserver((list) => {
+              for (const e of list.getEntries()) window.shift += e.value; })
+            .observe({type: 'layout-shift', buffered: true}); }"""
+    )
+    choose_foreground(page, images["picture"])
+    preview_settled(page)
+    page.evaluate("() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r)))")
+    assert page.evaluate("window.shift") < 0.05
+    page.context.close()
+
+
+def test_dark_theme_and_reduced_motion(browser, server_url, page_errors):
+    page = new_page(browser, server_url, page_errors, color_scheme="dark", reduced_motion="reduce")
+    bg = css_rgb(page.evaluate("getComputedStyle(document.body).backgroundColor"))
+    assert relative_luminance(bg) < 0.05, bg
+    assert page.locator("#preview-canvas").get_attribute("data-playing") == "false"
+    axe_check(page, "empty (dark)")
+    page.context.close()
+
+
+def test_axe_empty_and_rendering_states(page, images):
+    axe_check(page, "empty")
+    choose_foreground(page, images["foreground"])
+    open_advanced(page)
+    fill(page, frames=1900, hold=0, width=1280, height=720)
+    render_button(page).click()
     page.wait_for_function(
         "() => document.getElementById('progress-panel').dataset.status === 'running'",
         timeout=60_000,
     )
-    page.get_by_role("button", name="Cancel this job").click()
-    page.wait_for_function(
-        "() => ['succeeded', 'failed', 'canceled']"
-        ".includes(document.getElementById('progress-panel').dataset.status)",
-        timeout=60_000,
-    )
-    assert page.locator("#progress-panel").get_attribute("data-status") == "canceled"
-    assert "canceled" in page.locator("#general-message").text_content()
-    assert page.get_by_role("button", name="Cancel this job").is_hidden()
-    assert page.locator("#result-panel").is_hidden()
+    axe_check(page, "rendering")
+    assert "%" in page.title()
+    # Defect 8: cancelling the current job from the library leaves no stale "queued" words.
+    job_id = current_job_id(page)
+    page.locator(f"#job-list [data-job-id='{job_id}'] [data-action='cancel']").click()
+    assert wait_final(page) == "canceled"
+    assert "canceled" in page.locator("#progress-note").text_content()
+    assert "queued" not in page.locator("#progress-panel").text_content().lower()
 
 
-def test_reopen_and_delete_a_job_on_a_phone(make_page, images, server_url, screenshot):
-    page = make_page(375, 740)
-    answer = api_post(
-        page,
-        server_url,
-        {"foreground": images["foreground"]},
-        {"frames": 2, "hold": 0, "fps": 24, "thumbnail_width": 32},
+def test_delete_can_be_undone_then_happens(page, images, server_url):
+    answer = page.request.post(
+        f"{server_url}/v1/jobs",
+        multipart={
+            "foreground": {
+                "name": "undo-me.png",
+                "mimeType": "image/png",
+                "buffer": images["foreground"].read_bytes(),
+            },
+            "spec": json.dumps({"frames": 2, "hold": 0, "thumbnail_width": 32}),
+        },
     )
-    assert answer.status == 202, answer.text()
     job_id = answer.json()["id"]
-    job = wait_job(page, server_url, job_id)
-    assert job["status"] == "succeeded", job["error"]
-
-    page.get_by_role("button", name="Refresh").click()
-    page.get_by_role("button", name=f"Open job {job_id}").click()
-    page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
-    duration = page.locator("#result-video").evaluate("(v) => v.duration")
-    assert abs(duration - 2 / 24) <= 1 / 24 + 1e-3
-    page.wait_for_function("() => document.querySelectorAll('#thumb-strip img').length === 2")
-    no_horizontal_scroll(page)
-    screenshot(page, "phone.png")
-
-    page.get_by_role("button", name=f"Delete job {job_id}").click()
-    page.locator(f"#job-list [data-job-id='{job_id}']").wait_for(state="detached")
-    assert page.request.get(f"{server_url}/v1/jobs/{job_id}").status == 404
-    assert page.locator("#result-panel").is_hidden()
+    assert wait_job(page, server_url, job_id)["status"] == "succeeded"
+    page.reload()
+    item = page.locator(f"#job-list [data-job-id='{job_id}']")
+    item.locator("[data-action='delete']").click()
+    item.wait_for(state="detached")
+    page.get_by_role("button", name="Undo").click()
+    item.wait_for()
+    assert page.request.get(f"{server_url}/v1/jobs/{job_id}").status == 200
+    item.locator("[data-action='delete']").click()
+    page.wait_for_function("() => !document.getElementById('toast').hidden")
+    deadline = time.monotonic() + 15
+    while page.request.get(f"{server_url}/v1/jobs/{job_id}").status != 404:
+        assert time.monotonic() < deadline, "the delete was never sent"
+        time.sleep(0.25)  # polling interval of the 404 condition
 
 
-def test_narrow_phone_screen_has_no_horizontal_scroll(make_page, images):
-    page = make_page(375, 740)
-    no_horizontal_scroll(page)
-    page.get_by_label("Foreground image").set_input_files(images["foreground"])
-    page.get_by_role("button", name="Paper movie 2").click()
-    wait_for_own_preview(page)
-    no_horizontal_scroll(page)
-    outside = page.evaluate(
-        """() => [...document.querySelectorAll('input, select, button, canvas')]
-              .filter((el) => el.offsetParent
-                              && el.getBoundingClientRect().right > innerWidth + 0.5)
-              .map((el) => el.id || el.textContent)"""
+def test_keyboard_only_flow(page, images):
+    """Tab and Enter alone: choose a preset, set the frames, render, reach the result."""
+    page.locator("#f-foreground").set_input_files(images["foreground"])  # the OS picker's part
+    page.locator("body").focus()
+
+    def tab_to(predicate: str, limit: int = 80) -> None:
+        for _ in range(limit):
+            page.keyboard.press("Tab")
+            if page.evaluate(
+                f"(() => {{ const el = document.activeElement; return {predicate}; }})()"
+            ):
+                return
+        raise AssertionError(f"never reached {predicate}")
+
+    tab_to("el.dataset.preset === 'paper1'")
+    page.keyboard.press("Enter")
+    tab_to("el.id === 'f-frames'")
+    page.keyboard.press("Control+A")
+    page.keyboard.type("3")
+    tab_to("el.id === 'submit'")
+    page.keyboard.press("Enter")
+    assert wait_final(page) == "succeeded"
+    assert page.evaluate("document.activeElement.id") == "result-panel"
+    tab_to("el.id === 'play-toggle'")
+    tab_to("el.id === 'thumb-strip'")
+    page.keyboard.press("Home")
+    page.keyboard.press("ArrowRight")
+    assert (
+        page.get_by_role("option", name=re.compile("Frame 2 of")).get_attribute("aria-selected")
+        == "true"
     )
-    assert outside == []
+
+
+# Defect 1: an outage is said, a cancel in it is kept and sent, the library comes back.
+
+
+def test_outage_banner_cancel_kept_and_reconnection(browser, images, tmp_path, page_errors):
+    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
+    service.start()
+    try:
+        page = new_page(browser, service.url, page_errors)
+        choose_foreground(page, images["foreground"])
+        open_advanced(page)
+        fill(page, frames=1900, hold=0, width=1280, height=720)
+        render_button(page).click()
+        page.wait_for_function(
+            "() => document.getElementById('progress-panel').dataset.status === 'running'",
+            timeout=60_000,
+        )
+        job_id = current_job_id(page)
+        service.stop()
+        stopped = time.monotonic()
+        banner = page.get_by_role("alert")
+        banner.wait_for(timeout=5_000)
+        assert time.monotonic() - stopped < 5
+        assert "Connection lost, retrying" in banner.text_content()
+        axe_check(page, "outage")
+        page.get_by_role("button", name="Cancel this render").click()
+        page.wait_for_function(
+            "() => document.getElementById('progress-note').textContent"
+            ".includes('Cancel requested')"
+        )
+        service.start()
+        page.wait_for_function(
+            "() => document.getElementById('connection-text').textContent"
+            ".startsWith('Connection back')",
+            timeout=30_000,
+        )
+        assert "cancel was sent" in page.locator("#connection-text").text_content()
+        assert wait_final(page, 30_000) == "canceled"
+        assert service.job(job_id)["status"] == "canceled"
+        page.locator(f"#job-list [data-job-id='{job_id}']").wait_for()
+        assert "cannot be reached" not in page.locator("#jobs-message").text_content()
+        page.context.close()
+    finally:
+        service.stop()
