@@ -40,6 +40,8 @@ JOB_KEYS = {
     "updated_at",
     "output",
     "links",
+    "foreground_name",
+    "background_name",
 }
 
 
