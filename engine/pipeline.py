@@ -245,6 +245,19 @@ def render_overture(
                 columns=output_spec.sprite_columns,
                 bgr=bgr,
             )
+        # How far the output is: the encoder's own count when it keeps one (ffmpeg lags behind
+        # the frames sent, and repeats the lead and hold only at the end), else the frames
+        # written; so the service's ETA comes from the real rate (issue 14). Every report is
+        # made in this thread, rising.
+        reported = 0
+
+        def report(frames: int) -> None:
+            nonlocal reported
+            if on_progress is not None and frames > reported:
+                reported = frames
+                on_progress(frames, total)
+
+        writer.on_encoded = lambda frames: report(min(frames, done))
         while True:
             # Asked before each frame is computed, so a cancel does not wait for a frame.
             if should_stop is not None and should_stop():
@@ -256,9 +269,11 @@ def render_overture(
             if sheet is not None:
                 sheet.add(done, frame)
             done += 1
-            if on_progress is not None:
-                on_progress(done, total)
+            encoded = writer.encoded
+            report(done if encoded is None else min(encoded, done))
         path = writer.close(should_stop)
+        writer.on_encoded = None
+        report(done)
         sprite = sheet.finish() if sheet is not None else None
     except BaseException:
         writer.abort()

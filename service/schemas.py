@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from engine.media.formats import FILE_FORMATS, OUTPUT_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
+from service.eta import seconds_left
 from service.links import LinkSigner
 from service.settings import Settings
 from service.store import JobRecord
@@ -231,18 +232,19 @@ def _time(seconds: float | None) -> datetime | None:
 
 
 def eta_seconds(record: JobRecord, now: float) -> float | None:
-    """Seconds left at the rate so far: frames_done over the time since the current attempt
-    started, measured to the last progress report (``updated_at``) and less the time since
-    that report."""
+    """Seconds left at the rate so far (:func:`service.eta.seconds_left`: the work of the
+    frames left, each weighed by what it costs to encode), from the time since the current
+    attempt started to the last progress report (``updated_at``), less the time since that
+    report."""
     started = record.attempt_started_at or record.started_at
     if record.status != "running" or started is None or record.frames_done <= 0:
         return None
-    elapsed = record.updated_at - started
-    if elapsed <= 0:
+    left = seconds_left(
+        record.spec, record.frames_done, record.frames_total, record.updated_at - started
+    )
+    if left is None:
         return None
-    remaining = max(record.frames_total - record.frames_done, 0)
-    eta = remaining * elapsed / record.frames_done - (now - record.updated_at)
-    return round(max(eta, 0.0), 3)
+    return round(max(left - (now - record.updated_at), 0.0), 3)
 
 
 def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:

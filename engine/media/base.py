@@ -41,6 +41,17 @@ class FrameWriter:
     #: that stores BGR as it comes (render the frames in that order: no per-frame conversion).
     channels: str = "rgb"
 
+    #: Called by :meth:`close`, in its caller's thread, with the number of frames the encoder
+    #: has finished while it still works after the last frame (ffmpeg repeating a hold).
+    on_encoded: Callable[[int], None] | None = None
+
+    @property
+    def encoded(self) -> int | None:
+        """Frames the encoder has finished, for a writer whose encoder lags behind
+        :meth:`write` (ffmpeg: its own buffers, and the lead and hold frames it repeats only
+        after the last frame is sent); None: every frame written is done."""
+        return None
+
     def write(self, frame: np.ndarray) -> None:
         raise NotImplementedError
 

@@ -15,6 +15,7 @@ import re
 import signal
 import subprocess
 import tempfile
+import threading
 from collections.abc import Callable
 from fractions import Fraction
 from pathlib import Path
@@ -268,17 +269,37 @@ class FfmpegWriter(FrameWriter):
             repeats=repeats,
             pixels="rgb24" if self._yuv is None else "yuv420p",
         )
+        # ffmpeg reports the frames it has encoded ("frame=N" lines on stdout, 4 times a
+        # second): how far the output really is, which the frames sent are not.
+        command[1:1] = ["-nostats", "-progress", "pipe:1", "-stats_period", "0.25"]
         self._process = subprocess.Popen(
             command,
             stdin=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
             stderr=self._stderr,
             preexec_fn=_die_with_this_thread(),
         )
+        self._encoded = 0
+        self._reporter = threading.Thread(
+            target=self._read_progress, name="ffmpeg-progress", daemon=True
+        )
+        self._reporter.start()
         if hasattr(fcntl, "F_SETPIPE_SZ") and self._process.stdin is not None:
             # A 1 MiB pipe instead of 64 KiB: sixteen times fewer wake-ups per 1080p frame.
             with contextlib.suppress(OSError):
                 fcntl.fcntl(self._process.stdin.fileno(), fcntl.F_SETPIPE_SZ, 1 << 20)
+
+    @property
+    def encoded(self) -> int | None:
+        return self._encoded
+
+    def _read_progress(self) -> None:
+        """ffmpeg's ``-progress`` lines, read by a thread: ``frame=N`` is its count."""
+        assert self._process.stdout is not None
+        for line in self._process.stdout:
+            if line.startswith(b"frame="):
+                with contextlib.suppress(ValueError):
+                    self._encoded = int(line[6:])
 
     def write(self, frame: np.ndarray) -> None:
         k = self._count
@@ -316,10 +337,14 @@ class FfmpegWriter(FrameWriter):
     def _wait(self, should_stop: Callable[[], bool] | None) -> int:
         """ffmpeg's exit status; while it runs, ``should_stop`` is asked every
         :data:`_STOP_POLL_SECONDS` (its tail can be a thousand repeated frames to encode)."""
+        told = 0
         while True:
             try:
                 return self._process.wait(timeout=_STOP_POLL_SECONDS)
             except subprocess.TimeoutExpired:
+                if self.on_encoded is not None and self._encoded > told:
+                    told = self._encoded
+                    self.on_encoded(told)
                 if should_stop is not None and should_stop():
                     self.abort()
                     raise RenderCanceled(

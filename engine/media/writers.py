@@ -127,6 +127,18 @@ class ThreadedWriter(FrameWriter):
         self._thread = threading.Thread(target=self._run, name="overture-writer", daemon=True)
         self._thread.start()
 
+    @property
+    def encoded(self) -> int | None:
+        return self.inner.encoded
+
+    @property
+    def on_encoded(self) -> Callable[[int], None] | None:
+        return self.inner.on_encoded
+
+    @on_encoded.setter
+    def on_encoded(self, callback: Callable[[int], None] | None) -> None:
+        self.inner.on_encoded = callback
+
     def _run(self) -> None:
         while (frame := self._queue.get()) is not None:
             if self._error is None and not self._stopping:
