@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any
 import sqlalchemy as sa
 
 from engine.errors import EngineError, RenderCanceled
+from engine.media.formats import POSTER_FORMATS, poster_format
 from service.errors import job_error
 from service.files import JobFiles
 from service.jobspec import JobRequest
@@ -267,13 +268,16 @@ class JobRunner:
             request = JobRequest.from_mapping(job.spec)
             background = job.inputs.get("background")
             video = attempt / files.video_path(request.output.format).name
+            # A sequence's later images follow the first, in the order they were sent.
+            foregrounds = [job.inputs["foreground"], *job.inputs.get("sequence", ())]
             result = render_overture(
-                files.folder / job.inputs["foreground"],
+                [files.folder / name for name in foregrounds],
                 video,
                 request.spec,
                 request.output,
                 background=files.folder / background if background else None,
                 thumbnails=attempt / files.thumbnails_dir.name,
+                poster=attempt / files.poster_path(poster_format(request.spec.transparent)).name,
                 on_progress=heartbeat.progress,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
@@ -370,6 +374,8 @@ class JobRunner:
         if files.thumbnails_dir.exists():
             shutil.rmtree(files.thumbnails_dir)
         os.replace(attempt / files.thumbnails_dir.name, files.thumbnails_dir)
+        if result.poster_path is not None:
+            os.replace(result.poster_path, files.folder / output["poster_path"])
         return {**output, "bytes": video.stat().st_size}
 
     def _stopped(self, job_id: str, files: JobFiles, *, published: bool) -> str:
@@ -380,6 +386,8 @@ class JobRunner:
             if published:
                 files.video_path(JobRequest.from_mapping(job.spec).format).unlink(missing_ok=True)
                 shutil.rmtree(files.thumbnails_dir, ignore_errors=True)
+                for fmt in POSTER_FORMATS:
+                    files.poster_path(fmt).unlink(missing_ok=True)
             return "canceled"
         logger.warning("job %s: lease lost to another worker; stopping this attempt", job_id)
         return "lost"

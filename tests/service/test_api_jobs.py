@@ -24,6 +24,7 @@ from api_helpers import (
 
 from engine.spec import OvertureSpec
 from service.api import sse
+from service.eta import frame_weights
 from service.files import JobFiles
 from service.store import JobStore
 
@@ -81,6 +82,7 @@ def test_create_answers_202_with_location_and_the_queued_job(client) -> None:
         "thumbnails": f"{base}/thumbnails",
         "sprite": f"{base}/sprite.jpg",
         "vtt": f"{base}/thumbnails.vtt",
+        "poster": f"{base}/poster",
     }
     assert client.get(base).json() == job
 
@@ -93,6 +95,9 @@ def test_stored_spec_is_complete_with_the_engine_defaults(client) -> None:
         "frames": 5,
         "background_color": "#ff0000",
         "format": "mp4",
+        "codec": None,
+        "crf": None,
+        "preset": None,
         "thumbnail_width": 160,
         "webhook_url": None,
         "retention_seconds": None,
@@ -264,6 +269,11 @@ def test_list_filters_by_status(client) -> None:
 # -- progress and ETA -----------------------------------------------------------------------
 
 
+def work_left_over_done(spec: dict, done: int) -> float:
+    weights = frame_weights(spec)
+    return sum(weights[done:]) / sum(weights[:done])
+
+
 def test_running_job_shows_progress_and_an_eta_from_the_rate(client) -> None:
     job_id = submit(client, {"frames": 8, "hold": 2}).json()["id"]  # 10 frames
     now = time.time()
@@ -276,7 +286,9 @@ def test_running_job_shows_progress_and_an_eta_from_the_rate(client) -> None:
     assert job["status"] == "running" and job["attempts"] == 1
     assert job["progress"]["frames_done"] == 5 and job["progress"]["frames_total"] == 10
     eta = job["progress"]["eta_seconds"]
-    assert 9.0 <= eta <= 10.0
+    # 10 s for the first 5 frames' work; the rest weighs what service.eta says it costs.
+    expected = 10 * work_left_over_done(job["spec"], 5)
+    assert expected - 1 <= eta <= expected
     assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 10, abs=1e-3)
     store.close()
 
@@ -294,7 +306,8 @@ def test_a_retried_job_estimates_from_its_current_attempt(client) -> None:
     assert second.heartbeat(job_id, "w2", 60, frames_done=5, frames_total=10)
     job = client.get(f"/v1/jobs/{job_id}").json()
     assert job["attempts"] == 2
-    assert 9.0 <= job["progress"]["eta_seconds"] <= 10.0
+    expected = 10 * work_left_over_done(job["spec"], 5)
+    assert expected - 1 <= job["progress"]["eta_seconds"] <= expected
     assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 100, abs=1e-3)
     first.close()
     second.close()
