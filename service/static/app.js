@@ -233,6 +233,7 @@ function rebuildPreview() {
   canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
   canvas.dataset.composite = images.background ? spec.composite : 'colour';
   canvas.dataset.interpolation = spec.interpolation;
+  $('canvas-box').dataset.transparent = String(frames.transparent && !images.background);
   scrubber.max = String(frames.count - 1);
   canvas.dataset.frames = String(frames.count);
   if (!playing) startedAt = performance.now() - pausedAt;

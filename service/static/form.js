@@ -180,6 +180,7 @@ export class JobForm {
     for (const [name, value] of Object.entries(values)) {
       const control = this.form.elements[name];
       if (!control || name === 'edge') continue;
+      if (name === 'background_color') this.form.elements.transparent.checked = value === 'transparent';
       if (name === 'angles') control.value = value ? value.join(', ') : '';
       else if (name === 'background_color') control.value = toHex(value);
       else control.value = value === null ? '' : String(value);
@@ -200,7 +201,7 @@ export class JobForm {
       interpolation: el.interpolation.value,
       composite: el.composite.value,
       fit: el.fit.value,
-      background_color: el.background_color.value,
+      background_color: el.transparent.checked ? 'transparent' : el.background_color.value,
       format: el.format.value,
     };
     for (const name of NUMBER_FIELDS) {
@@ -221,6 +222,10 @@ export class JobForm {
       const control = this.form.elements[field];
       const [ok, message] = rule(field, LIMITS, spec);
       if (control.validity?.badInput || !ok(spec[field])) errors.push({ field, message });
+    }
+    if (spec.background_color === 'transparent' && ['mp4', 'avi'].includes(spec.format)) {
+      errors.push({ field: 'format', message: 'MP4 and AVI cannot keep a transparent background: '
+        + 'choose WebM, MOV, GIF, animated PNG or WebP, or ZIP.' });
     }
     const bad = new Set(errors.map((e) => e.field));
     if (!bad.has('width') && !bad.has('height') && (spec.width === undefined) !== (spec.height === undefined)) {

@@ -170,6 +170,12 @@ export class Player {
       try {
         const base = new URL(vtt, location.href).href;
         this.cues = parseSpriteVtt(await getText(vtt), base);
+        // The cues name the sheet relative to the VTT: with signed links, the sheet's own.
+        const sprite = job.signed_links?.sprite;
+        if (sprite) {
+          const signed = new URL(sprite, location.href).href;
+          for (const cue of this.cues) cue.url = signed;
+        }
       } catch {
         this.cues = []; // no sprite sheet: each tile loads its own thumbnail
       }

@@ -127,6 +127,15 @@ export function compositeFrame(skewed, background, color, composite = 'mask') {
   const { data: fg, coverage } = skewed;
   const out = new Uint8ClampedArray(coverage.length * 4);
   const xor = background !== null && composite === 'paper-xor';
+  if (color === null && background === null) {
+    // Transparent: the skewed foreground alone, its coverage as alpha (un-premultiplied).
+    for (let p = 0; p < coverage.length; p++) {
+      const a = coverage[p];
+      for (let c = 0; c < 3; c++) out[p * 4 + c] = a > 0 ? fg[p * 3 + c] / a : 0;
+      out[p * 4 + 3] = Math.floor(a * 255 + 0.5);
+    }
+    return out;
+  }
   for (let p = 0; p < coverage.length; p++) {
     const i = p * 4;
     for (let c = 0; c < 3; c++) {
@@ -271,11 +280,12 @@ export class FrameSource {
     this.height = height;
     this.spec = spec;
     this.plan = framePlan(spec);
-    this.color = parseHexColor(spec.background_color);
+    this.transparent = spec.background_color === 'transparent';
+    this.color = this.transparent ? null : parseHexColor(spec.background_color);
     this.fg = drawFitted(foreground, width, height, spec.fit || 'contain');
     // As the engine does: the background image covers the frame, flattened over the colour.
     this.bg = background
-      ? flatten(drawFitted(background, width, height, 'cover').data, this.color)
+      ? flatten(drawFitted(background, width, height, 'cover').data, this.color ?? [0, 0, 0])
       : null;
     this.cache = new Map(); // angle (or 'lead') -> ImageData
   }
@@ -294,8 +304,8 @@ export class FrameSource {
       if (step.kind === 'lead') {
         pixels = new Uint8ClampedArray(this.width * this.height * 4);
         for (let i = 0; i < pixels.length; i += 4) {
-          for (let c = 0; c < 3; c++) pixels[i + c] = this.bg ? this.bg[i + c] : this.color[c];
-          pixels[i + 3] = 255;
+          for (let c = 0; c < 3; c++) pixels[i + c] = this.bg ? this.bg[i + c] : (this.color?.[c] ?? 0);
+          pixels[i + 3] = this.bg || this.color ? 255 : 0;
         }
       } else {
         const skewed = skewImage(this.fg, step.angle, this.spec);

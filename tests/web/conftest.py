@@ -8,7 +8,6 @@ downloaded). ``OVERTURE_TEST_BASE_URL`` points the tests at a service already ru
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -194,22 +193,3 @@ def _picture(width: int, height: int) -> Image.Image:
     sun = (m - height * 0.3) ** 2 + (n - width * 0.75) ** 2 < (height * 0.14) ** 2
     image = np.where(sun[..., None], np.array([250, 200, 60]), image)
     return Image.fromarray(image.astype(np.uint8))
-
-
-@pytest.fixture
-def screenshot():
-    """Save a full-page screenshot under test-output/web/.
-
-    With ``readme`` and OVERTURE_UPDATE_SCREENSHOT=1 set, also refresh docs/screenshot.png (the
-    README's picture), so that an ordinary test run leaves the work tree clean.
-    """
-
-    def save(page, name: str, *, readme: bool = False) -> Path:
-        OUTPUT_DIR.mkdir(parents=True, exist_ok=True)
-        path = OUTPUT_DIR / name
-        page.screenshot(path=str(path), full_page=True)
-        if readme and os.environ.get("OVERTURE_UPDATE_SCREENSHOT") == "1":
-            shutil.copyfile(path, REPO / "docs" / "screenshot.png")
-        return path
-
-    return save

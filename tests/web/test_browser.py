@@ -12,7 +12,11 @@ from __future__ import annotations
 
 import base64
 import json
+import os
 import re
+import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -20,7 +24,7 @@ import numpy as np
 import pytest
 from axe_playwright_python.sync_playwright import Axe
 from PIL import Image
-from service_process import FAST_RECOVERY, ServiceProcess
+from service_process import FAST_RECOVERY, REPO, ServiceProcess
 
 from engine.frames import render_frame
 from engine.schedule import skew_angles
@@ -29,6 +33,7 @@ from engine.spec import OvertureSpec
 pytestmark = pytest.mark.browser
 
 FINAL = {"succeeded", "failed", "canceled"}
+OUTPUT_DIR = REPO / "test-output" / "web"
 
 
 # An independent reference of the preview, from the paper's equations (docs/design.md).
@@ -777,3 +782,72 @@ def test_outage_banner_cancel_kept_and_reconnection(browser, images, tmp_path, p
         page.context.close()
     finally:
         service.stop()
+
+
+# With API keys required: the page asks for one, then uses signed links for the media.
+
+
+def test_the_page_asks_for_a_key_and_plays_through_signed_links(
+    browser, images, tmp_path, page_errors
+):
+    service = ServiceProcess(tmp_path / "data", {"OVERTURE_AUTH": "required"}, tmp_path)
+    made = subprocess.run(
+        [sys.executable, "-m", "service.cli", "keys", "create", "--name", "page"],
+        env=service.env, cwd=REPO, capture_output=True, text=True, timeout=60, check=True,
+    )  # fmt: skip
+    key = made.stdout.strip().splitlines()[-2].removeprefix("key: ")
+    service.start()
+    try:
+        page = new_page(browser, service.url, page_errors)
+        dialog = page.get_by_role("dialog", name="This service needs an API key")
+        dialog.wait_for()
+        page.get_by_role("textbox", name="API key").fill(key)
+        page.get_by_role("button", name="Use this key").click()
+        dialog.wait_for(state="hidden")
+        assert page.locator("#key-state").text_content() == "Key: page"
+        choose_foreground(page, images["chelsea"])
+        fill(page, frames=2, hold=1)
+        render_button(page).click()
+        assert wait_final(page) == "succeeded"
+        page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
+        assert "signature=" in page.locator("#result-video").evaluate("(v) => v.currentSrc")
+        assert page.locator("#thumb-strip").get_attribute("data-source") == "sprite"
+        tile = page.get_by_role("option", name="Frame 1 of 3")
+        assert "signature=" in tile.evaluate("(t) => t.style.backgroundImage")
+        page.context.close()
+    finally:
+        service.stop()
+
+
+def test_screenshots_of_a_finished_render(browser, server_url, images, page_errors):
+    """The README's pictures: a finished render at 1440 x 900 and on a 375 x 812 phone
+    (test-output/web/; with OVERTURE_UPDATE_SCREENSHOT=1 also docs/screenshots/)."""
+    page = new_page(browser, server_url, page_errors)
+    choose_foreground(page, REPO / "examples" / "garden.jpg")
+    page.get_by_role("button", name=re.compile("^Smooth slide")).click()
+    fill(page, frames=12, hold=6, fps=12, background_color="#1d2733")
+    render_button(page).click()
+    assert wait_final(page) == "succeeded"
+    page.wait_for_function("() => document.getElementById('result-video').readyState >= 2")
+    job_id = current_job_id(page)
+    page.get_by_role("option", name="Frame 18 of 18").wait_for()
+    page.evaluate("() => document.activeElement.blur()")
+    shots = {"desktop.png": page}
+    phone = new_page(browser, server_url, page_errors, width=375, height=812)
+    phone.goto(f"/#job={job_id}")
+    phone.reload()  # a new hash alone does not load the page again
+    phone.wait_for_function("() => document.getElementById('result-video').readyState >= 2")
+    phone.evaluate("document.getElementById('result-panel').scrollIntoView({block: 'start'})")
+    widths = phone.evaluate("({s: document.documentElement.scrollWidth, v: innerWidth})")
+    assert widths["s"] <= widths["v"], widths
+    shots["phone.png"] = phone
+    OUTPUT_DIR.mkdir(parents=True, exist_ok=True)
+    for name, shown in shots.items():
+        path = OUTPUT_DIR / name
+        shown.screenshot(path=str(path))
+        if os.environ.get("OVERTURE_UPDATE_SCREENSHOT") == "1":
+            (REPO / "docs" / "screenshots").mkdir(exist_ok=True)
+            shutil.copyfile(path, REPO / "docs" / "screenshots" / name)
+        assert Image.open(path).size == ((1440, 900) if name == "desktop.png" else (375, 812))
+    phone.context.close()
+    page.context.close()
