@@ -327,7 +327,8 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
     )
     video = page.locator("#result-video")
     assert video.evaluate("(v) => v.paused && v.loop")
-    assert "/thumbnails/3" in video.get_attribute("poster")
+    # The job's poster (links.poster): the whole picture, never the background alone.
+    assert video.get_attribute("poster").endswith(f"/v1/jobs/{finished['job_id']}/poster")
     page.get_by_role("button", name="Previous frame").click()
     page.wait_for_function(
         "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
@@ -351,8 +352,10 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
 def test_the_strip_comes_from_the_sprite_sheet(finished):
     page = finished["page"]
     thumbs = [u for u in finished["requests"] if re.search(r"/thumbnails/\d+$", u)]
-    assert len(set(thumbs)) <= 1, thumbs  # the poster only (the player's and the library's)
-    assert any(u.endswith("/sprite.jpg") for u in finished["requests"])
+    assert thumbs == [], thumbs  # the poster has its own link
+    page.wait_for_function(
+        "() => performance.getEntriesByType('resource').some((e) => e.name.includes('/sprite.jpg'))"
+    )
     assert page.locator("#thumb-strip").get_attribute("data-source") == "sprite"
     tile = page.get_by_role("option", name="Frame 2 of 6")
     assert "sprite.jpg" in tile.evaluate("(t) => t.style.backgroundImage")
