@@ -1,8 +1,9 @@
-// The HTTP API v1 (docs/design.md, "HTTP API"): requests, problem+json errors, job updates.
+// The HTTP API v1 (docs/design.md, "HTTP API"): requests with the API key when one is set,
+// problem+json errors, the connection's state, job updates, and the links of a job's media.
 
 export const FINAL_STATUSES = new Set(['succeeded', 'failed', 'canceled']);
 
-/** A refusal from the service; `problem` is its problem+json body. */
+/** A refusal from the service; `problem` is its problem+json body (status 0: unreachable). */
 export class ProblemError extends Error {
   constructor(problem) {
     super(problem.detail || problem.title || `HTTP ${problem.status}`);
@@ -11,17 +12,75 @@ export class ProblemError extends Error {
   }
 }
 
+// The API key, when the service asks for one (GET /v1/me answers 401). Kept for this tab only.
+const KEY_ITEM = 'overture.api-key';
+export const auth = {
+  get key() {
+    return sessionStorage.getItem(KEY_ITEM);
+  },
+  set key(value) {
+    if (value) sessionStorage.setItem(KEY_ITEM, value);
+    else sessionStorage.removeItem(KEY_ITEM);
+  },
+  headers() {
+    const key = this.key;
+    return key ? { Authorization: `Bearer ${key}` } : {};
+  },
+};
+
+/**
+ * Whether the service answers. Any request that cannot reach it marks the connection lost;
+ * then /healthz is asked every second until it answers, and 'back' is dispatched.
+ */
+class Connection extends EventTarget {
+  constructor() {
+    super();
+    this.online = true;
+    this.since = null;
+    this.timer = null;
+  }
+
+  lost() {
+    if (!this.online) return;
+    this.online = false;
+    this.since = Date.now();
+    this.dispatchEvent(new Event('lost'));
+    this.probe();
+  }
+
+  probe() {
+    clearTimeout(this.timer);
+    this.timer = setTimeout(async () => {
+      try {
+        const answer = await fetch('/healthz', { cache: 'no-store' });
+        if (answer.ok) {
+          this.online = true;
+          this.dispatchEvent(new Event('back'));
+          return;
+        }
+      } catch {
+        // still away
+      }
+      this.probe();
+    }, 1000);
+  }
+}
+export const connection = new Connection();
+
 async function request(url, options = {}) {
   let response;
+  const headers = { Accept: 'application/json', ...auth.headers(), ...(options.headers ?? {}) };
   try {
-    response = await fetch(url, { headers: { Accept: 'application/json' }, ...options });
+    response = await fetch(url, { ...options, headers });
   } catch (error) {
+    connection.lost();
     throw new ProblemError({
       title: 'Service unreachable',
       status: 0,
       detail: `Could not reach the service (${error.message}).`,
     });
   }
+  if (response.status === 502 || response.status === 504) connection.lost(); // a proxy alone
   if (response.status === 204) return null;
   const type = response.headers.get('Content-Type') || '';
   const body = type.includes('json') ? await response.json().catch(() => null) : null;
@@ -31,54 +90,70 @@ async function request(url, options = {}) {
       status: response.status,
       detail: `The service answered ${response.status} ${response.statusText}.`,
     };
+    if (response.status === 401) document.dispatchEvent(new CustomEvent('overture:unauthorized'));
     throw new ProblemError(problem);
   }
   return body;
 }
 
-/** A key that makes a retried submission return the same job instead of a second one. */
-function idempotencyKey() {
+/** A fresh key that makes a retried submission return the same job instead of a second one. */
+export function newIdempotencyKey() {
   if (globalThis.crypto?.randomUUID) return crypto.randomUUID();
   const bytes = crypto.getRandomValues(new Uint8Array(16)); // randomUUID needs a secure context
   return Array.from(bytes, (b) => b.toString(16).padStart(2, '0')).join('');
 }
 
-/** POST /v1/jobs (multipart: foreground, background?, spec JSON) -> the queued Job. */
-export function createJob({ foreground, background, spec }) {
+/** POST /v1/jobs (multipart: foreground, background?, spec JSON) -> {job, created}. */
+export async function createJob({ foreground, background, spec, key }) {
   const body = new FormData();
   body.append('foreground', foreground);
   if (background) body.append('background', background);
   body.append('spec', JSON.stringify(spec));
-  return request('/v1/jobs', {
-    method: 'POST',
-    body,
-    headers: { Accept: 'application/json', 'Idempotency-Key': idempotencyKey() },
-  });
+  return request('/v1/jobs', { method: 'POST', body, headers: { 'Idempotency-Key': key } });
 }
 
+export const getMe = () => request('/v1/me');
 export const getJob = (id) => request(`/v1/jobs/${encodeURIComponent(id)}`);
-export const listJobs = (limit = 20) => request(`/v1/jobs?limit=${limit}`);
+export const listJobs = ({ limit = 8, cursor = null } = {}) =>
+  request(`/v1/jobs?limit=${limit}${cursor ? `&cursor=${encodeURIComponent(cursor)}` : ''}`);
 export const deleteJob = (id) =>
   request(`/v1/jobs/${encodeURIComponent(id)}`, { method: 'DELETE' });
 export const getJson = (url) => request(url);
 
-/** GET a text resource (the WebVTT of the sprite sheet). */
+/** GET a text resource (the WebVTT of the sprite sheet); redirects are followed. */
 export async function getText(url) {
-  const response = await fetch(url);
+  const response = await fetch(url, { headers: auth.headers() });
   if (!response.ok) throw new ProblemError({ status: response.status, title: response.statusText });
   return response.text();
 }
 
 /**
- * Follow a job until it is final: its event stream (`event: progress` / `event: status`, the
- * Job JSON as data), falling back to polling GET /v1/jobs/{id} if the stream fails.
+ * The URL of a job's media: its signed link when the service gives one (usable without the
+ * key: <video>, <img> and EventSource cannot send it), else the plain link.
  *
- * @param {object} job  the Job as last seen (its links.events is used)
+ * @param {object} job
+ * @param {'video'|'sprite'|'vtt'|'events'|'poster'|'thumbnail'} kind
+ * @param {number} k  the frame, for a thumbnail
+ */
+export function mediaUrl(job, kind, k = 0) {
+  const signed = job.signed_links ?? {};
+  if (kind === 'thumbnail') {
+    if (signed.thumbnails?.includes('{k}')) return signed.thumbnails.replace('{k}', String(k));
+    return `${job.links.self}/thumbnails/${k}`;
+  }
+  return signed[kind] ?? job.links?.[kind] ?? null;
+}
+
+/**
+ * Follow a job until it is final: its event stream (`event: progress` / `event: status`, the
+ * Job JSON as data); when the stream fails, GET /v1/jobs/{id} every second, which also notices
+ * an outage (see `connection`) and goes on through it.
+ *
+ * @param {object} job  the Job as last seen
  * @param {(job: object) => void} onUpdate  called with every newer Job, last with the final one
- * @param {{pollMs?: number}} options
  * @returns {{stop: () => void}}
  */
-export function watchJob(job, onUpdate, { pollMs = 500 } = {}) {
+export function watchJob(job, onUpdate, { pollMs = 1000 } = {}) {
   let stopped = false;
   let source = null;
   let timer = null;
@@ -90,11 +165,11 @@ export function watchJob(job, onUpdate, { pollMs = 500 } = {}) {
   };
 
   const poll = async () => {
+    timer = null;
     if (stopped) return;
     try {
       update(await getJob(job.id));
     } catch (error) {
-      // A passing hiccup is retried; a job that is gone is reported as such and not polled.
       if (error.status === 404) {
         update({ ...job, status: 'failed', error: { detail: 'The job no longer exists.' } });
         return;
@@ -119,8 +194,9 @@ export function watchJob(job, onUpdate, { pollMs = 500 } = {}) {
     onUpdate(job);
     return { stop };
   }
-  if (typeof EventSource === 'function' && job.links?.events) {
-    source = new EventSource(job.links.events);
+  const events = mediaUrl(job, 'events');
+  if (typeof EventSource === 'function' && events) {
+    source = new EventSource(events);
     const onEvent = (event) => {
       try {
         update(JSON.parse(event.data));
@@ -131,8 +207,8 @@ export function watchJob(job, onUpdate, { pollMs = 500 } = {}) {
     source.addEventListener('progress', onEvent);
     source.addEventListener('status', onEvent);
     source.addEventListener('message', onEvent);
-    // The server ends the stream after the final status; an error before that (a proxy that
-    // buffers, a dropped connection, no stream support) switches to polling for good.
+    // The server ends the stream after the final status; an error before that (an outage, a
+    // proxy that buffers, no stream support) switches to polling for good.
     source.addEventListener('error', () => {
       if (!stopped) fallBack();
     });

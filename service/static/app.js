@@ -1,135 +1,209 @@
-// Wires the page: files and drop zones, the form and its presets, the instant preview, the
-// submission and its progress, the result and the recent jobs.
+// Wires the page: the images (dropped anywhere, pasted, chosen), the live preview of the whole
+// overture, the settings and their presets, the render and its progress (through outages), the
+// result, the library, and the API key when the service asks for one.
 
-import { createJob, deleteJob, getJob, watchJob, ProblemError, FINAL_STATUSES } from './api.js';
-import { JobForm, PRESETS, showMessage } from './form.js';
-import { JobList } from './jobs.js';
+import {
+  auth, connection, createJob, deleteJob, getJob, getMe, newIdempotencyKey, watchJob,
+  ProblemError, FINAL_STATUSES,
+} from './api.js';
+import { JobForm, PRESETS, showMessage, totalFrames } from './form.js';
+import { JobList, STATUS_WORDS } from './jobs.js';
 import { Player } from './player.js';
-import { decodeImage, drawPreview } from './preview.js';
+import { decodeImage, FrameSource, skewAngles } from './preview.js';
 
 const $ = (id) => document.getElementById(id);
 
 const formEl = $('job-form');
-const form = new JobForm(formEl);
+const form = new JobForm(formEl, $('error-summary'));
 const general = $('general-message');
 const player = new Player($('result-panel'));
-const images = { foreground: null, background: null };
-const undecodable = { foreground: null, background: null }; // names of files it cannot decode
+const images = { foreground: null, background: null }; // decoded bitmaps
+const files = { foreground: null, background: null }; // the File objects being used
+const kept = new Map(); // job id -> {foreground, background} Files, for "Edit these settings"
+const undecodable = { foreground: null, background: null }; // files this browser cannot show
 const sample = makeSample();
-let watcher = null;
-let currentJobId = null;
+const BASE_TITLE = document.title;
+const reducedMotion = matchMedia('(prefers-reduced-motion: reduce)');
 
-const jobs = new JobList($('job-list'), $('jobs-message'), {
-  onOpen: (job) => openJob(job.id),
+let watcher = null;
+let current = null; // the job followed: the last Job JSON seen
+let submitting = false;
+let draftKey = newIdempotencyKey(); // one key per set of inputs: a resubmit is the same job
+let announced = new Set();
+const pendingCancels = new Set(); // job ids whose cancel waits for the connection
+
+const jobs = new JobList($('library'), {
+  onOpen: (job) => openJob(job.id, { focus: true }),
+  onCancel: (job) => cancelJob(job.id),
   onDeleted: (id) => {
-    if (id === currentJobId) forgetCurrentJob();
+    if (id === current?.id) forgetCurrentJob();
   },
+  toast,
 });
 
-// Files: picker or drag and drop, each with a small preview.
+// Announcements for screen readers: milestones only (start, half way, the end, the connection).
+function announce(text) {
+  const region = $('announcer');
+  region.textContent = '';
+  requestAnimationFrame(() => {
+    region.textContent = text;
+  });
+}
+
+// Images: dropped anywhere on the page, pasted, or chosen.
+
+function useFile(field, file) {
+  files[field] = file;
+  draftKey = newIdempotencyKey();
+  form.clearErrors();
+  const slot = $(`error-${field}`);
+  slot.hidden = true;
+  loadImage(field, file);
+}
 
 for (const field of ['foreground', 'background']) {
   const input = formEl.elements[field];
-  const zone = $(`${field}-zone`);
-  input.addEventListener('change', () => chooseFile(field));
-  zone.addEventListener('dragover', (event) => {
-    event.preventDefault();
-    event.dataTransfer.dropEffect = 'copy';
-    zone.classList.add('dragging');
-  });
-  zone.addEventListener('dragleave', () => zone.classList.remove('dragging'));
-  zone.addEventListener('drop', (event) => {
-    event.preventDefault();
-    zone.classList.remove('dragging');
-    if (!event.dataTransfer.files.length) return;
-    input.files = event.dataTransfer.files;
-    input.dispatchEvent(new Event('change', { bubbles: true }));
+  input.addEventListener('change', () => {
+    if (input.files[0]) useFile(field, input.files[0]);
   });
 }
+
+let dragDepth = 0;
+const overlay = $('drop-overlay');
+document.addEventListener('dragenter', (event) => {
+  if (![...(event.dataTransfer?.types ?? [])].includes('Files')) return;
+  dragDepth += 1;
+  overlay.hidden = false;
+});
+document.addEventListener('dragleave', () => {
+  dragDepth = Math.max(0, dragDepth - 1);
+  if (dragDepth === 0) overlay.hidden = true;
+});
+// A file dropped anywhere is taken, never opened by the browser in place of the page.
+document.addEventListener('dragover', (event) => {
+  event.preventDefault();
+  if (event.dataTransfer) event.dataTransfer.dropEffect = 'copy';
+});
+document.addEventListener('drop', (event) => {
+  event.preventDefault();
+  dragDepth = 0;
+  overlay.hidden = true;
+  const file = [...(event.dataTransfer?.files ?? [])].find((f) => f.type.startsWith('image/'))
+    ?? event.dataTransfer?.files?.[0];
+  if (!file) return;
+  const onBackground = event.target instanceof Element && event.target.closest('#background-source');
+  useFile(onBackground ? 'background' : 'foreground', file);
+});
+document.addEventListener('paste', (event) => {
+  const file = [...(event.clipboardData?.files ?? [])].find((f) => f.type.startsWith('image/'));
+  if (!file) return; // text pasted into a field stays text
+  event.preventDefault();
+  useFile('foreground', file);
+});
 
 $('background-clear').addEventListener('click', () => {
   formEl.elements.background.value = '';
-  chooseFile('background');
-  formEl.elements.background.focus();
+  files.background = null;
+  images.background = null;
+  draftKey = newIdempotencyKey();
+  showSource('background', null);
+  schedulePreview();
+  $('background-choose').focus();
 });
 
-async function chooseFile(field) {
-  const input = formEl.elements[field];
-  const file = input.files[0] ?? null;
-  const thumb = $(`${field}-preview`);
-  if (thumb.src) URL.revokeObjectURL(thumb.src);
-  thumb.hidden = !file;
-  thumb.removeAttribute('src');
-  if (field === 'background') $('background-clear').hidden = !file;
-  clearFieldError(field);
+let decoding = 0;
+async function loadImage(field, file) {
   images[field] = null;
-  undecodable[field] = null;
-  if (file) {
-    thumb.src = URL.createObjectURL(file);
-    let bitmap = null;
-    decoding += 1;
-    markPending();
-    try {
-      bitmap = await decodeImage(file);
-    } catch {
-      // Only a note: the service decides whether the file is usable, and says so on the field.
-      if (input.files[0] === file) undecodable[field] = file.name;
-    } finally {
-      decoding -= 1;
-      markPending();
-    }
-    if (input.files[0] !== file) return; // another file was chosen meanwhile
-    images[field] = bitmap;
-    thumb.hidden = bitmap === null;
+  showSource(field, file);
+  decoding += 1;
+  markPending();
+  let bitmap = null;
+  try {
+    bitmap = await decodeImage(file);
+  } catch {
+    // Only a note: the service decides whether the file is usable, and says so on the field.
+  } finally {
+    decoding -= 1;
   }
+  if (files[field] !== file) return; // another file was chosen meanwhile
+  images[field] = bitmap;
+  undecodable[field] = bitmap ? null : file.name;
   schedulePreview();
 }
 
-function clearFieldError(field) {
-  const slot = formEl.querySelector(`[data-error-for="${field}"]`);
-  slot.hidden = true;
-  slot.textContent = '';
-  formEl.elements[field].removeAttribute('aria-invalid');
+function showSource(field, file) {
+  const thumb = $(`${field}-preview`);
+  if (thumb.src) URL.revokeObjectURL(thumb.src);
+  thumb.removeAttribute('src');
+  if (file) thumb.src = URL.createObjectURL(file);
+  if (field === 'foreground') {
+    $('foreground-name').textContent = file?.name ?? 'No image yet';
+    $('foreground-choose').textContent = file ? 'Change image' : 'Choose an image';
+    $('viewer').dataset.empty = file ? 'false' : 'true';
+  } else {
+    $('background-name').textContent = file
+      ? file.name : 'No background image: a colour fills the frame.';
+    $('background-clear').hidden = !file;
+    $('background-choose').textContent = file ? 'Change background' : 'Add a background image';
+  }
 }
 
-// Presets and the frame count summary.
+// Presets as cards, the chosen one marked.
 
-for (const button of document.querySelectorAll('[data-preset]')) {
-  button.addEventListener('click', () => {
-    const preset = PRESETS[button.dataset.preset];
-    form.apply(preset.spec);
-    let note = preset.note;
-    if (preset.clearBackground && formEl.elements.background.files.length) {
-      formEl.elements.background.value = '';
-      chooseFile('background');
-      note += ' The background image was removed: this movie skews over a colour.';
-    }
-    if (preset.needsBackground && !formEl.elements.background.files.length) {
-      note += ' It needs a background image: choose one above.';
-    }
-    $('preset-note').textContent = note;
-  });
+const cards = [...document.querySelectorAll('#preset-cards [data-preset]')];
+for (const card of cards) card.addEventListener('click', () => choosePreset(card.dataset.preset));
+
+let presetApplying = false;
+function choosePreset(name) {
+  const preset = PRESETS[name];
+  presetApplying = true;
+  form.apply(preset.spec);
+  presetApplying = false;
+  markPreset(name);
+  let note = '';
+  if (preset.clearBackground && files.background) {
+    $('background-clear').click();
+    note = 'The background image was removed: this movie skews over a colour.';
+  }
+  if (preset.needsBackground && !files.background) {
+    note = 'It needs a background image: add one under the preview.';
+  }
+  $('preset-note').textContent = note;
 }
+
+function markPreset(name) {
+  for (const card of cards) card.setAttribute('aria-pressed', String(card.dataset.preset === name));
+}
+
+// The frame count summary and the Render button's words.
 
 function summarise() {
   const spec = form.spec();
-  const skew = Array.isArray(spec.angles) ? spec.angles.length : (spec.frames ?? 24);
+  const total = totalFrames(spec);
+  const fps = Number(spec.fps);
+  const ok = total !== null && Number.isFinite(fps) && fps > 0;
   const lead = spec.lead ?? 0;
-  const hold = spec.hold ?? 12;
-  const fps = Number(spec.fps ?? 24);
-  const total = lead + skew + hold;
-  const seconds = fps > 0 ? ` (${(total / fps).toFixed(2)} s at ${fps} fps)` : '';
-  $('frame-summary').textContent = Number.isFinite(total)
-    ? `${lead} lead + ${skew} skew + ${hold} hold = ${total} frames${seconds}.`
-    : '';
+  const skew = Array.isArray(spec.angles) ? spec.angles.length : spec.frames;
+  const hold = spec.hold ?? 0;
+  $('frame-summary').textContent = ok
+    ? `${total} frames in all (${lead ? `${lead} background, ` : ''}${skew} skew, ${hold} held): `
+      + `${(total / fps).toFixed(2)} s.`
+    : 'Frames and timing need fixing before the length is known.';
+  const format = formEl.elements.format.selectedOptions[0]?.value.toUpperCase() ?? '';
+  $('submit').textContent = ok ? `Render ${format} · ${(total / fps).toFixed(1)} s` : `Render ${format}`;
 }
 
-// The instant preview, redrawn at most once per animation frame.
+// The live preview: the whole overture at its frame rate, looping, redrawn on every change.
 
 const canvas = $('preview-canvas');
-const angle = $('preview-angle');
+const scrubber = $('preview-frame');
+const playButton = $('preview-play');
+let frames = null; // FrameSource of the current inputs
 let previewQueued = false;
-let decoding = 0;
+let playing = !reducedMotion.matches;
+let shown = -1;
+let startedAt = 0; // performance.now() of frame 0 of the loop
+let pausedAt = 0;
 
 // data-pending="0" says the canvas shows the current inputs (nothing decoding, no redraw due).
 function markPending() {
@@ -142,224 +216,478 @@ function schedulePreview() {
   markPending();
   requestAnimationFrame(() => {
     previewQueued = false;
-    renderPreview();
+    rebuildPreview();
     markPending();
   });
 }
 
-function renderPreview(phi = Number(angle.value)) {
-  $('preview-angle-value').textContent = String(Math.round(phi * 100) / 100);
-  const foreground = images.foreground ?? sample;
-  drawPreview(canvas, { foreground, background: images.background }, form.spec(), phi);
-  canvas.dataset.angle = String(Math.round(phi * 100) / 100);
-  canvas.dataset.composite = images.background ? form.spec().composite : 'colour';
-  canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
-  const which = images.foreground
-    ? 'your foreground'
-    : 'a sample image (choose a foreground to see yours)';
-  const problems = Object.values(undecodable).filter(Boolean)
-    .map((name) => ` The browser cannot read ${name} as an image.`).join('');
-  $('preview-note').textContent = `The frame at φ = ${phi}° with ${which}, computed here in the`
-    + ` browser with nearest neighbour.${problems}`;
-}
-
-// Playing the preview steps through the skew angles at the chosen fps, so the motion can be
-// judged before rendering.
-const play = $('preview-play');
-let playing = null;
-
-const EASINGS = {
-  linear: (u) => u,
-  'ease-in': (u) => u * u,
-  'ease-out': (u) => 1 - (1 - u) ** 2,
-  'ease-in-out': (u) => (u < 0.5 ? 2 * u * u : 1 - 2 * (1 - u) ** 2),
-};
-
-/** The skew angles in showing order, as engine/schedule.py makes them (the paper's step 3). */
-function skewAngles(spec) {
-  if (Array.isArray(spec.angles) && spec.angles.every(Number.isFinite)) return spec.angles;
-  const n = Math.max(2, Math.floor(Number(spec.frames) || 24));
-  const ease = EASINGS[spec.easing] ?? EASINGS.linear;
-  const motion = Array.from({ length: n }, (_, k) => {
-    if (ease === EASINGS.linear) return k === n - 1 ? 0 : 90 - k * (90 / (n - 1));
-    return 90 * (1 - ease(k / (n - 1)));
-  }).map((a) => Math.min(90, Math.max(0, a)));
-  return spec.direction === 'out' ? motion.map((a) => 90 - a) : motion;
-}
-
-function stopPlaying() {
-  clearInterval(playing);
-  playing = null;
-  play.setAttribute('aria-pressed', 'false');
-  play.textContent = 'Play the skew frames';
-}
-
-play.addEventListener('click', () => {
-  if (playing !== null) {
-    stopPlaying();
-    return;
-  }
+function rebuildPreview() {
   const spec = form.spec();
-  const angles = skewAngles(spec);
-  const fps = Math.min(60, Math.max(1, Number(spec.fps) || 24));
-  let k = 0;
-  play.setAttribute('aria-pressed', 'true');
-  play.textContent = 'Stop';
-  playing = setInterval(() => {
-    angle.value = String(Math.round(angles[k]));
-    renderPreview(angles[k]);
-    k += 1;
-    if (k === angles.length) stopPlaying();
-  }, 1000 / fps);
+  const valid = totalFrames(spec) !== null && Number(spec.fps) > 0
+    && skewAngles(spec).every((a) => Number.isFinite(a) && a >= 0 && a <= 90);
+  if (!valid) return; // the last good preview stays while a field is being fixed
+  const foreground = images.foreground ?? sample;
+  frames = new FrameSource({ foreground, background: images.background }, spec);
+  canvas.width = frames.width;
+  canvas.height = frames.height;
+  canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
+  canvas.dataset.composite = images.background ? spec.composite : 'colour';
+  canvas.dataset.interpolation = spec.interpolation;
+  $('canvas-box').dataset.transparent = String(frames.transparent && !images.background);
+  scrubber.max = String(frames.count - 1);
+  canvas.dataset.frames = String(frames.count);
+  if (!playing) startedAt = performance.now() - pausedAt;
+  shown = -1;
+  drawFrame(playing ? frameNow() : Math.min(Number(scrubber.value), frames.count - 1));
+  const unreadable = Object.values(undecodable).filter(Boolean)
+    .map((name) => ` This browser cannot show ${name}; the service says whether it can use it.`)
+    .join('');
+  $('preview-note').textContent = (images.foreground
+    ? `Every frame as the service will render it, at ${spec.fps} frames per second.`
+    : 'A sample picture: drop, paste or choose yours. The preview follows every setting at the real frame rate.')
+    + unreadable;
+}
+
+function fps() {
+  return Math.min(240, Math.max(0.01, Number(form.spec().fps) || 24));
+}
+
+function frameNow() {
+  return Math.floor(((performance.now() - startedAt) / 1000) * fps()) % frames.count;
+}
+
+function drawFrame(k) {
+  if (!frames) return;
+  const step = frames.plan[k];
+  canvas.getContext('2d').putImageData(frames.frame(k), 0, 0);
+  shown = k;
+  scrubber.value = String(k);
+  canvas.dataset.frame = String(k);
+  canvas.dataset.angle = step.angle === null ? '' : String(Math.round(step.angle * 100) / 100);
+  const what = step.kind === 'lead' ? 'background only' : step.kind === 'hold' ? 'held' : `${Math.round(step.angle * 10) / 10}°`;
+  $('preview-where').textContent = `Frame ${k + 1} of ${frames.count} · ${what}`;
+}
+
+function tick() {
+  if (playing && frames && !document.hidden) {
+    const k = frameNow();
+    if (k !== shown) drawFrame(k);
+  }
+  requestAnimationFrame(tick);
+}
+requestAnimationFrame(tick);
+
+function setPlaying(on) {
+  if (on === playing) return;
+  playing = on;
+  if (on) startedAt = performance.now() - (shown / fps()) * 1000;
+  else pausedAt = performance.now() - startedAt;
+  playButton.textContent = on ? '❚❚' : '▶';
+  playButton.setAttribute('aria-label', on ? 'Pause the preview' : 'Play the preview');
+  canvas.dataset.playing = String(on);
+}
+canvas.dataset.playing = String(playing);
+if (!playing) {
+  playButton.textContent = '▶';
+  playButton.setAttribute('aria-label', 'Play the preview');
+}
+playButton.addEventListener('click', () => setPlaying(!playing));
+scrubber.addEventListener('input', () => {
+  setPlaying(false);
+  drawFrame(Number(scrubber.value));
+  pausedAt = (shown / fps()) * 1000;
 });
 
-/** A small built-in picture, so the preview shows the shear before any file is chosen. */
+/** A small built-in picture, so the preview shows the motion before any file is chosen. */
 function makeSample() {
-  const c = new OffscreenCanvas(240, 160);
+  const c = new OffscreenCanvas(320, 180);
   const ctx = c.getContext('2d');
-  const sky = ctx.createLinearGradient(0, 0, 0, 160);
-  sky.addColorStop(0, '#5fa8e8');
-  sky.addColorStop(1, '#e8f3ff');
+  const sky = ctx.createLinearGradient(0, 0, 0, 180);
+  sky.addColorStop(0, '#3d7fd9');
+  sky.addColorStop(1, '#cfe6ff');
   ctx.fillStyle = sky;
-  ctx.fillRect(0, 0, 240, 160);
-  ctx.fillStyle = '#f5c542';
+  ctx.fillRect(0, 0, 320, 180);
+  ctx.fillStyle = '#ffd166';
   ctx.beginPath();
-  ctx.arc(180, 45, 22, 0, 2 * Math.PI);
+  ctx.arc(240, 52, 26, 0, 2 * Math.PI);
   ctx.fill();
-  ctx.fillStyle = '#3f8f4f';
-  ctx.fillRect(0, 110, 240, 50);
-  ctx.fillStyle = '#1d3557';
-  ctx.font = 'bold 34px sans-serif';
-  ctx.fillText('Overture', 34, 95);
+  ctx.fillStyle = '#2f8f5b';
+  ctx.beginPath();
+  ctx.moveTo(0, 140);
+  ctx.quadraticCurveTo(90, 95, 180, 135);
+  ctx.quadraticCurveTo(250, 160, 320, 120);
+  ctx.lineTo(320, 180);
+  ctx.lineTo(0, 180);
+  ctx.fill();
+  ctx.fillStyle = '#ffffff';
+  ctx.font = 'bold 40px sans-serif';
+  ctx.fillText('Overture', 24, 100);
   return c;
 }
 
-formEl.addEventListener('input', () => {
+function onEdit(event) {
+  if (event.target === scrubber || event.target?.closest?.('#preview-controls')) return;
+  if (event.target?.type === 'file') return;
+  draftKey = newIdempotencyKey();
+  if (!presetApplying && event.isTrusted) markPreset(null);
   summarise();
   schedulePreview();
-});
-formEl.addEventListener('change', () => {
-  summarise();
-  schedulePreview();
-});
-angle.addEventListener('input', schedulePreview);
+}
+formEl.addEventListener('input', onEdit);
+formEl.addEventListener('change', onEdit);
 
-// Submitting, following progress, showing the result.
+// Submitting: checked here first, then one job per submit however fast the clicks.
 
 formEl.addEventListener('submit', async (event) => {
   event.preventDefault();
-  form.clearErrors(general);
-  const foreground = formEl.elements.foreground.files[0];
-  const errors = form.unreadable();
-  if (!foreground) errors.unshift({ field: 'foreground', message: 'Choose a foreground image.' });
+  if (submitting) return;
+  const errors = form.check({ foreground: files.foreground });
   if (errors.length) {
-    form.showErrors({ title: 'Check the form', errors }, general);
+    form.showErrors(errors);
+    showMessage(general, '');
     return;
   }
+  form.clearErrors();
+  submitting = true;
   const submit = $('submit');
   submit.disabled = true;
-  showMessage(general, 'Sending…');
+  submit.setAttribute('aria-busy', 'true');
+  showMessage(general, 'Uploading…');
+  const sent = { foreground: files.foreground, background: files.background };
   try {
-    const job = await createJob({
-      foreground,
-      background: formEl.elements.background.files[0] ?? null,
-      spec: form.spec(),
-    });
-    showMessage(general, `Job ${job.id} queued.`, 'ok');
-    follow(job);
+    const job = await createJob({ ...sent, spec: form.spec(), key: draftKey });
+    kept.set(job.id, sent);
+    showMessage(general, '');
+    follow(job, { focus: true });
     jobs.refresh();
   } catch (error) {
-    if (error instanceof ProblemError) form.showErrors(error.problem, general);
-    else showMessage(general, `Something went wrong: ${error.message}`, 'error');
+    if (error instanceof ProblemError && error.status >= 400 && error.status < 500
+        && error.status !== 429) {
+      const problem = error.problem;
+      const items = Array.isArray(problem.errors) && problem.errors.length
+        ? problem.errors
+        : [{ field: problem.field ?? null, message: problem.detail || problem.title }];
+      form.showErrors(items, { problem });
+      showMessage(general, '');
+    } else if (error.status === 429 || error.status === 503 || error.status === 507) {
+      showMessage(general, `The service is busy (${error.problem.detail}). Try again in a moment.`, 'error');
+    } else if (error.status === 0) {
+      showMessage(general, 'The service cannot be reached. Nothing was sent; press Render again when it is back.', 'error');
+    } else {
+      showMessage(general, `Something went wrong: ${error.message}`, 'error');
+    }
   } finally {
+    submitting = false;
     submit.disabled = false;
+    submit.removeAttribute('aria-busy');
   }
 });
 
-function follow(job) {
+// Following a job: the progress bar, the tab title, milestones, through an outage.
+
+function follow(job, { focus = false } = {}) {
   watcher?.stop();
   player.hide();
-  currentJobId = job.id;
+  current = job;
+  announced = new Set();
   history.replaceState(null, '', `#job=${encodeURIComponent(job.id)}`);
-  $('progress-panel').hidden = false;
+  const panel = $('progress-panel');
+  panel.hidden = false;
+  $('progress-note').hidden = true;
+  showProgress(job);
+  if (focus) {
+    panel.focus({ preventScroll: true });
+    panel.scrollIntoView({ block: 'center', behavior: reducedMotion.matches ? 'auto' : 'smooth' });
+  }
   watcher = watchJob(job, onJobUpdate);
 }
 
 function onJobUpdate(job) {
-  if (job.id !== currentJobId) return;
+  if (job.id !== current?.id) return;
+  const before = current;
+  current = job;
+  if (!connection.online) return;
+  if (before.attempts != null && job.attempts > before.attempts && !FINAL_STATUSES.has(job.status)) {
+    note(`The job is rendering again from the start (attempt ${job.attempts}): its worker stopped.`);
+  }
   showProgress(job);
+  if (FINAL_STATUSES.has(job.status)) finished(job);
+}
+
+function finished(job) {
+  const inPanel = $('progress-panel').contains(document.activeElement)
+    || document.activeElement === document.body;
+  pendingCancels.delete(job.id);
   if (job.status === 'succeeded') {
-    showMessage(general, `Job ${job.id} is done.`, 'ok');
+    $('progress-panel').hidden = true;
     player.show(job);
-    jobs.refresh();
+    announce('The render is done.');
+    if (inPanel) $('result-panel').focus({ preventScroll: true });
+    $('result-panel').scrollIntoView({ block: 'nearest' });
   } else if (job.status === 'failed') {
     const why = job.error?.detail ?? 'no reason given';
-    showMessage(general, `The render failed: ${why}`, 'error');
-    jobs.refresh();
-  } else if (job.status === 'canceled') {
-    showMessage(general, `Job ${job.id} was canceled.`);
-    jobs.refresh();
+    note(`The render failed: ${why}`, 'error');
+    announce(`The render failed: ${why}`);
+  } else {
+    note('The render was canceled.');
+    announce('The render was canceled.');
   }
+  document.title = `${STATUS_WORDS[job.status]} · ${BASE_TITLE}`;
+  jobs.refresh();
+}
+
+function note(text, kind = '') {
+  const slot = $('progress-note');
+  slot.textContent = text;
+  slot.dataset.kind = kind;
+  slot.hidden = false;
+}
+
+function percentOf(job) {
+  const total = job.progress?.frames_total ?? 0;
+  if (job.status === 'succeeded') return 100;
+  return total ? Math.floor((100 * (job.progress?.frames_done ?? 0)) / total) : 0;
 }
 
 function showProgress(job) {
-  const bar = $('progress-bar');
   const panel = $('progress-panel');
-  const done = job.progress?.frames_done ?? 0;
-  const total = job.progress?.frames_total ?? job.output?.frames ?? 0;
-  bar.max = Math.max(1, total);
-  bar.value = job.status === 'succeeded' ? bar.max : Math.min(done, bar.max);
+  const bar = $('progress-bar');
+  const percent = percentOf(job);
+  const total = job.progress?.frames_total ?? 0;
+  const done = job.status === 'succeeded' ? total : (job.progress?.frames_done ?? 0);
   panel.dataset.status = job.status;
-  const shown = job.status === 'succeeded' ? total : done;
-  let text = `${statusWord(job.status)}: ${shown} of ${total} frames`;
+  $('progress-title').textContent = {
+    queued: 'Waiting for a worker', running: 'Rendering', succeeded: 'Rendered', failed: 'Failed',
+    canceled: 'Canceled',
+  }[job.status] ?? job.status;
+  bar.setAttribute('aria-valuenow', String(percent));
+  let words = `${done} of ${total} frames`;
   const eta = job.progress?.eta_seconds;
-  if (job.status === 'running' && eta != null) text += `, about ${formatSeconds(eta)} left`;
-  $('progress-text').textContent = `${text}.`;
-  $('progress-cancel').hidden = FINAL_STATUSES.has(job.status);
+  if (job.status === 'running' && eta != null) words += ` · ${formatEta(eta)}`;
+  if (job.status === 'queued') words += ' · queued';
+  bar.setAttribute('aria-valuetext', `${percent}%, ${words}`);
+  $('progress-fill').style.width = `${percent}%`;
+  $('progress-percent').textContent = `${percent}%`;
+  $('progress-text').textContent = words;
+  const cancel = $('progress-cancel');
+  cancel.hidden = FINAL_STATUSES.has(job.status);
+  cancel.disabled = pendingCancels.has(job.id);
+  if (!FINAL_STATUSES.has(job.status)) document.title = `${percent}% · ${BASE_TITLE}`;
+  const milestone = job.status === 'running' ? (percent >= 50 ? 'half' : 'started') : job.status;
+  if (!announced.has(milestone) && !FINAL_STATUSES.has(job.status)) {
+    announced.add(milestone);
+    if (milestone === 'started') announce('Rendering started.');
+    else if (milestone === 'half') announce('Half way.');
+  }
 }
 
-$('progress-cancel').addEventListener('click', async () => {
-  if (!currentJobId) return;
+function formatEta(s) {
+  if (s < 5) return 'a few seconds left';
+  if (s < 90) return `about ${Math.round(s)} s left`;
+  return `about ${Math.round(s / 60)} min left`;
+}
+
+// Cancel: one way for the progress panel and the library; never dropped in an outage.
+
+async function cancelJob(id) {
   try {
-    await deleteJob(currentJobId); // the job's updates then bring the canceled status
+    await deleteJob(id);
+    pendingCancels.delete(id);
+    if (id === current?.id) {
+      const job = await getJob(id).catch(() => null);
+      if (job) onJobUpdate(job);
+    }
   } catch (error) {
-    showMessage(general, `Could not cancel: ${error.message}`, 'error');
+    if (error.status === 0) {
+      pendingCancels.add(id);
+      if (id === current?.id) {
+        $('progress-cancel').disabled = true;
+        note('Cancel requested: it will be sent as soon as the service answers again.');
+      } else {
+        toast('Cancel requested: it will be sent as soon as the service answers again.');
+      }
+    } else if (error.status !== 404) {
+      const text = `Could not cancel: ${error.message}`;
+      if (id === current?.id) note(text, 'error');
+      else toast(text);
+    }
   }
+}
+$('progress-cancel').addEventListener('click', () => {
+  if (current) cancelJob(current.id);
 });
 
-function statusWord(status) {
-  return { queued: 'Queued', running: 'Rendering', succeeded: 'Done', failed: 'Failed',
-           canceled: 'Canceled' }[status] ?? status;
-}
+connection.addEventListener('lost', () => {
+  const banner = $('connection-banner');
+  banner.dataset.kind = 'lost';
+  $('connection-text').textContent = 'Connection lost, retrying… Your render goes on, or waits, on the service.';
+  $('connection-dismiss').hidden = true;
+  banner.hidden = false;
+  $('progress-panel').dataset.connection = 'lost';
+  document.title = `Connection lost · ${BASE_TITLE}`;
+});
 
-function formatSeconds(s) {
-  if (s < 1) return 'less than a second';
-  if (s < 90) return `${Math.round(s)} s`;
-  return `${Math.round(s / 60)} min`;
-}
+connection.addEventListener('back', async () => {
+  $('progress-panel').dataset.connection = 'ok';
+  const told = [];
+  for (const id of [...pendingCancels]) {
+    try {
+      await deleteJob(id);
+    } catch (error) {
+      if (error.status !== 404) continue; // tried again at the next reconnection
+    }
+    pendingCancels.delete(id);
+    told.push(id === current?.id ? 'your cancel was sent' : 'a cancel was sent');
+  }
+  if (current) {
+    const before = current;
+    try {
+      const job = await getJob(current.id);
+      current = job;
+      if (job.status === 'canceled') told.push('the render is canceled');
+      else if (job.status === 'succeeded') told.push('the render finished meanwhile');
+      else if (job.status === 'failed') told.push('the render failed');
+      else if (job.attempts > before.attempts || (job.progress?.frames_done ?? 0) < (before.progress?.frames_done ?? 0)) {
+        told.push(`the service restarted and the render started again from frame 0 (now ${percentOf(job)}%)`);
+      } else if (job.status === 'queued') {
+        told.push('the render is queued again');
+      } else {
+        told.push(`the render went on (now ${percentOf(job)}%)`);
+      }
+      showProgress(job);
+      if (FINAL_STATUSES.has(job.status)) finished(job);
+      else follow(job);
+    } catch {
+      // the next poll says it
+    }
+  }
+  const banner = $('connection-banner');
+  banner.dataset.kind = 'ok';
+  const text = `Connection back${told.length ? `: ${told.join('; ')}` : ''}.`;
+  $('connection-text').textContent = text;
+  $('connection-dismiss').hidden = false;
+  if (current && !FINAL_STATUSES.has(current.status)) note(text);
+  announce(text);
+});
+$('connection-dismiss').addEventListener('click', () => {
+  $('connection-banner').hidden = true;
+});
 
-async function openJob(id) {
+// The result: "Edit these settings" brings the job's spec back (and its images while kept).
+
+$('edit-settings').addEventListener('click', async () => {
+  const job = player.job ?? current;
+  if (!job) return;
+  form.apply(job.spec);
+  markPreset(null);
+  const saved = kept.get(job.id);
+  if (saved?.foreground) {
+    useFile('foreground', saved.foreground);
+    if (saved.background) useFile('background', saved.background);
+    else $('background-clear').click();
+    $('preset-note').textContent = 'The settings and images of that render are back: change anything and render again.';
+  } else {
+    $('preset-note').textContent = `The settings of that render are back; its image${job.foreground_name ? ` (${job.foreground_name})` : ''} is not kept in this tab: choose it again.`;
+  }
+  formEl.querySelector('.presets legend')?.scrollIntoView({ block: 'nearest' });
+  $('f-direction').focus();
+});
+
+async function openJob(id, { focus = false } = {}) {
   try {
-    follow(await getJob(id));
+    const job = await getJob(id);
+    follow(job);
+    if (focus) {
+      const target = job.status === 'succeeded' ? $('result-panel') : $('progress-panel');
+      target.focus({ preventScroll: true });
+      target.scrollIntoView({ block: 'nearest' });
+    }
   } catch (error) {
-    showMessage(general, `Could not open job ${id}: ${error.message}`, 'error');
+    toast(`Could not open the job: ${error.message}`);
   }
 }
 
 function forgetCurrentJob() {
   watcher?.stop();
   watcher = null;
-  currentJobId = null;
+  current = null;
   player.hide();
   $('progress-panel').hidden = true;
+  document.title = BASE_TITLE;
   history.replaceState(null, '', location.pathname);
 }
 
-$('jobs-refresh').addEventListener('click', () => jobs.refresh());
+// A short message with one action (Undo), for a few seconds.
+
+let toastTimer = null;
+function toast(text, action = null) {
+  const box = $('toast');
+  $('toast-text').textContent = text;
+  const button = $('toast-action');
+  button.hidden = !action;
+  button.onclick = null;
+  if (action) {
+    button.textContent = action.label;
+    button.onclick = () => {
+      box.hidden = true;
+      action.run();
+    };
+  }
+  box.hidden = false;
+  announce(text);
+  clearTimeout(toastTimer);
+  toastTimer = setTimeout(() => {
+    box.hidden = true;
+  }, 8000);
+}
+addEventListener('pagehide', () => jobs.flush());
+
+// The API key, when the service asks for one.
+
+async function checkKey() {
+  try {
+    const me = await getMe();
+    if (me?.auth === 'on') {
+      $('key-area').hidden = false;
+      $('key-state').textContent = `Key: ${me.key?.name ?? 'set'}`;
+    }
+    return true;
+  } catch (error) {
+    if (error.status === 401) {
+      askForKey();
+      return false;
+    }
+    return true; // no /v1/me (404): the service has no keys
+  }
+}
+
+function askForKey(message = '') {
+  const dialog = $('key-dialog');
+  const problem = $('key-error');
+  problem.textContent = message;
+  problem.hidden = !message;
+  if (!dialog.open) dialog.showModal();
+  $('key-input').focus();
+}
+$('key-form').addEventListener('submit', async (event) => {
+  event.preventDefault();
+  auth.key = $('key-input').value.trim();
+  if (await checkKey()) {
+    $('key-dialog').close();
+    jobs.refresh();
+  } else {
+    askForKey('The service does not accept this key. Check it and try again.');
+  }
+});
+$('key-change').addEventListener('click', () => askForKey());
+document.addEventListener('overture:unauthorized', () => askForKey(auth.key ? 'The key was refused.' : ''));
 
 form.apply({});
+markPreset('defaults');
 summarise();
 schedulePreview();
-jobs.refresh();
-const opened = /^#job=(.+)$/.exec(location.hash);
-if (opened) openJob(decodeURIComponent(opened[1]));
+checkKey().then(() => {
+  jobs.refresh();
+  const opened = /^#job=(.+)$/.exec(location.hash);
+  if (opened) openJob(decodeURIComponent(opened[1]));
+});

@@ -1,5 +1,6 @@
-// The job form: the spec's defaults, the paper's presets, reading the spec back, field errors.
-// Field names are the API's (engine/spec.py): one vocabulary from the engine to this page.
+// The job form: the spec's defaults, the presets, reading the spec back, checking it before any
+// upload, and showing every problem next to its field in plain words (the service's
+// problem+json mapped to the same words). Field names are the API's (engine/spec.py).
 
 /** The API's defaults (OvertureSpec plus the job's format and thumbnail_width). */
 export const DEFAULTS = Object.freeze({
@@ -23,19 +24,29 @@ export const DEFAULTS = Object.freeze({
   thumbnail_width: 160,
 });
 
-/** The paper's two example movies (its "Simulation results" section). */
+/** The presets offered as cards; `spec` overlays the defaults. */
 export const PRESETS = Object.freeze({
-  defaults: { spec: {}, note: 'The API\'s defaults.' },
+  defaults: {
+    title: 'Skew in', text: 'The picture swings into view from its left edge, then holds.',
+    spec: {},
+  },
+  smooth: {
+    title: 'Smooth slide', text: 'Eased, anti-aliased, entering sideways over 2 s.',
+    spec: { axis: 'horizontal', frames: 36, hold: 12, easing: 'ease-out',
+            interpolation: 'bicubic' },
+  },
+  exit: {
+    title: 'Exit', text: 'Holds, then skews out of the frame.',
+    spec: { direction: 'out', frames: 24, hold: 12, easing: 'ease-in', interpolation: 'bilinear' },
+  },
   paper1: {
-    spec: { axis: 'vertical', direction: 'in', frames: 7, hold: 3, lead: 0,
-            background_color: '#ff0000', composite: 'mask' },
-    note: 'Paper movie 1: 7 skew frames (90°, 75°, … 0°) and 3 hold frames over red; 10 frames.',
+    title: 'Paper movie 1', text: '7 skew frames and 3 held, over red: the paper\'s first movie.',
+    spec: { frames: 7, hold: 3, lead: 0, background_color: '#ff0000' },
     clearBackground: true,
   },
   paper2: {
-    spec: { axis: 'vertical', direction: 'in', frames: 7, hold: 3, lead: 3,
-            composite: 'paper-xor' },
-    note: 'Paper movie 2: 3 background frames, 7 skew frames, 3 hold frames (13), xor composite.',
+    title: 'Paper movie 2', text: '3 background frames, 7 skew, 3 held; the paper\'s xor blend.',
+    spec: { frames: 7, hold: 3, lead: 3, composite: 'paper-xor' },
     needsBackground: true,
   },
 });
@@ -45,15 +56,101 @@ export const EDGES_BY_AXIS = Object.freeze({
   vertical: ['left', 'right'],
   horizontal: ['top', 'bottom'],
 });
+const EDGE_WORDS = { left: 'Left', right: 'Right', top: 'Top', bottom: 'Bottom' };
+
+/** The service's limits as it ships them (README, "Settings"); a refusal names the real one. */
+export const LIMITS = {
+  max_frames: 2000, max_side: 8192, max_output_pixels: 8294400,
+  min_thumbnail_width: 16, max_thumbnail_width: 1024, max_fps: 240, min_fps: 0.01, gif_fps: 50,
+};
 
 const NUMBER_FIELDS = ['frames', 'hold', 'lead', 'fps', 'width', 'height', 'thumbnail_width'];
+
+/** Plain-language names of the fields, as their labels say. */
+export const FIELD_NAMES = {
+  foreground: 'Image', background: 'Background image', background_color: 'Background colour',
+  axis: 'Skew', direction: 'Motion', frames: 'Skew frames', hold: 'Held frames',
+  lead: 'Background-only frames', fps: 'Frames per second', interpolation: 'Edges',
+  composite: 'Blend', fit: 'Fit', format: 'Format', width: 'Width', height: 'Height',
+  thumbnail_width: 'Thumbnail width', edge: 'Fixed edge', sign: 'Lean', easing: 'Pace',
+  angles: 'Angles', spec: 'Settings',
+};
+
+const whole = (v) => Number.isInteger(v);
+const isNumber = (v) => typeof v === 'number' && Number.isFinite(v);
+
+/** The rule of each field: the plain sentence shown when a value breaks it. */
+function rule(field, limits = LIMITS, spec = {}) {
+  const fpsMax = spec.format === 'gif' ? limits.gif_fps : limits.max_fps;
+  return {
+    frames: [(v) => whole(v) && v >= 2 && v <= limits.max_frames,
+      `Skew frames must be a whole number from 2 to ${limits.max_frames}.`],
+    hold: [(v) => whole(v) && v >= 0 && v <= limits.max_frames,
+      `Held frames must be a whole number from 0 to ${limits.max_frames}.`],
+    lead: [(v) => whole(v) && v >= 0 && v <= limits.max_frames,
+      `Background-only frames must be a whole number from 0 to ${limits.max_frames}.`],
+    fps: [(v) => isNumber(v) && v >= limits.min_fps && v <= fpsMax,
+      spec.format === 'gif'
+        ? `Frames per second must be from 0.01 to ${fpsMax} for a GIF (browsers play no faster).`
+        : `Frames per second must be a number from 0.01 to ${fpsMax}.`],
+    width: [(v) => v === undefined || (whole(v) && v >= 1 && v <= limits.max_side),
+      `Width must be a whole number of pixels from 1 to ${limits.max_side}, or empty.`],
+    height: [(v) => v === undefined || (whole(v) && v >= 1 && v <= limits.max_side),
+      `Height must be a whole number of pixels from 1 to ${limits.max_side}, or empty.`],
+    thumbnail_width: [(v) => v === undefined
+      || (whole(v) && v >= limits.min_thumbnail_width && v <= limits.max_thumbnail_width),
+    `Thumbnail width must be a whole number of pixels from ${limits.min_thumbnail_width} to `
+      + `${limits.max_thumbnail_width}.`],
+    angles: [(v) => v === undefined || (Array.isArray(v) && v.length > 0
+      && v.every((a) => isNumber(a) && a >= 0 && a <= 90)),
+    'Angles must be numbers of degrees from 0 to 90, separated by commas.'],
+  }[field];
+}
+
+/** The sentence for a field the service refused (its problem+json `errors` item). */
+export function plainMessage(item, problem = {}) {
+  const { field } = item;
+  const limits = { ...LIMITS };
+  if (problem.limit) limits[problem.limit] = problem.limit_value;
+  if (problem.limit === 'max_output_pixels' || problem.limit === 'max_output_side') {
+    const most = problem.limit === 'max_output_side'
+      ? `${problem.limit_value} pixels on a side`
+      : `${(problem.limit_value / 1e6).toFixed(1)} megapixels (3840 × 2160)`;
+    const size = /(\d+)x(\d+)/.exec(problem.detail || '');
+    const was = size ? `${size[1]} × ${size[2]} pixels` : 'too large';
+    return `The video would be ${was}; the most it can be is ${most}. `
+      + 'Give a smaller width and height, or a smaller image.';
+  }
+  if (problem.limit === 'max_frames') {
+    return `That is too many frames in all: the most is ${problem.limit_value}.`;
+  }
+  if (problem.limit === 'max_image_pixels') {
+    return `This image is too large: the most is ${(problem.limit_value / 1e6).toFixed(0)}`
+      + ' megapixels. Choose a smaller one.';
+  }
+  if (field === 'foreground' || field === 'background') {
+    const which = field === 'foreground' ? 'This file' : 'The background file';
+    if ((problem.type || '').endsWith('/invalid-image') || /image/i.test(item.message || '')) {
+      return `${which} is not a picture the service can read. Choose a PNG, JPEG, WebP, GIF, `
+        + 'BMP or TIFF image.';
+    }
+  }
+  if (field === 'edge') return 'Choose one of the fixed edges offered.';
+  if (field === 'background_color') return 'Choose a colour with the colour picker.';
+  if (field === 'Idempotency-Key') return 'This render was already sent with other settings; send it again.';
+  const known = rule(field, limits);
+  if (known) return known[1];
+  const name = FIELD_NAMES[field];
+  return name ? `${name}: ${item.message}` : item.message;
+}
 
 /**
  * Wraps the <form> element: every spec field is the control named like the field.
  */
 export class JobForm {
-  constructor(form) {
+  constructor(form, summary) {
     this.form = form;
+    this.summary = summary; // the error summary at the top of the form
     this.axis = form.elements.axis;
     this.edge = form.elements.edge;
     this.axis.addEventListener('change', () => this.fillEdges());
@@ -61,7 +158,8 @@ export class JobForm {
   }
 
   control(name) {
-    return this.form.elements[name] ?? null;
+    const control = this.form.elements[name];
+    return control instanceof RadioNodeList ? control[0] : control ?? null;
   }
 
   /** Offer the edges of the chosen axis, keeping the choice if it still applies. */
@@ -70,7 +168,7 @@ export class JobForm {
     this.edge.replaceChildren(...edges.map((edge, i) => {
       const option = document.createElement('option');
       option.value = edge;
-      option.textContent = i === 0 ? `${edge} (paper's)` : edge;
+      option.textContent = i === 0 ? `${EDGE_WORDS[edge]} (paper's)` : EDGE_WORDS[edge];
       return option;
     }));
     this.edge.value = edges.includes(wanted) ? wanted : edges[0];
@@ -80,19 +178,18 @@ export class JobForm {
   apply(spec) {
     const values = { ...DEFAULTS, ...spec };
     for (const [name, value] of Object.entries(values)) {
-      const control = this.control(name);
+      const control = this.form.elements[name];
       if (!control || name === 'edge') continue;
+      if (name === 'background_color') this.form.elements.transparent.checked = value === 'transparent';
       if (name === 'angles') control.value = value ? value.join(', ') : '';
+      else if (name === 'background_color') control.value = toHex(value);
       else control.value = value === null ? '' : String(value);
     }
     this.fillEdges(values.edge ?? EDGES_BY_AXIS[values.axis][0]);
     this.form.dispatchEvent(new Event('input', { bubbles: true }));
   }
 
-  /**
-   * The spec the form describes, as the API's JSON. Numbers are sent as typed so that the
-   * service, not the page, decides what is valid and reports it on the field.
-   */
+  /** The spec the form describes, as the API's JSON (a blank number is left out). */
   spec() {
     const el = this.form.elements;
     const spec = {
@@ -104,10 +201,9 @@ export class JobForm {
       interpolation: el.interpolation.value,
       composite: el.composite.value,
       fit: el.fit.value,
-      background_color: el.background_color.value,
+      background_color: el.transparent.checked ? 'transparent' : el.background_color.value,
       format: el.format.value,
     };
-    // A blank number is left out: the service's default applies.
     for (const name of NUMBER_FIELDS) {
       const text = el[name].value.trim();
       if (text !== '') spec[name] = numberOrText(text);
@@ -117,55 +213,96 @@ export class JobForm {
     return spec;
   }
 
-  /** Numbers the browser could not read (a number box keeps those as ''), as API-like errors. */
-  unreadable() {
-    return NUMBER_FIELDS.filter((name) => this.form.elements[name].validity.badInput)
-      .map((field) => ({ field, message: 'This is not a number.' }));
+  /** Every problem of the form as {field, message}, checked here before any upload. */
+  check({ foreground } = {}) {
+    const spec = this.spec();
+    const errors = [];
+    if (!foreground) errors.push({ field: 'foreground', message: 'Choose an image to animate.' });
+    for (const field of [...NUMBER_FIELDS, 'angles']) {
+      const control = this.form.elements[field];
+      const [ok, message] = rule(field, LIMITS, spec);
+      if (control.validity?.badInput || !ok(spec[field])) errors.push({ field, message });
+    }
+    if (spec.background_color === 'transparent' && ['mp4', 'avi'].includes(spec.format)) {
+      errors.push({ field: 'format', message: 'MP4 and AVI cannot keep a transparent background: '
+        + 'choose WebM, MOV, GIF, animated PNG or WebP, or ZIP.' });
+    }
+    const bad = new Set(errors.map((e) => e.field));
+    if (!bad.has('width') && !bad.has('height') && (spec.width === undefined) !== (spec.height === undefined)) {
+      const field = spec.width === undefined ? 'width' : 'height';
+      errors.push({ field, message: 'Give both width and height, or leave both empty.' });
+    }
+    if (!bad.has('width') && !bad.has('height') && spec.width * spec.height > LIMITS.max_output_pixels) {
+      errors.push({ field: 'width', message: `${spec.width} × ${spec.height} is too large: the `
+        + 'most is 8.3 megapixels (3840 × 2160).' });
+    }
+    const total = totalFrames(spec);
+    if (total !== null && total > LIMITS.max_frames && !['frames', 'hold', 'lead'].some((f) => bad.has(f))) {
+      errors.push({ field: 'frames', message: `That makes ${total} frames in all; the most is `
+        + `${LIMITS.max_frames}.` });
+    }
+    return errors;
   }
 
-  /** Show each error next to its field; the rest (and errors without a field) in `general`. */
-  showErrors(problem, general) {
-    this.clearErrors(general);
-    const errors = Array.isArray(problem.errors) && problem.errors.length
-      ? problem.errors
-      : [{ field: problem.field, message: problem.detail || problem.title }];
-    const leftover = [];
-    let first = null;
+  /** Show each error next to its field and all of them in the summary; focus the summary. */
+  showErrors(errors, { problem = null, focus = true } = {}) {
+    this.clearErrors();
+    const shown = [];
     for (const { field, message } of errors) {
-      const slot = field
-        ? this.form.querySelector(`[data-error-for="${CSS.escape(field)}"]`)
-        : null;
-      if (!slot) {
-        leftover.push(field ? `${field}: ${message}` : message);
-        continue;
-      }
-      // A single-field problem's detail is the whole sentence; prefer it over the short message.
-      const text = errors.length === 1 && problem.detail ? problem.detail : message;
+      const slot = field ? document.querySelector(`[data-error-for="${CSS.escape(field)}"]`) : null;
+      const text = problem ? plainMessage({ field, message }, problem) : message;
+      shown.push({ field: slot ? field : null, text });
+      if (!slot) continue;
       slot.textContent = slot.hidden ? text : `${slot.textContent} ${text}`;
       slot.hidden = false;
-      const control = this.control(field);
-      if (control) {
-        control.setAttribute('aria-invalid', 'true');
-        first ??= control;
+      const control = this.form.elements[field];
+      control?.setAttribute?.('aria-invalid', 'true');
+      const fold = slot.closest('details');
+      if (fold) fold.open = true;
+    }
+    const list = this.summary.querySelector('ul');
+    list.replaceChildren(...shown.map(({ field, text }) => {
+      const li = document.createElement('li');
+      if (field) {
+        const link = document.createElement('a');
+        link.href = `#f-${field}`;
+        link.textContent = text;
+        link.addEventListener('click', (event) => {
+          event.preventDefault();
+          this.form.ownerDocument.getElementById(`f-${field}`)?.focus();
+        });
+        li.append(link);
+      } else {
+        li.textContent = text;
       }
-    }
-    if (leftover.length) {
-      showMessage(general, `${problem.title || 'Refused'}: ${leftover.join('; ')}`, 'error');
-    }
-    else showMessage(general, 'Please fix the marked fields.', 'error');
-    first?.focus();
+      return li;
+    }));
+    this.summary.querySelector('h2').textContent = shown.length === 1
+      ? 'One thing to fix before rendering'
+      : `${shown.length} things to fix before rendering`;
+    this.summary.hidden = shown.length === 0;
+    if (focus && shown.length) this.summary.focus();
   }
 
-  clearErrors(general) {
-    for (const slot of this.form.querySelectorAll('[data-error-for]')) {
+  clearErrors() {
+    for (const slot of document.querySelectorAll('[data-error-for]')) {
       slot.hidden = true;
       slot.textContent = '';
     }
-    for (const control of this.form.querySelectorAll('[aria-invalid]')) {
+    for (const control of document.querySelectorAll('[aria-invalid]')) {
       control.removeAttribute('aria-invalid');
     }
-    if (general) showMessage(general, '');
+    this.summary.hidden = true;
   }
+}
+
+/** Lead + skew + hold, or null when a part is not a valid count. */
+export function totalFrames(spec) {
+  const skew = Array.isArray(spec.angles) ? spec.angles.length : (spec.frames ?? DEFAULTS.frames);
+  const lead = spec.lead ?? DEFAULTS.lead;
+  const hold = spec.hold ?? DEFAULTS.hold;
+  const ok = (v, min) => whole(v) && v >= min;
+  return ok(skew, 1) && ok(lead, 0) && ok(hold, 0) ? lead + skew + hold : null;
 }
 
 /** Show text in a message area (hidden when empty); kind is '', 'error' or 'ok'. */
@@ -173,6 +310,13 @@ export function showMessage(element, text, kind = '') {
   element.textContent = text;
   element.hidden = !text;
   element.dataset.kind = kind;
+}
+
+function toHex(value) {
+  if (Array.isArray(value)) {
+    return `#${value.slice(0, 3).map((c) => Number(c).toString(16).padStart(2, '0')).join('')}`;
+  }
+  return typeof value === 'string' && /^#[0-9a-f]{6}$/i.test(value) ? value : '#000000';
 }
 
 function numberOrText(text) {

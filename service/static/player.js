@@ -1,9 +1,13 @@
-// The finished job: the video, a scrub bar whose hover shows the sprite-sheet tile of that
-// moment (from the WebVTT at links.vtt), the per-frame thumbnail strip and the download link.
+// The finished job: the video at rest on its poster frame, play / loop / frame step / speed /
+// full screen, a timeline whose hover shows the sprite-sheet tile of that moment (links.vtt),
+// the frame strip drawn from the same sprite sheet (one Tab stop, arrow keys inside), and the
+// download named after the foreground's file.
 
-import { getJson, getText } from './api.js';
+import { getText, mediaUrl } from './api.js';
+import { posterFrame } from './preview.js';
 
 const PLAYABLE = { mp4: 'video/mp4', webm: 'video/webm' };
+const STILL = { gif: true, apng: true, webp: true };
 
 /** Parse 'hh:mm:ss.mmm' or 'mm:ss.mmm' into seconds. */
 export function parseTimestamp(text) {
@@ -16,8 +20,6 @@ export function parseTimestamp(text) {
  *
  * @param {string} text  the VTT file
  * @param {string} baseUrl  the VTT's URL, against which the sprite's relative URL resolves
- * @returns {{start: number, end: number, url: string,
- *            x: number, y: number, w: number, h: number}[]}
  */
 export function parseSpriteVtt(text, baseUrl) {
   const cues = [];
@@ -50,10 +52,11 @@ export class Player {
   constructor(root) {
     const $ = (id) => root.querySelector(`#${id}`);
     this.panel = root;
+    this.box = $('player');
     this.video = $('result-video');
-    this.gif = $('result-gif');
+    this.still = $('result-still');
     this.note = $('player-note');
-    this.scrub = $('scrub');
+    this.controls = $('player-controls');
     this.track = $('scrub-track');
     this.fill = $('scrub-fill');
     this.thumb = $('scrub-thumb');
@@ -61,18 +64,21 @@ export class Player {
     this.tile = $('scrub-tile');
     this.tipTime = $('scrub-time');
     this.playToggle = $('play-toggle');
+    this.loop = $('loop-toggle');
+    this.speed = $('play-speed');
     this.clock = $('scrub-clock');
     this.meta = $('result-meta');
     this.download = $('download-link');
     this.strip = $('thumb-strip');
+    this.stripNote = $('strip-note');
     this.large = $('frame-large');
-    this.largeImg = $('frame-large-img');
-    this.largeCaption = $('frame-large-caption');
     this.cues = [];
     this.fps = 24;
     this.frames = 0;
+    this.poster = 0;
+    this.active = 0;
     this.dragging = false;
-    this.bindScrub();
+    this.bind();
   }
 
   /** Show a succeeded job. */
@@ -82,35 +88,50 @@ export class Player {
     this.job = job;
     this.fps = output.fps || job.spec?.fps || 24;
     this.frames = output.frames || job.progress?.frames_total || 0;
+    this.poster = Math.min(posterFrame(job.spec ?? {}), Math.max(0, this.frames - 1));
+    this.active = this.poster;
     this.panel.hidden = false;
-    this.large.hidden = true;
     this.cues = [];
 
-    const video = job.links.video;
+    const video = mediaUrl(job, 'video');
     const playable = PLAYABLE[format] && this.video.canPlayType(PLAYABLE[format]) !== '';
+    this.playable = Boolean(playable);
     this.video.hidden = !playable;
-    this.scrub.hidden = !playable;
-    this.gif.hidden = format !== 'gif';
-    this.note.hidden = playable || format === 'gif';
+    this.controls.hidden = !playable;
+    this.still.hidden = playable;
+    this.box.dataset.format = format;
+    this.box.dataset.alpha = job.spec?.background_color === 'transparent' ? 'true' : 'false';
+    const posterUrl = mediaUrl(job, 'poster') ?? mediaUrl(job, 'thumbnail', this.poster);
     if (playable) {
-      this.video.src = `${video}?inline=1`;
+      // At rest on the poster frame (the whole picture), not on frame 0 (often the background).
+      this.video.poster = posterUrl;
+      this.video.loop = this.loop.getAttribute('aria-pressed') === 'true';
+      this.video.playbackRate = Number(this.speed.value);
+      this.video.src = withQuery(video, 'inline=1');
       this.video.load();
+      this.video.addEventListener('loadedmetadata', () => this.seekFrame(this.poster), { once: true });
     } else {
       this.video.removeAttribute('src');
+      this.video.removeAttribute('poster');
       this.video.load();
+      this.still.src = STILL[format] ? withQuery(video, 'inline=1') : posterUrl;
+      this.still.alt = STILL[format]
+        ? `The rendered overture (${format.toUpperCase()})`
+        : `Frame ${this.poster + 1} of ${this.frames}`;
     }
-    if (format === 'gif') this.gif.src = `${video}?inline=1`;
-    else this.gif.removeAttribute('src');
-    this.note.textContent =
-      `A ${format} file does not play in the browser: download it, or browse its frames below.`;
+    this.note.hidden = playable || STILL[format];
+    this.note.textContent = `A ${format.toUpperCase()} file does not play in the browser: `
+      + 'download it, or step through its frames below.';
 
-    const size = output.width ? `${output.width} × ${output.height} px, ` : '';
-    const duration = output.duration != null ? `, ${Number(output.duration).toFixed(2)} s` : '';
-    const bytes = output.bytes != null ? `, ${formatBytes(output.bytes)}` : '';
+    const size = output.width ? `${output.width} × ${output.height} px · ` : '';
+    const duration = output.duration != null ? ` · ${Number(output.duration).toFixed(2)} s` : '';
+    const bytes = output.bytes != null ? ` · ${formatBytes(output.bytes)}` : '';
     this.meta.textContent = `${size}${this.frames} frames at ${this.fps} fps${duration}${bytes}`;
     this.download.href = video;
     this.download.download = output.filename ?? `overture-${job.id}.${format}`;
-    this.download.textContent = `Download ${this.download.download}`;
+    this.download.textContent = `Download ${format.toUpperCase()}`;
+    this.download.setAttribute('aria-label', `Download ${this.download.download}`);
+    this.download.title = this.download.download;
 
     await Promise.all([this.loadStrip(job), this.loadCues(job)]);
   }
@@ -123,62 +144,92 @@ export class Player {
     this.job = null;
   }
 
+  /** The frame strip: tiles of the sprite sheet (one request), else one thumbnail each. */
   async loadStrip(job) {
-    this.strip.replaceChildren();
-    let page;
-    try {
-      page = await getJson(job.links.thumbnails);
-    } catch {
-      return; // a job without thumbnails still plays and downloads
-    }
-    const items = page?.items ?? [];
-    this.strip.replaceChildren(...items.map((url, k) => {
-      const li = document.createElement('li');
-      const choose = document.createElement('button');
-      choose.type = 'button';
-      choose.className = 'strip-frame';
-      choose.setAttribute('aria-label', `Frame ${k + 1} of ${items.length}`);
-      const img = document.createElement('img');
-      img.src = url;
-      img.alt = '';
-      img.loading = 'lazy';
-      choose.append(img);
-      choose.addEventListener('click', () => this.showFrame(k, url, items.length));
-      li.append(choose);
-      return li;
-    }));
+    const tiles = Array.from({ length: this.frames }, (_, k) => {
+      const tile = document.createElement('div');
+      tile.className = 'strip-frame';
+      tile.id = `strip-frame-${k}`;
+      tile.setAttribute('role', 'option');
+      tile.setAttribute('aria-label', `Frame ${k + 1} of ${this.frames}`);
+      tile.setAttribute('aria-selected', 'false');
+      tile.addEventListener('click', () => {
+        this.choose(k);
+        this.strip.focus();
+      });
+      return tile;
+    });
+    this.strip.replaceChildren(...tiles);
+    this.strip.setAttribute('aria-activedescendant', `strip-frame-${this.active}`);
+    this.markActive();
   }
 
   async loadCues(job) {
-    if (!job.links.vtt) return;
-    try {
-      const base = new URL(job.links.vtt, location.href).href;
-      this.cues = parseSpriteVtt(await getText(job.links.vtt), base);
-    } catch {
-      this.cues = []; // no hover previews, the scrub bar still seeks
+    const vtt = mediaUrl(job, 'vtt');
+    if (vtt) {
+      try {
+        const base = new URL(vtt, location.href).href;
+        this.cues = parseSpriteVtt(await getText(vtt), base);
+        // The cues name the sheet relative to the VTT: with signed links, the sheet's own.
+        const sprite = job.signed_links?.sprite;
+        if (sprite) {
+          const signed = new URL(sprite, location.href).href;
+          for (const cue of this.cues) cue.url = signed;
+        }
+      } catch {
+        this.cues = []; // no sprite sheet: each tile loads its own thumbnail
+      }
     }
+    const tiles = this.strip.children;
+    for (let k = 0; k < tiles.length; k++) {
+      const cue = this.cues[k];
+      const tile = tiles[k];
+      if (cue) {
+        tile.style.width = `${cue.w}px`;
+        tile.style.height = `${cue.h}px`;
+        tile.style.backgroundImage = `url("${cue.url}")`;
+        tile.style.backgroundPosition = `${-cue.x}px ${-cue.y}px`;
+      } else {
+        const img = document.createElement('img');
+        img.alt = '';
+        img.loading = 'lazy';
+        img.src = mediaUrl(job, 'thumbnail', k);
+        tile.replaceChildren(img);
+      }
+    }
+    this.strip.dataset.source = this.cues.length ? 'sprite' : 'thumbnails';
   }
 
-  /** Show frame k large: in the player (full size) when the video plays here, else its
-   *  thumbnail enlarged. */
-  showFrame(k, url, count) {
-    for (const [i, b] of [...this.strip.querySelectorAll('.strip-frame')].entries()) {
-      b.setAttribute('aria-pressed', String(i === k));
-    }
-    const inPlayer = !this.video.hidden;
-    const when = `Frame ${k + 1} of ${count} (t = ${(k / this.fps).toFixed(3)} s)`;
-    this.largeImg.hidden = inPlayer;
-    if (inPlayer) {
+  /** Make frame k the strip's chosen one, and show it in the player. */
+  choose(k) {
+    this.active = Math.min(Math.max(0, k), Math.max(0, this.frames - 1));
+    this.markActive();
+    if (this.playable) {
       this.video.pause();
-      this.video.currentTime = (k + 0.5) / this.fps; // the middle of frame k, not its edge
-      this.largeCaption.textContent = `${when}, shown in the player above.`;
-      this.video.scrollIntoView({ block: 'nearest' });
+      this.seekFrame(this.active);
     } else {
-      this.largeImg.src = url;
-      this.largeImg.alt = `Frame ${k + 1} of ${count}`;
-      this.largeCaption.textContent = when;
+      this.still.src = mediaUrl(this.job, 'thumbnail', this.active);
+      this.still.alt = `Frame ${this.active + 1} of ${this.frames}`;
     }
-    this.large.hidden = false;
+    this.stripNote.textContent = `Frame ${this.active + 1} of ${this.frames}`
+      + ` (${(this.active / this.fps).toFixed(2)} s)`;
+  }
+
+  markActive() {
+    for (const tile of this.strip.children) tile.setAttribute('aria-selected', 'false');
+    const tile = this.strip.children[this.active];
+    if (!tile) return;
+    tile.setAttribute('aria-selected', 'true');
+    this.strip.setAttribute('aria-activedescendant', tile.id);
+    tile.scrollIntoView({ block: 'nearest', inline: 'nearest' });
+  }
+
+  /** Seek to the middle of frame k, not its edge, so no rounding of the clock lands on k - 1. */
+  seekFrame(k) {
+    const last = Math.max(0, this.frames - 1);
+    const frame = Math.min(Math.max(0, k), last);
+    this.video.currentTime = (frame + 0.5) / this.fps;
+    this.sync();
   }
 
   /** The index of the frame showing at time t (from 0). */
@@ -191,7 +242,17 @@ export class Player {
     return Number.isFinite(d) && d > 0 ? d : (this.job?.output?.duration ?? this.frames / this.fps);
   }
 
-  bindScrub() {
+  toggle() {
+    if (this.video.paused) this.video.play().catch(() => {});
+    else this.video.pause();
+  }
+
+  step(by) {
+    this.video.pause();
+    this.seekFrame(this.frameAt(this.video.currentTime) + by);
+  }
+
+  bind() {
     const timeAt = (event) => {
       const box = this.track.getBoundingClientRect();
       const fraction = Math.min(1, Math.max(0, (event.clientX - box.left) / box.width));
@@ -220,8 +281,6 @@ export class Player {
     this.track.addEventListener('pointerup', release);
     this.track.addEventListener('pointercancel', release);
     this.track.addEventListener('keydown', (event) => {
-      // Keys move by whole frames, to the middle of the frame so that no rounding of the
-      // media clock lands on the previous one.
       const now = this.frameAt(this.video.currentTime);
       const last = Math.max(0, this.frames - 1);
       const steps = {
@@ -232,28 +291,48 @@ export class Player {
         event.preventDefault();
         this.video.pause();
         const k = Math.min(Math.max(0, steps[event.key]), last);
+        this.seekFrame(k);
         const t = (k + 0.5) / this.fps;
-        seek(t);
         this.showTip(t / this.duration(), t);
       } else if (event.key === 'Enter' || event.key === ' ') {
         event.preventDefault();
-        if (this.video.paused) this.video.play().catch(() => {});
-        else this.video.pause();
+        this.toggle();
       }
     });
     this.track.addEventListener('blur', () => {
       this.tip.hidden = true;
     });
+    this.strip.addEventListener('keydown', (event) => {
+      const moves = {
+        ArrowLeft: -1, ArrowUp: -1, ArrowRight: 1, ArrowDown: 1, PageUp: -10, PageDown: 10,
+      };
+      let k = null;
+      if (event.key in moves) k = this.active + moves[event.key];
+      else if (event.key === 'Home') k = 0;
+      else if (event.key === 'End') k = this.frames - 1;
+      if (k === null) return;
+      event.preventDefault();
+      this.choose(k);
+    });
     for (const name of ['timeupdate', 'seeked', 'loadedmetadata', 'durationchange']) {
       this.video.addEventListener(name, () => this.sync());
     }
-    // Own controls instead of the native ones, whose timeline has no hover preview.
-    const toggle = () => {
-      if (this.video.paused) this.video.play().catch(() => {});
-      else this.video.pause();
-    };
-    this.playToggle.addEventListener('click', toggle);
-    this.video.addEventListener('click', toggle);
+    this.playToggle.addEventListener('click', () => this.toggle());
+    this.video.addEventListener('click', () => this.toggle());
+    this.panel.querySelector('#frame-back').addEventListener('click', () => this.step(-1));
+    this.panel.querySelector('#frame-forward').addEventListener('click', () => this.step(1));
+    this.loop.addEventListener('click', () => {
+      const on = this.loop.getAttribute('aria-pressed') !== 'true';
+      this.loop.setAttribute('aria-pressed', String(on));
+      this.video.loop = on;
+    });
+    this.speed.addEventListener('change', () => {
+      this.video.playbackRate = Number(this.speed.value);
+    });
+    this.panel.querySelector('#full-screen').addEventListener('click', () => {
+      if (document.fullscreenElement) document.exitFullscreen();
+      else this.box.requestFullscreen?.().catch(() => {});
+    });
     for (const name of ['play', 'pause', 'ended', 'emptied']) {
       this.video.addEventListener(name, () => {
         const paused = this.video.paused;
@@ -263,7 +342,7 @@ export class Player {
     }
   }
 
-  /** The floating box over the scrub bar: the sprite tile of time t. */
+  /** The floating box over the timeline: the sprite tile of time t. */
   showTip(fraction, time) {
     const cue = cueAt(this.cues, time);
     this.tipTime.textContent = `${time.toFixed(2)} s`;
@@ -277,9 +356,9 @@ export class Player {
       this.tile.hidden = true;
     }
     this.tip.hidden = false;
-    // Centred over the hovered point of the track, kept inside the scrub row.
+    const row = this.track.parentElement;
     const centre = this.track.offsetLeft + fraction * this.track.clientWidth;
-    const room = Math.max(0, this.scrub.clientWidth - this.tip.offsetWidth);
+    const room = Math.max(0, row.clientWidth - this.tip.offsetWidth);
     this.tip.style.left = `${Math.min(Math.max(0, centre - this.tip.offsetWidth / 2), room)}px`;
   }
 
@@ -292,10 +371,13 @@ export class Player {
     this.track.setAttribute('aria-valuemax', duration.toFixed(2));
     this.track.setAttribute('aria-valuenow', t.toFixed(2));
     const frame = this.frameAt(t) + 1;
-    const where = `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`;
-    this.track.setAttribute('aria-valuetext', where);
-    this.clock.textContent = `${t.toFixed(2)} / ${duration.toFixed(2)} s`;
+    this.track.setAttribute('aria-valuetext', `${t.toFixed(2)} s, frame ${frame} of ${this.frames}`);
+    this.clock.textContent = `${frame} / ${this.frames}`;
   }
+}
+
+function withQuery(url, query) {
+  return `${url}${url.includes('?') ? '&' : '?'}${query}`;
 }
 
 function formatBytes(n) {
