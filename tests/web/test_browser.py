@@ -382,7 +382,13 @@ def test_library_items_and_edit_these_settings(finished):
     item = page.locator(f"#job-list [data-job-id='{finished['job_id']}']")
     item.wait_for()
     assert item.locator(".job-name").text_content() == "chelsea.png"
-    assert item.locator(".job-picture img").evaluate("(i) => i.complete && i.naturalWidth > 0")
+    picture = item.locator(".job-picture img")
+    picture.scroll_into_view_if_needed()  # loaded lazily, when in view
+    picture.evaluate(
+        "(i) => i.complete && i.naturalWidth ? true"
+        " : new Promise((ok, no) => { i.onload = () => ok(true); i.onerror = no; })"
+    )
+    assert picture.evaluate("(i) => i.naturalWidth > 0")
     assert item.locator(".status").text_content() == "Done"
     colours = page.evaluate(
         """() => Object.fromEntries(['queued', 'running', 'succeeded', 'failed', 'canceled']
@@ -609,6 +615,12 @@ def test_presets_are_cards_with_a_selected_state(page):
     assert "10 frames in all" in page.locator("#frame-summary").text_content()
     assert not page.locator("#advanced").evaluate("(d) => d.open")
     assert page.locator("#f-sign").is_hidden()
+    # Render is in reach wherever the page is scrolled to, the Advanced fold open or not.
+    page.locator("#advanced summary").click()
+    for y in (0, 10_000):
+        page.evaluate(f"window.scrollTo(0, {y})")
+        box = render_button(page).bounding_box()
+        assert box and box["y"] >= 0 and box["y"] + box["height"] <= 900, (y, box)
 
 
 # Defect 2 and the phone: the preview first, Render in reach, the progress in view after it.
