@@ -30,7 +30,10 @@ let current = null; // the job followed: the last Job JSON seen
 let submitting = false;
 let draftKey = newIdempotencyKey(); // one key per set of inputs: a resubmit is the same job
 let announced = new Set();
-const pendingCancels = new Set(); // job ids whose cancel waits for the connection
+// Job ids whose cancel waits for the connection; kept for the tab, so a reload keeps them too.
+const CANCELS_ITEM = 'overture.pending-cancels';
+const pendingCancels = new Set(JSON.parse(sessionStorage.getItem(CANCELS_ITEM) ?? '[]'));
+const keepCancels = () => sessionStorage.setItem(CANCELS_ITEM, JSON.stringify([...pendingCancels]));
 
 const jobs = new JobList($('library'), {
   onOpen: (job) => openJob(job.id, { focus: true }),
@@ -417,7 +420,7 @@ function onJobUpdate(job) {
 function finished(job) {
   const inPanel = $('progress-panel').contains(document.activeElement)
     || document.activeElement === document.body;
-  pendingCancels.delete(job.id);
+  if (pendingCancels.delete(job.id)) keepCancels();
   if (job.status === 'succeeded') {
     $('progress-panel').hidden = true;
     player.show(job);
@@ -493,6 +496,7 @@ async function cancelJob(id) {
   try {
     await deleteJob(id);
     pendingCancels.delete(id);
+    keepCancels();
     if (id === current?.id) {
       const job = await getJob(id).catch(() => null);
       if (job) onJobUpdate(job);
@@ -500,16 +504,20 @@ async function cancelJob(id) {
   } catch (error) {
     if (error.status === 0) {
       pendingCancels.add(id);
+      keepCancels();
       if (id === current?.id) {
         $('progress-cancel').disabled = true;
         note('Cancel requested: it will be sent as soon as the service answers again.');
       } else {
         toast('Cancel requested: it will be sent as soon as the service answers again.');
       }
-    } else if (error.status !== 404) {
-      const text = `Could not cancel: ${error.message}`;
-      if (id === current?.id) note(text, 'error');
-      else toast(text);
+    } else {
+      if (pendingCancels.delete(id)) keepCancels(); // refused or gone: not to be sent again
+      if (error.status !== 404) {
+        const text = `Could not cancel: ${error.message}`;
+        if (id === current?.id) note(text, 'error');
+        else toast(text);
+      }
     }
   }
 }
@@ -537,6 +545,7 @@ connection.addEventListener('back', async () => {
       if (error.status !== 404) continue; // tried again at the next reconnection
     }
     pendingCancels.delete(id);
+    keepCancels();
     told.push(id === current?.id ? 'your cancel was sent' : 'a cancel was sent');
   }
   if (current) {
@@ -688,6 +697,10 @@ summarise();
 schedulePreview();
 checkKey().then(() => {
   jobs.refresh();
+  // Cancels pressed before a reload, while the service was away, are sent now.
+  for (const id of [...pendingCancels]) {
+    cancelJob(id);
+  }
   const opened = /^#job=(.+)$/.exec(location.hash);
   if (opened) openJob(decodeURIComponent(opened[1]));
 });
