@@ -372,12 +372,15 @@ formEl.addEventListener('submit', async (event) => {
         : [{ field: problem.field ?? null, message: problem.detail || problem.title }];
       form.showErrors(items, { problem });
       showMessage(general, '');
-    } else if (error.status === 429 || error.status === 503 || error.status === 507) {
-      showMessage(general, `The service is busy (${error.problem.detail}). Try again in a moment.`, 'error');
-    } else if (error.status === 0) {
-      showMessage(general, 'The service cannot be reached. Nothing was sent; press Render again when it is back.', 'error');
     } else {
-      showMessage(general, `Something went wrong: ${error.message}`, 'error');
+      let text = `Something went wrong: ${error.message}`;
+      if (error.status === 429 || error.status === 503 || error.status === 507) {
+        text = `The service is busy (${error.problem.detail}). Try again in a moment.`;
+      } else if (error.status === 0) {
+        text = 'The service cannot be reached. Nothing was sent; press Render again when it is back.';
+      }
+      showMessage(general, text, 'error');
+      announce(text);
     }
   } finally {
     submitting = false;
