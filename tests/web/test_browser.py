@@ -522,6 +522,20 @@ def test_labels_fit_focus_ring_contrast_skip_link_and_drop_anywhere(make_page, i
     page.wait_for_function(
         "() => document.getElementById('background-name').textContent === 'background.png'"
     )
+    # A picture pasted (from the clipboard) becomes the image.
+    page.evaluate(
+        """([b64, name]) => {
+            const bytes = Uint8Array.from(atob(b64), (ch) => ch.charCodeAt(0));
+            const data = new DataTransfer();
+            data.items.add(new File([bytes], name, {type: 'image/png'}));
+            document.dispatchEvent(new ClipboardEvent('paste', {clipboardData: data,
+                                                               bubbles: true, cancelable: true}));
+        }""",
+        [base64.b64encode(images["picture"].read_bytes()).decode(), "pasted.png"],
+    )
+    page.wait_for_function(
+        "() => document.getElementById('foreground-name').textContent === 'pasted.png'"
+    )
 
 
 def hex_rgb(text: str) -> tuple[int, int, int]:
