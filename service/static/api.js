@@ -1,5 +1,8 @@
-// The HTTP API v1 (docs/design.md, "HTTP API"): requests with the API key when one is set,
-// problem+json errors, the connection's state, job updates, and the links of a job's media.
+// The HTTP API v1 (docs/design.md, "HTTP API"): requests with the API key when the service
+// asks for one (auth.js), problem+json errors, the connection's state, job updates, and the
+// links of a job's media.
+
+import { authHeaders, ensureAuth, keyRefused } from './auth.js';
 
 export const FINAL_STATUSES = new Set(['succeeded', 'failed', 'canceled']);
 
@@ -11,22 +14,6 @@ export class ProblemError extends Error {
     this.status = problem.status;
   }
 }
-
-// The API key, when the service asks for one (GET /v1/me answers 401). Kept for this tab only.
-const KEY_ITEM = 'overture.api-key';
-export const auth = {
-  get key() {
-    return sessionStorage.getItem(KEY_ITEM);
-  },
-  set key(value) {
-    if (value) sessionStorage.setItem(KEY_ITEM, value);
-    else sessionStorage.removeItem(KEY_ITEM);
-  },
-  headers() {
-    const key = this.key;
-    return key ? { Authorization: `Bearer ${key}` } : {};
-  },
-};
 
 /**
  * Whether the service answers. Any request that cannot reach it marks the connection lost;
@@ -67,10 +54,11 @@ class Connection extends EventTarget {
 }
 export const connection = new Connection();
 
-async function request(url, options = {}) {
+async function request(url, options = {}, retried = false) {
   let response;
-  const headers = { Accept: 'application/json', ...auth.headers(), ...(options.headers ?? {}) };
   try {
+    await ensureAuth();
+    const headers = { Accept: 'application/json', ...(options.headers ?? {}), ...authHeaders() };
     response = await fetch(url, { ...options, headers });
   } catch (error) {
     connection.lost();
@@ -81,6 +69,10 @@ async function request(url, options = {}) {
     });
   }
   if (response.status === 502 || response.status === 504) connection.lost(); // a proxy alone
+  if (response.status === 401 && !retried) {
+    keyRefused(); // revoked meanwhile: ask for a key, then try once more
+    return request(url, options, true);
+  }
   if (response.status === 204) return null;
   const type = response.headers.get('Content-Type') || '';
   const body = type.includes('json') ? await response.json().catch(() => null) : null;
@@ -90,7 +82,6 @@ async function request(url, options = {}) {
       status: response.status,
       detail: `The service answered ${response.status} ${response.statusText}.`,
     };
-    if (response.status === 401) document.dispatchEvent(new CustomEvent('overture:unauthorized'));
     throw new ProblemError(problem);
   }
   return body;
@@ -112,7 +103,6 @@ export async function createJob({ foreground, background, spec, key }) {
   return request('/v1/jobs', { method: 'POST', body, headers: { 'Idempotency-Key': key } });
 }
 
-export const getMe = () => request('/v1/me');
 export const getJob = (id) => request(`/v1/jobs/${encodeURIComponent(id)}`);
 export const listJobs = ({ limit = 8, cursor = null } = {}) =>
   request(`/v1/jobs?limit=${limit}${cursor ? `&cursor=${encodeURIComponent(cursor)}` : ''}`);
@@ -122,7 +112,8 @@ export const getJson = (url) => request(url);
 
 /** GET a text resource (the WebVTT of the sprite sheet); redirects are followed. */
 export async function getText(url) {
-  const response = await fetch(url, { headers: auth.headers() });
+  await ensureAuth();
+  const response = await fetch(url, { headers: authHeaders() });
   if (!response.ok) throw new ProblemError({ status: response.status, title: response.statusText });
   return response.text();
 }

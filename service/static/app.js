@@ -1,11 +1,12 @@
 // Wires the page: the images (dropped anywhere, pasted, chosen), the live preview of the whole
 // overture, the settings and their presets, the render and its progress (through outages), the
-// result, the library, and the API key when the service asks for one.
+// result and the library (the API key, when the service asks for one: auth.js).
 
 import {
-  auth, connection, createJob, deleteJob, getJob, getMe, newIdempotencyKey, watchJob,
-  ProblemError, FINAL_STATUSES,
+  connection, createJob, deleteJob, getJob, newIdempotencyKey, watchJob, ProblemError,
+  FINAL_STATUSES,
 } from './api.js';
+import { ensureAuth } from './auth.js';
 import { JobForm, PRESETS, showMessage, totalFrames } from './form.js';
 import { JobList, STATUS_WORDS } from './jobs.js';
 import { Player } from './player.js';
@@ -654,51 +655,12 @@ function toast(text, action = null) {
 }
 addEventListener('pagehide', () => jobs.flush());
 
-// The API key, when the service asks for one.
-
-async function checkKey() {
-  try {
-    const me = await getMe();
-    if (me?.auth === 'on') {
-      $('key-area').hidden = false;
-      $('key-state').textContent = `Key: ${me.key?.name ?? 'set'}`;
-    }
-    return true;
-  } catch (error) {
-    if (error.status === 401) {
-      askForKey();
-      return false;
-    }
-    return true; // no /v1/me (404): the service has no keys
-  }
-}
-
-function askForKey(message = '') {
-  const dialog = $('key-dialog');
-  const problem = $('key-error');
-  problem.textContent = message;
-  problem.hidden = !message;
-  if (!dialog.open) dialog.showModal();
-  $('key-input').focus();
-}
-$('key-form').addEventListener('submit', async (event) => {
-  event.preventDefault();
-  auth.key = $('key-input').value.trim();
-  if (await checkKey()) {
-    $('key-dialog').close();
-    jobs.refresh();
-  } else {
-    askForKey('The service does not accept this key. Check it and try again.');
-  }
-});
-$('key-change').addEventListener('click', () => askForKey());
-document.addEventListener('overture:unauthorized', () => askForKey(auth.key ? 'The key was refused.' : ''));
-
 form.apply({});
 markPreset('defaults');
 summarise();
 schedulePreview();
-checkKey().then(() => {
+// With API keys on, auth.js asks for one first (and the requests wait for it).
+ensureAuth().catch(() => null).then(() => {
   jobs.refresh();
   // Cancels pressed before a reload, while the service was away, are sent now.
   for (const id of [...pendingCancels]) {

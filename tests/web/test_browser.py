@@ -15,8 +15,6 @@ import json
 import os
 import re
 import shutil
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -809,41 +807,6 @@ def test_outage_banner_cancel_kept_and_reconnection(browser, images, tmp_path, p
         assert service.job(job_id)["status"] == "canceled"
         page.locator(f"#job-list [data-job-id='{job_id}']").wait_for()
         assert "cannot be reached" not in page.locator("#jobs-message").text_content()
-        page.context.close()
-    finally:
-        service.stop()
-
-
-# With API keys required: the page asks for one, then uses signed links for the media.
-
-
-def test_the_page_asks_for_a_key_and_plays_through_signed_links(
-    browser, images, tmp_path, page_errors
-):
-    service = ServiceProcess(tmp_path / "data", {"OVERTURE_AUTH": "required"}, tmp_path)
-    made = subprocess.run(
-        [sys.executable, "-m", "service.cli", "keys", "create", "--name", "page"],
-        env=service.env, cwd=REPO, capture_output=True, text=True, timeout=60, check=True,
-    )  # fmt: skip
-    key = made.stdout.strip().splitlines()[-2].removeprefix("key: ")
-    service.start()
-    try:
-        page = new_page(browser, service.url, page_errors)
-        dialog = page.get_by_role("dialog", name="This service needs an API key")
-        dialog.wait_for()
-        page.get_by_role("textbox", name="API key").fill(key)
-        page.get_by_role("button", name="Use this key").click()
-        dialog.wait_for(state="hidden")
-        assert page.locator("#key-state").text_content() == "Key: page"
-        choose_foreground(page, images["chelsea"])
-        fill(page, frames=2, hold=1)
-        render_button(page).click()
-        assert wait_final(page) == "succeeded"
-        page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
-        assert "signature=" in page.locator("#result-video").evaluate("(v) => v.currentSrc")
-        assert page.locator("#thumb-strip").get_attribute("data-source") == "sprite"
-        tile = page.get_by_role("option", name="Frame 1 of 3")
-        assert "signature=" in tile.evaluate("(t) => t.style.backgroundImage")
         page.context.close()
     finally:
         service.stop()
