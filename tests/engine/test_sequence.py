@@ -130,7 +130,9 @@ def test_thumbnails_progress_and_poster_cover_the_whole_video(tmp_path: Path) ->
         poster=tmp_path / "poster.jpg",
         on_progress=lambda done, total: seen.append((done, total)),
     )
-    assert result.frames == 16 and seen[-1] == (16, 16) and len(seen) == 16
+    # mp4: the progress is ffmpeg's own count of frames encoded (rising, up to all 16).
+    assert result.frames == 16 and seen[-1] == (16, 16) and seen == sorted(set(seen))
+    assert all(total == 16 for _, total in seen)
     assert len(result.thumbnails) == 16 and result.sprite is not None
     assert result.poster == 3  # the first image, whole
 
