@@ -784,12 +784,29 @@ def test_outage_banner_cancel_kept_and_reconnection(browser, images, tmp_path, p
             timeout=60_000,
         )
         job_id = current_job_id(page)
+        # A first outage: the service stops (its worker gives the job back) and comes back;
+        # the page says the render went back to the queue or started again.
         service.stop()
         stopped = time.monotonic()
         banner = page.get_by_role("alert")
         banner.wait_for(timeout=5_000)
         assert time.monotonic() - stopped < 5
         assert "Connection lost, retrying" in banner.text_content()
+        service.start()
+        page.wait_for_function(
+            "() => document.getElementById('connection-text').textContent"
+            ".startsWith('Connection back')",
+            timeout=30_000,
+        )
+        back = page.locator("#connection-text").text_content()
+        assert "queued again" in back or "started again from frame 0" in back, back
+        page.wait_for_function(
+            "() => document.getElementById('progress-panel').dataset.status === 'running'",
+            timeout=60_000,
+        )
+        # A second one, with a cancel pressed while the service is away.
+        service.stop()
+        page.get_by_text("Connection lost, retrying").wait_for(timeout=5_000)
         axe_check(page, "outage")
         page.get_by_role("button", name="Cancel this render").click()
         page.wait_for_function(
