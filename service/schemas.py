@@ -291,6 +291,15 @@ def eta_seconds(record: JobRecord, now: float) -> float | None:
     return round(max(left - (now - record.updated_at), 0.0), 3)
 
 
+def _stored_spec(spec: dict[str, Any]) -> JobSpec:
+    """The stored spec mapping as the model, unvalidated (it was validated at submit); its
+    steps as the step model, so that serialising it does not warn."""
+    steps = spec.get("steps")
+    if steps is not None:
+        spec = {**spec, "steps": [SequenceStep.model_construct(**step) for step in steps]}
+    return JobSpec.model_construct(**spec)
+
+
 def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:
     """The job's signed links, valid for the signer's ``seconds`` from ``now`` (the same for
     a minute: kept in a small cache, as GET /v1/jobs/{id} answers them on every poll)."""
@@ -340,7 +349,7 @@ def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = N
         id=record.id,
         status=record.status,  # type: ignore[arg-type]
         # Validated once, at submit (service.jobspec): the stored mapping is taken as it is.
-        spec=JobSpec.model_construct(**record.spec),
+        spec=_stored_spec(record.spec),
         attempts=record.attempts,
         progress=Progress(
             frames_done=record.frames_done,
