@@ -32,15 +32,16 @@ REPEAT_WEIGHT: dict[str, float] = {
     "mp4": 0.07,
     "webm": 0.75,
     "gif": 0.03,
-    "avi": 0.3,
+    "avi": 1.0,  # uncompressed: every frame's bytes are written, a repeat's too
     "zip": 0.02,
     "frames": 0.02,
 }
 #: A format not measured yet is taken as in between.
 DEFAULT_REPEAT_WEIGHT = 0.3
 #: The share of a skew frame's cost that does not depend on how much of the picture shows
-#: (GIF's palette work grows with the picture shown; AVI writes every frame's bytes alike).
-SKEW_BASE: dict[str, float] = {"gif": 0.25, "avi": 0.8}
+#: (GIF's palette and PNG's deflate work grow with the picture shown; AVI writes every
+#: frame's bytes alike).
+SKEW_BASE: dict[str, float] = {"gif": 0.25, "avi": 1.0, "zip": 0.1, "frames": 0.1}
 DEFAULT_SKEW_BASE = 0.35
 #: The picture's width over its height assumed by :func:`shown_share`.
 ASPECT = 4 / 3

@@ -36,6 +36,7 @@ def test_repeated_lead_and_hold_frames_weigh_their_formats_share(fmt):
     skew = weights[3:10]
     assert skew == tuple(sorted(skew))  # 90 degrees (mostly background) costs least
     assert skew[-1] == 1.0
+    assert fmt == "avi" or skew[0] < skew[-1]
 
 
 def test_out_holds_first_then_skews_away():
@@ -56,6 +57,11 @@ def test_a_render_that_costs_what_the_weights_say_gets_the_exact_eta(fmt):
         elapsed = math.fsum(weights[:done])
         true_left = math.fsum(weights[done:])
         assert seconds_left(spec, done, total, elapsed) == pytest.approx(true_left)
+    if fmt == "avi":  # every frame costs alike: the frame count is right
+        assert set(weights) == {1.0}
+        return
+    if fmt == "webm":  # VP9 encodes a repeat at most of a frame's cost: nearly right too
+        return
     by_count = (total - total // 2) * math.fsum(weights[: total // 2]) / (total // 2)
     assert abs(by_count - math.fsum(weights[total // 2 :])) > 0.15 * math.fsum(
         weights[total // 2 :]
