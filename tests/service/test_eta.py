@@ -59,8 +59,7 @@ def test_a_render_that_costs_what_the_weights_say_gets_the_exact_eta(fmt):
         assert seconds_left(spec, done, total, elapsed) == pytest.approx(true_left)
     if fmt == "avi":  # every frame costs alike: the frame count is right
         assert set(weights) == {1.0}
-        return
-    if fmt == "webm":  # VP9 encodes a repeat at most of a frame's cost: nearly right too
+    if fmt not in ("mp4", "gif"):  # the hold is what the frame count misjudges most
         return
     by_count = (total - total // 2) * math.fsum(weights[: total // 2]) / (total // 2)
     assert abs(by_count - math.fsum(weights[total // 2 :])) > 0.15 * math.fsum(
