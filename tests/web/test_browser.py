@@ -861,3 +861,30 @@ def test_screenshots_of_a_finished_render(browser, server_url, images, page_erro
         assert Image.open(path).size == ((1440, 900) if name == "desktop.png" else (375, 812))
     phone.context.close()
     page.context.close()
+
+
+def test_the_library_pages(page, images, server_url):
+    for k in range(7):
+        answer = page.request.post(
+            f"{server_url}/v1/jobs",
+            multipart={
+                "foreground": {
+                    "name": f"page-{k}.png",
+                    "mimeType": "image/png",
+                    "buffer": images["foreground"].read_bytes(),
+                },
+                "spec": json.dumps({"frames": 2, "hold": 0, "thumbnail_width": 16}),
+            },
+        )
+        assert answer.status == 202, answer.text()
+    page.reload()
+    first = page.locator("#job-list .job-name").all_text_contents()
+    assert first[:6] == [f"page-{k}.png" for k in range(6, 0, -1)]
+    assert page.get_by_role("button", name="Newer").is_hidden()
+    page.get_by_role("button", name="Older").click()
+    page.wait_for_function("() => document.getElementById('library').dataset.page === '2'")
+    second = page.locator("#job-list .job-name").all_text_contents()
+    assert second[0] == "page-0.png" and not set(first) & set(second)
+    page.get_by_role("button", name="Newer").click()
+    page.wait_for_function("() => document.getElementById('library').dataset.page === '1'")
+    assert page.locator("#job-list .job-name").all_text_contents()[:6] == first[:6]
