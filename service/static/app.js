@@ -411,9 +411,10 @@ function follow(job, { focus = false } = {}) {
 
 function onJobUpdate(job) {
   if (job.id !== current?.id) return;
+  // While the connection is down, the job as last seen stays what the reconnection compares.
+  if (!connection.online) return;
   const before = current;
   current = job;
-  if (!connection.online) return;
   if (before.attempts != null && job.attempts > before.attempts && !FINAL_STATUSES.has(job.status)) {
     note(`The job is rendering again from the start (attempt ${job.attempts}): its worker stopped.`);
   }

@@ -878,11 +878,13 @@ def test_the_library_pages(page, images, server_url):
         )
         assert answer.status == 202, answer.text()
     page.reload()
+    page.wait_for_function("() => document.querySelectorAll('#job-list .job-name').length === 6")
     first = page.locator("#job-list .job-name").all_text_contents()
     assert first[:6] == [f"page-{k}.png" for k in range(6, 0, -1)]
     assert page.get_by_role("button", name="Newer").is_hidden()
     page.get_by_role("button", name="Older").click()
     page.wait_for_function("() => document.getElementById('library').dataset.page === '2'")
+    page.wait_for_function("() => document.querySelectorAll('#job-list .job-name').length > 0")
     second = page.locator("#job-list .job-name").all_text_contents()
     assert second[0] == "page-0.png" and not set(first) & set(second)
     page.get_by_role("button", name="Newer").click()
