@@ -28,9 +28,13 @@ _BY_SUFFIX: dict[str, str] = {
 OCTET_STREAM = "application/octet-stream"
 
 
-def video_filename(job_id: str, format: str) -> str:
-    """The download name of a job's video: ``overture-<id>`` and the format's suffix."""
-    return f"overture-{job_id}{OUTPUT_FORMATS[format].suffix}"
+def video_filename(job_id: str, format: str, foreground_name: str | None = None) -> str:
+    """The download's name: ``<foreground's stem>-overture.<ext>`` (``chelsea-overture.mp4``)
+    when the upload had a name, else ``overture-<job id>.<ext>``."""
+    suffix = OUTPUT_FORMATS[format].suffix
+    stem = PurePosixPath(foreground_name).stem if foreground_name else ""
+    stem = "".join(ch for ch in stem if ch not in '"\\').strip(" .")[:80]
+    return f"{stem}-overture{suffix}" if stem else f"overture-{job_id}{suffix}"
 
 
 def media_type_of(name: str, format: str | None = None) -> str:

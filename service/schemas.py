@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 from datetime import UTC, datetime
+from pathlib import PurePosixPath
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -19,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from engine.media.formats import ALPHA_FORMATS, FILE_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
+from service.eta import seconds_left
 from service.links import LinkSigner
 from service.media_types import video_filename
 from service.settings import Settings
@@ -201,6 +203,14 @@ class Job(BaseModel):
         description="Expiring links that need no key; video, sprite, vtt and thumbnails once "
         "the outputs exist."
     )
+    foreground_name: str | None = Field(
+        default=None,
+        description="The uploaded foreground's file name, for display only (at most 120 "
+        "characters, no path); null when the client gave none.",
+    )
+    background_name: str | None = Field(
+        default=None, description="The uploaded background's file name, as foreground_name."
+    )
 
 
 class JobList(BaseModel):
@@ -258,18 +268,19 @@ def _time(seconds: float | None) -> datetime | None:
 
 
 def eta_seconds(record: JobRecord, now: float) -> float | None:
-    """Seconds left at the rate so far: frames_done over the time since the current attempt
-    started, measured to the last progress report (``updated_at``) and less the time since
-    that report."""
+    """Seconds left at the rate so far (:func:`service.eta.seconds_left`: the work of the
+    frames left, each weighed by what it costs to encode), from the time since the current
+    attempt started to the last progress report (``updated_at``), less the time since that
+    report."""
     started = record.attempt_started_at or record.started_at
     if record.status != "running" or started is None or record.frames_done <= 0:
         return None
-    elapsed = record.updated_at - started
-    if elapsed <= 0:
+    left = seconds_left(
+        record.spec, record.frames_done, record.frames_total, record.updated_at - started
+    )
+    if left is None:
         return None
-    remaining = max(record.frames_total - record.frames_done, 0)
-    eta = remaining * elapsed / record.frames_done - (now - record.updated_at)
-    return round(max(eta, 0.0), 3)
+    return round(max(left - (now - record.updated_at), 0.0), 3)
 
 
 def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:
@@ -319,7 +330,7 @@ def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = N
             fps=out["fps"],
             duration=out["duration"],
             bytes=out["bytes"],
-            filename=video_filename(record.id, out["format"]),
+            filename=video_filename(record.id, out["format"], record.inputs.get("foreground_name")),
         )
     error = None
     if record.error is not None:
@@ -346,4 +357,6 @@ def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = N
         links=job_links(record.id),
         expires_at=_time(record.expires_at),
         signed_links=signed_links(record, signer, now) if signer is not None else None,
+        foreground_name=record.inputs.get("foreground_name"),
+        background_name=record.inputs.get("background_name"),
     )

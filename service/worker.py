@@ -318,7 +318,7 @@ class JobRunner:
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )
-            output = self._publish(job.id, attempt, result)
+            output = self._publish(job.id, attempt, result, job.inputs.get("foreground_name"))
             published = True
             render_seconds = time.monotonic() - started
             done = self._record(
@@ -400,7 +400,9 @@ class JobRunner:
                 logger.info("job %s: %s recorded after %d tries", job_id, what, tries)
             return done
 
-    def _publish(self, job_id: str, attempt: Path, result: RenderResult) -> dict[str, Any]:
+    def _publish(
+        self, job_id: str, attempt: Path, result: RenderResult, foreground_name: str | None
+    ) -> dict[str, Any]:
         """Hand the attempt's outputs to the storage under the job's keys; return the job's
         ``output``: the render's :meth:`~engine.pipeline.RenderResult.to_mapping` (its paths
         relative to the job folder, as they are now stored) and the video's size in bytes.
@@ -427,7 +429,9 @@ class JobRunner:
         def put(path: Path) -> None:
             name = path.relative_to(attempt).as_posix()
             disposition = (
-                content_disposition("attachment", video_filename(job_id, output["format"]))
+                content_disposition(
+                    "attachment", video_filename(job_id, output["format"], foreground_name)
+                )
                 if name == video_name
                 else "inline"
             )

@@ -158,7 +158,7 @@ async def video(
         job.id,
         output["video"],
         MEDIA_TYPES[output["format"]],
-        filename=video_filename(job.id, output["format"]),
+        filename=video_filename(job.id, output["format"], job.inputs.get("foreground_name")),
         disposition="inline" if inline else "attachment",
     )
 

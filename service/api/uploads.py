@@ -48,7 +48,7 @@ from service.errors import (
     ValidationFailed,
     as_service_error,
 )
-from service.submit import ImageUpload, JobForm
+from service.submit import ImageUpload, JobForm, display_name
 
 FILE_FIELDS: tuple[str, ...] = ("foreground", "background")
 #: The file parts that may be repeated: the images of a sequence, in order.
@@ -300,4 +300,11 @@ async def _image(part: object, role: str, max_pixels: int, scratch: Path) -> Ima
     except BaseException:
         path.unlink(missing_ok=True)
         raise
-    return ImageUpload(role=role, path=path, length=size, sha256=sha256, info=info)
+    return ImageUpload(
+        role=role,
+        path=path,
+        length=size,
+        sha256=sha256,
+        info=info,
+        name=display_name(part.filename),
+    )

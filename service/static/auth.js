@@ -34,21 +34,9 @@ async function askMe() {
   return { on: body.auth === 'on' };
 }
 
-const STYLE = `
-.auth-dialog { max-width: 28rem; border: 1px solid #888; border-radius: 8px; padding: 1rem 1.25rem; }
-.auth-dialog::backdrop { background: rgb(0 0 0 / 45%); }
-.auth-form { display: grid; gap: 0.5rem; }
-.auth-form input[type=password] { font: inherit; padding: 0.4rem; }
-.auth-remember { display: flex; gap: 0.4rem; align-items: center; }`;
-
 /** A dialog asking for the key; resolves with {key, remember}. */
 function promptForKey(message) {
-  if (!document.getElementById('auth-style')) {
-    const style = document.createElement('style');
-    style.id = 'auth-style';
-    style.textContent = STYLE;
-    document.head.append(style);
-  }
+  // Styled by app.css (.auth-dialog): the page's CSP allows no inline <style>.
   const dialog = document.createElement('dialog');
   dialog.className = 'auth-dialog';
   dialog.setAttribute('aria-labelledby', 'auth-title');
@@ -85,7 +73,13 @@ export function ensureAuth() {
   if (auth !== null) return Promise.resolve(auth);
   if (pending) return pending;
   pending = (async () => {
-    let known = await askMe();
+    let known;
+    try {
+      known = await askMe();
+    } catch (error) {
+      pending = null; // unreachable: asked again with the next request
+      throw error;
+    }
     let message = 'This service needs an API key. Ask its operator for one.';
     while (known === null) {
       if (storedKey()) message = 'The service refused that key (unknown or revoked).';

@@ -8,7 +8,6 @@ downloaded). ``OVERTURE_TEST_BASE_URL`` points the tests at a service already ru
 from __future__ import annotations
 
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -130,7 +129,7 @@ def make_page(browser, server_url: str, page_errors: PageErrors):
         page.on("pageerror", lambda exc: page_errors.append(f"uncaught: {exc}"))
         page.on("console", lambda msg: _console(msg, page_errors))
         page.goto("/")
-        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.angle")
+        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.frames")
         return page
 
     yield open_page
@@ -162,7 +161,8 @@ def _pattern(width: int, height: int, seed: int, floor: int = 0) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """Small input files: two 96x64 RGB PNGs, a 192x128 picture, an HTML page named bad.png."""
+    """Input files: two 96x64 RGB PNGs, a 192x128 picture (also as chelsea.png), a 4000x2100
+    one (huge.png), an HTML page named bad.png."""
     folder = tmp_path_factory.mktemp("web-images")
     paths = {
         "foreground": folder / "foreground.png",
@@ -176,6 +176,11 @@ def images(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     paths["bad"].write_text("<!doctype html><html><body>not an image</body></html>\n")
     paths["picture"] = folder / "picture.png"
     _picture(192, 128).save(paths["picture"])
+    paths["chelsea"] = folder / "chelsea.png"  # a name the download is named after
+    _picture(192, 128).save(paths["chelsea"])
+    # Over the default max_output_pixels (8294400) by itself: the service refuses it.
+    paths["huge"] = folder / "huge.png"
+    Image.new("RGB", (4000, 2100), (40, 90, 160)).save(paths["huge"])
     return paths
 
 
@@ -188,22 +193,3 @@ def _picture(width: int, height: int) -> Image.Image:
     sun = (m - height * 0.3) ** 2 + (n - width * 0.75) ** 2 < (height * 0.14) ** 2
     image = np.where(sun[..., None], np.array([250, 200, 60]), image)
     return Image.fromarray(image.astype(np.uint8))
-
-
-@pytest.fixture
-def screenshot():
-    """Save a full-page screenshot under test-output/web/.
-
-    With ``readme`` and OVERTURE_UPDATE_SCREENSHOT=1 set, also refresh docs/screenshot.png (the
-    README's picture), so that an ordinary test run leaves the work tree clean.
-    """
-
-    def save(page, name: str, *, readme: bool = False) -> Path:
-        OUTPUT_DIR.mkdir(parents=True, exist_ok=True)
-        path = OUTPUT_DIR / name
-        page.screenshot(path=str(path), full_page=True)
-        if readme and os.environ.get("OVERTURE_UPDATE_SCREENSHOT") == "1":
-            shutil.copyfile(path, REPO / "docs" / "screenshot.png")
-        return path
-
-    return save

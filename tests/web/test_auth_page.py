@@ -5,6 +5,7 @@ follows the event stream through the job's signed links (an element sends no hea
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -79,12 +80,13 @@ def test_the_page_asks_for_a_key_once_and_plays_through_signed_links(
         dialog.get_by_role("button", name="Use this key").click()
         dialog.wait_for(state="detached")
         assert page.evaluate("() => localStorage.getItem('overture-api-key')") == key
-        page.get_by_label("Foreground image").set_input_files(images["picture"])
+        page.locator("#f-foreground").set_input_files(images["picture"])
         form = page.locator("#job-form")
-        form.get_by_label("Skew frames (N1)").fill("3")
-        form.get_by_label("Hold frames (N2)").fill("1")
+        form.get_by_label("Skew frames").fill("3")
+        form.get_by_label("Held frames").fill("1")
+        page.evaluate("document.getElementById('advanced').open = true")
         form.get_by_label("Thumbnail width").fill("48")
-        page.get_by_role("button", name="Render overture").click()
+        page.get_by_role("button", name=re.compile("^Render")).click()
         page.wait_for_function(
             "() => document.getElementById('progress-panel').dataset.status === 'succeeded'",
             timeout=60_000,
@@ -92,10 +94,12 @@ def test_the_page_asks_for_a_key_once_and_plays_through_signed_links(
         page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
         src = page.locator("#result-video").evaluate("(v) => v.currentSrc")
         assert "signature=" in src and src.endswith("&inline=1")
+        # The frame strip is drawn from the sprite sheet, through its signed link too.
         page.wait_for_function(
-            "() => [...document.querySelectorAll('.strip-frame img')]"
-            ".some((img) => img.complete && img.naturalWidth > 0)"
+            "() => document.getElementById('thumb-strip').dataset.source === 'sprite'"
         )
+        tile = page.get_by_role("option", name="Frame 1 of 4")
+        assert "signature=" in tile.evaluate("(t) => t.style.backgroundImage")
         assert any(u.endswith("/v1/jobs") for u in authorized)  # the submit carried the key
         page.reload()
         # The recent jobs come through the API: the remembered key was used, no question.
