@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 from datetime import UTC, datetime
-from pathlib import PurePosixPath
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
