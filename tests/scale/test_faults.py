@@ -141,13 +141,12 @@ def test_worker_killed_mid_job_is_redone_by_another_worker(
 
 
 def test_all_workers_killed_and_restarted_lose_nothing(
-    redis_env: dict[str, str],
-    storage_env: dict[str, str],
-    pg_schema: PgSchema,
-    make_cluster: Any,
-    tmp_path: Path,
+    redis_env: dict[str, str], pg_schema: PgSchema, make_cluster: Any, tmp_path: Path
 ) -> None:
-    cluster = make_cluster(**redis_env, **storage_env)
+    # On the shared folder only: on a bucket this is the test above's recovery again (inputs
+    # fetched anew, outputs uploaded anew), which passed once with a storage_env parameter
+    # here (issue 12) and is left out to keep the suite's time.
+    cluster = make_cluster(**redis_env)
     cluster.migrate()
     api = cluster.api(migrate=False)
     first = [cluster.worker(f"worker-{n}", migrate=False) for n in (1, 2)]
