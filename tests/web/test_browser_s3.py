@@ -1,8 +1,8 @@
 """The page in a real browser against ``overture serve`` whose outputs are objects in a bucket
 (moto's S3 server): the video, thumbnails and sprite load through the API's 307 to presigned
 URLs of another origin (which the page's Content-Security-Policy allows, and only that one),
-the WebVTT is fetched through the redirect (the bucket's CORS), and the download keeps its
-name. (``OVERTURE_S3_PROXY=true``, where the page is served like local files, is tested at
+the WebVTT comes by its signed link from the API, and the download is named after the
+foreground. (``OVERTURE_S3_PROXY=true``, where the page is served like local files, is tested at
 the API: tests/service/test_api_s3.py; here a browser would show nothing new for its time.)
 """
 
@@ -24,7 +24,7 @@ from s3server import AWS_ENV, AWS_NAMES
 from waiting import free_port, wait_for
 
 from .conftest import REPO, PageErrors, _console
-from .test_browser import set_angle, wait_until_rendered
+from .test_browser import choose_foreground, fill, open_advanced, render_button, wait_final
 
 pytestmark = pytest.mark.browser
 
@@ -116,25 +116,20 @@ def test_a_finished_overture_plays_scrubs_and_downloads_from_the_bucket(
         answers: list[tuple[str, int]] = []
         page.on("response", lambda r: answers.append((r.url, r.status)))
         page.goto("/")
-        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.angle")
-        page.get_by_label("Foreground image").set_input_files(images["picture"])
-        form = page.locator("#job-form")
-        form.get_by_label("Skew frames (N1)").fill("4")
-        form.get_by_label("Hold frames (N2)").fill("2")
-        form.get_by_label("Frames per second").fill("12")
-        form.get_by_label("Thumbnail width").fill("80")
-        set_angle(page, 40)
-        page.get_by_role("button", name="Render overture").click()
-        wait_until_rendered(page)
+        choose_foreground(page, images["picture"])
+        open_advanced(page)
+        fill(page, frames=4, hold=2, fps=12, thumbnail_width=80)
+        render_button(page).click()
+        assert wait_final(page) == "succeeded"
 
         page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
         meta = page.locator("#result-video").evaluate(
             "(v) => ({w: v.videoWidth, h: v.videoHeight, d: v.duration})"
         )
         assert (meta["w"], meta["h"]) == (192, 128)
+        # The frame strip is drawn from the sprite sheet, fetched from the bucket.
         page.wait_for_function(
-            "() => [...document.querySelectorAll('#thumb-strip img')]"
-            ".filter((i) => i.naturalWidth).length === 6"
+            "() => document.getElementById('thumb-strip').dataset.source === 'sprite'"
         )
         track = page.locator("#scrub-track")
         box = track.bounding_box()
@@ -142,19 +137,19 @@ def test_a_finished_overture_plays_scrubs_and_downloads_from_the_bucket(
         page.locator("#scrub-tip").wait_for(state="visible")
         tile = page.locator("#scrub-tile").evaluate("(t) => t.style.backgroundImage")
         assert "sprite.jpg" in tile
-        job_id = page.evaluate("decodeURIComponent(location.hash.slice('#job='.length))")
         with page.expect_download() as download:
             page.get_by_role("link", name="Download").click()
-        assert download.value.suggested_filename == f"overture-{job_id}.mp4"
+        assert download.value.suggested_filename == f"{images['picture'].stem}-overture.mp4"
         assert Path(download.value.path()).stat().st_size > 0
 
         from_storage = [(u, s) for u, s in answers if u.startswith(s3_server.endpoint)]
         redirects = [u for u, s in answers if s == 307 and u.startswith(base)]
         # The media came from the bucket, through the API's redirects.
         assert any("/video" in u for u in redirects), redirects
-        assert any("/thumbnails.vtt" in u for u in redirects), redirects
         assert any("overture.mp4" in u and s in (200, 206) for u, s in from_storage)
-        assert any("thumbnails.vtt" in u and s == 200 for u, s in from_storage)
+        # The page asks for the WebVTT by its signed link, which the API writes itself (its
+        # cues name the sheet's signed link of that moment), and draws the strip from it.
+        assert any("/thumbnails.vtt" in u and s == 200 for u, s in answers if u.startswith(base))
         assert any("sprite.jpg" in u for u, _ in from_storage)
         assert not errors, "the page reported errors:\n" + "\n".join(errors)
     finally:
