@@ -121,6 +121,7 @@ class SignedLinks(_Model):
 
     events: str
     video: str | None = None
+    poster: str | None = None
     sprite: str | None = None
     vtt: str | None = None
     thumbnails: str | None = None
@@ -144,6 +145,9 @@ class JobInfo(_Model):
     # From the accounts' version of the API on; None from a service before it.
     expires_at: datetime | None = None
     signed_links: SignedLinks | None = None
+    # The uploads' file names, for display only (None when the upload had none).
+    foreground_name: str | None = None
+    background_name: str | None = None
 
     @property
     def is_final(self) -> bool:

@@ -1,10 +1,11 @@
 """Signed download links: a path that works without an Authorization header until it expires.
 
 ``?expires=<unix seconds>&signature=<base64url HMAC-SHA256>`` over ``job id``, the link's
-``scope`` (``events``, ``video``, ``sprite``, ``vtt``, ``thumbnails``: a thumbnails link is a
-template whose ``{k}`` any index may fill) and ``expires``, keyed by the service's secret
-(``OVERTURE_URL_SIGNING_SECRET``, else generated once into the job database, so that every
-API process checks what any other signed). A check compares with :func:`hmac.compare_digest`.
+``scope`` (``events``, ``video``, ``poster``, ``sprite``, ``vtt``, ``thumbnails``: a
+thumbnails link is a template whose ``{k}`` any index may fill) and ``expires``, keyed by
+the service's secret (``OVERTURE_URL_SIGNING_SECRET``, else generated once into the job
+database, so that every API process checks what any other signed). A check compares with
+:func:`hmac.compare_digest`.
 """
 
 from __future__ import annotations
@@ -27,12 +28,19 @@ LINK_SECRET_NAME = "url-signing"
 # The paths a link may open, by scope (the job id first).
 _SCOPED_PATH = re.compile(
     r"/v1/jobs/(?P<job>[0-9a-f]{32})/"
-    r"(?P<what>events|video|sprite\.jpg|thumbnails\.vtt|thumbnails/[^/]+)"
+    r"(?P<what>events|video|poster|sprite\.jpg|thumbnails\.vtt|thumbnails/[^/]+)"
 )
-_SCOPES = {"events": "events", "video": "video", "sprite.jpg": "sprite", "thumbnails.vtt": "vtt"}
+_SCOPES = {
+    "events": "events",
+    "video": "video",
+    "poster": "poster",
+    "sprite.jpg": "sprite",
+    "thumbnails.vtt": "vtt",
+}
 LINK_SUFFIXES = {
     "events": "events",
     "video": "video",
+    "poster": "poster",
     "sprite": "sprite.jpg",
     "vtt": "thumbnails.vtt",
     "thumbnails": "thumbnails/{k}",

@@ -174,6 +174,7 @@ class SignedLinks(BaseModel):
 
     events: str
     video: str | None = None
+    poster: str | None = None
     sprite: str | None = None
     vtt: str | None = None
     thumbnails: str | None = Field(
@@ -292,6 +293,8 @@ def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLin
     kinds: tuple[str, ...] = ("events",)
     if with_outputs and output is not None:
         kinds += ("video",)
+        if output.get("poster_path"):
+            kinds += ("poster",)
         if output.get("thumbnails"):
             kinds += ("thumbnails",)
         if output.get("sprite"):

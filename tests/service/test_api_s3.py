@@ -127,8 +127,9 @@ def test_outputs_are_objects_with_their_headers_and_the_worker_leaves_no_scratch
     stored = objects(s3_server, s3_bucket)
     names = {key.removeprefix(prefix): head for key, head in stored.items()}
     assert names["overture.gif"]["ContentType"] == "image/gif"
+    # Named after the uploaded foreground, like the local file's download.
     assert names["overture.gif"]["ContentDisposition"] == (
-        f'attachment; filename="overture-{job["id"]}.gif"'
+        f'attachment; filename="{Path(job["foreground_name"]).stem}-overture.gif"'
     )
     assert names["overture.gif"]["ContentLength"] == job["output"]["bytes"]
     thumbnails = sorted(n for n in names if n.startswith("thumbnails/0"))
@@ -219,7 +220,8 @@ def test_proxied_downloads_stream_with_ranges_and_validators(
     assert whole.headers["content-type"] == "image/gif"
     assert whole.headers["accept-ranges"] == "bytes"
     assert (
-        whole.headers["content-disposition"] == f'attachment; filename="overture-{job["id"]}.gif"'
+        whole.headers["content-disposition"]
+        == f'attachment; filename="{Path(job["foreground_name"]).stem}-overture.gif"'
     )
     etag = whole.headers["etag"]
 

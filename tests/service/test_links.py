@@ -30,7 +30,7 @@ def finished(client_with):
 def test_signed_links_work_without_a_key(finished) -> None:
     client, job, headers = finished
     links = job["signed_links"]
-    assert set(links) == {"events", "video", "sprite", "vtt", "thumbnails"}
+    assert set(links) == {"events", "video", "poster", "sprite", "vtt", "thumbnails"}
     for link in links.values():
         assert "expires=" in link and "signature=" in link
     assert client.get(f"/v1/jobs/{job['id']}/video").status_code == 401  # the plain link
@@ -42,6 +42,9 @@ def test_signed_links_work_without_a_key(finished) -> None:
     thumbnail = client.get(links["thumbnails"].replace("{k}", "2"))
     assert thumbnail.status_code == 200 and thumbnail.headers["content-type"] == "image/jpeg"
     assert client.get(links["sprite"]).headers["content-type"] == "image/jpeg"
+    assert client.get(f"/v1/jobs/{job['id']}/poster").status_code == 401  # the plain link
+    poster = client.get(links["poster"])
+    assert poster.status_code == 200 and poster.headers["content-type"] == "image/jpeg"
     assert client.get(links["vtt"]).text.startswith("WEBVTT")
     events = client.get(links["events"])
     assert events.status_code == 200
