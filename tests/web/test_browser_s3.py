@@ -12,8 +12,6 @@ import os
 import signal
 import subprocess
 import sys
-import urllib.error
-import urllib.request
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -23,18 +21,10 @@ import pytest
 from s3server import AWS_ENV, AWS_NAMES
 from waiting import free_port, wait_for
 
-from .conftest import REPO, PageErrors, _console
+from .conftest import REPO, PageErrors, _console, _healthy
 from .test_browser import choose_foreground, fill, open_advanced, render_button, wait_final
 
 pytestmark = pytest.mark.browser
-
-
-def _healthy(url: str) -> bool:
-    try:
-        with urllib.request.urlopen(f"{url}/healthz", timeout=2) as response:
-            return response.status == 200
-    except (urllib.error.URLError, ConnectionError, TimeoutError):
-        return False
 
 
 @pytest.fixture(scope="module")
