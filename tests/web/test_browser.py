@@ -326,7 +326,9 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
     video = page.locator("#result-video")
     assert video.evaluate("(v) => v.paused && v.loop")
     # The job's poster (links.poster): the whole picture, never the background alone.
-    assert video.get_attribute("poster").endswith(f"/v1/jobs/{finished['job_id']}/poster")
+    # (its signed link: the page uses the job's signed_links for every medium)
+    poster = video.get_attribute("poster")
+    assert poster.split("?")[0].endswith(f"/v1/jobs/{finished['job_id']}/poster")
     page.get_by_role("button", name="Previous frame").click()
     page.wait_for_function(
         "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
