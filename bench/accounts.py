@@ -22,14 +22,11 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import datetime as dt
 import io
 import json
 import os
 import re
 import shutil
-import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -42,6 +39,7 @@ from pathlib import Path
 
 import httpx
 import numpy as np
+from harness import free_port, iso_seconds, png, stop_service, wait_ready
 from PIL import Image
 
 REPO = Path(__file__).resolve().parent.parent
@@ -53,34 +51,9 @@ BIG = {"frames": 48, "hold": 24, "format": "mp4"}
 POLL_SECONDS = 0.05
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def png(width: int, height: int, seed: int) -> bytes:
-    pixels = np.random.default_rng(seed).integers(0, 256, size=(height, width, 3), dtype=np.uint8)
-    out = io.BytesIO()
-    Image.fromarray(pixels).save(out, format="PNG")
-    return out.getvalue()
-
-
-def stop_service(proc: subprocess.Popen[bytes]) -> None:
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=60)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-
-
 def percentile(values: list[float], q: float) -> float:
     ordered = sorted(values)
     return ordered[max(0, round(q * len(ordered)) - 1)]
-
-
-def _time(text: str) -> float:
-    return dt.datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
 
 
 def start(data_dir: Path, port: int, env_extra: dict[str, str]) -> subprocess.Popen[bytes]:
@@ -102,16 +75,7 @@ def start(data_dir: Path, port: int, env_extra: dict[str, str]) -> subprocess.Po
         stdout=log,
         stderr=subprocess.STDOUT,
     )
-    deadline = time.monotonic() + 120
-    while True:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            pass
-        if proc.poll() is not None or time.monotonic() > deadline:
-            raise SystemExit((data_dir.parent / "serve.log").read_text()[-4000:])
-        time.sleep(0.1)  # polling interval of the readiness check
+    return wait_ready(proc, port, data_dir.parent / "serve.log")
 
 
 # -- 1. webhooks -------------------------------------------------------------------------------
@@ -164,7 +128,7 @@ async def webhooks(url: str, count: int) -> tuple[list[float], list[float]]:
                 if time.monotonic() > deadline:
                     raise SystemExit(f"no webhook for {job_id}")
                 await asyncio.sleep(0.005)
-            finished = _time((await client.get(f"/v1/jobs/{job_id}")).json()["finished_at"])
+            finished = iso_seconds((await client.get(f"/v1/jobs/{job_id}")).json()["finished_at"])
             hooks.append(receiver.arrived[job_id] - finished)
             seen.append(streamed - finished)
     receiver.server.shutdown()
@@ -274,8 +238,8 @@ def service_render(client: httpx.Client, image: bytes) -> tuple[float, float, fl
     if job["status"] != "succeeded":
         raise SystemExit(f"job {job_id}: {job}")
     client.delete(f"/v1/jobs/{job_id}")
-    created, started = _time(job["created_at"]), _time(job["started_at"])
-    return elapsed, started - created, _time(job["finished_at"]) - started
+    created, started = iso_seconds(job["created_at"]), iso_seconds(job["started_at"])
+    return elapsed, started - created, iso_seconds(job["finished_at"]) - started
 
 
 def settle(client: httpx.Client, job_id: str, headers: dict[str, str] | None = None) -> None:

@@ -18,14 +18,10 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import datetime as dt
-import io
 import json
 import os
 import re
 import shutil
-import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -36,24 +32,10 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import numpy as np
-from PIL import Image
+from harness import free_port, iso_seconds, png, stop_service, wait_ready
 
 REPO = Path(__file__).resolve().parent.parent
 SMALL_SPEC = {"frames": 12, "hold": 4, "format": "mp4", "thumbnail_width": 48}
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def png(width: int, height: int, seed: int) -> bytes:
-    pixels = np.random.default_rng(seed).integers(0, 256, size=(height, width, 3), dtype=np.uint8)
-    out = io.BytesIO()
-    Image.fromarray(pixels).save(out, format="PNG")
-    return out.getvalue()
 
 
 def start_service(
@@ -80,33 +62,7 @@ def start_service(
         stdout=log,
         stderr=subprocess.STDOUT,
     )
-    deadline = time.monotonic() + 120
-    while True:
-        if proc.poll() is not None:
-            raise SystemExit(
-                f"overture serve exited:\n{(data_dir.parent / 'serve.log').read_text()}"
-            )
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=2).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            pass
-        if time.monotonic() > deadline:
-            proc.kill()
-            raise SystemExit("overture serve did not become ready in 120 s")
-        time.sleep(0.2)
-
-
-def stop_service(proc: subprocess.Popen[bytes]) -> None:
-    proc.send_signal(signal.SIGTERM)
-    try:
-        proc.wait(timeout=60)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-
-
-def _time(text: str) -> float:
-    return dt.datetime.fromisoformat(text.replace("Z", "+00:00")).timestamp()
+    return wait_ready(proc, port, data_dir.parent / "serve.log")
 
 
 async def run_jobs(url: str, count: int) -> dict[str, Any]:
@@ -141,8 +97,8 @@ async def run_jobs(url: str, count: int) -> dict[str, Any]:
     failed = [j for j in jobs.values() if j["status"] != "succeeded"]
     if failed:
         raise SystemExit(f"{len(failed)} jobs did not succeed: {failed[0]}")
-    created = [_time(j["created_at"]) for j in jobs.values()]
-    finished = [_time(j["finished_at"]) for j in jobs.values()]
+    created = [iso_seconds(j["created_at"]) for j in jobs.values()]
+    finished = [iso_seconds(j["finished_at"]) for j in jobs.values()]
     latencies = sorted(f - c for f, c in zip(finished, created, strict=True))
     span = max(finished) - min(created)
     return {

@@ -25,7 +25,6 @@ import io
 import json
 import os
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -40,6 +39,7 @@ import boto3
 import httpx
 import numpy as np
 import psutil
+from harness import free_port
 from PIL import Image
 
 REPO = Path(__file__).resolve().parents[1]
@@ -54,12 +54,6 @@ AWS = {
     "AWS_EC2_METADATA_DISABLED": "true",
 }
 MB = 1_000_000
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def wait_until(condition: Callable[[], bool], timeout: float, what: str) -> None:
