@@ -66,11 +66,14 @@ class ServiceError(Exception):
 
     ``detail`` answers the request; ``job_detail`` (``detail`` unless given) is the sentence a
     failed job carries; ``extensions`` are the problem's other members (``field``, ``limit``).
+    A class with ``retry_after`` answers with that ``Retry-After`` (seconds) unless
+    ``headers`` name another.
     """
 
     slug = "internal-error"
     status = 500
     title = "Internal server error"
+    retry_after: int | None = None
 
     def __init__(
         self,
@@ -83,7 +86,9 @@ class ServiceError(Exception):
         super().__init__(detail)
         self.detail = detail
         self.job_detail = detail if job_detail is None else job_detail
-        self.headers = headers or {}
+        self.headers = dict(headers or {})
+        if self.retry_after is not None:
+            self.headers.setdefault("Retry-After", str(self.retry_after))
         self.extensions = extensions
 
     def job_error(self) -> dict[str, str]:
@@ -208,26 +213,12 @@ class PayloadTooLarge(LimitExceeded):
 
 class QueueFull(LimitExceeded):
     slug, status, title = "queue-full", 429, "Too many queued jobs"
-
-    def __init__(self, detail: str, *, limit: str, limit_value: int | float) -> None:
-        super().__init__(
-            detail,
-            limit=limit,
-            limit_value=limit_value,
-            headers={"Retry-After": str(RETRY_AFTER_SECONDS)},
-        )
+    retry_after = RETRY_AFTER_SECONDS
 
 
 class TooManyActiveJobs(LimitExceeded):
     slug, status, title = "too-many-active-jobs", 429, "Too many active jobs"
-
-    def __init__(self, detail: str, *, limit: str, limit_value: int | float) -> None:
-        super().__init__(
-            detail,
-            limit=limit,
-            limit_value=limit_value,
-            headers={"Retry-After": str(RETRY_AFTER_SECONDS)},
-        )
+    retry_after = RETRY_AFTER_SECONDS
 
 
 class RateLimited(LimitExceeded):
@@ -244,9 +235,7 @@ class RateLimited(LimitExceeded):
 
 class ServiceUnavailable(ServiceError):
     slug, status, title = "service-unavailable", 503, "Service unavailable"
-
-    def __init__(self, detail: str, **extensions: Any) -> None:
-        super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
+    retry_after = RETRY_AFTER_SECONDS
 
 
 class ResourcesExhausted(ServiceError):
@@ -261,9 +250,7 @@ class WorkerLost(ServiceError):
 
 class StorageFull(ServiceError):
     slug, status, title = "storage-full", 507, "Insufficient storage"
-
-    def __init__(self, detail: str, **extensions: Any) -> None:
-        super().__init__(detail, headers={"Retry-After": str(RETRY_AFTER_SECONDS)}, **extensions)
+    retry_after = RETRY_AFTER_SECONDS
 
 
 def as_service_error(exc: BaseException, *, field: str | None = None) -> ServiceError:
