@@ -27,7 +27,7 @@ from service.api.objects import object_response
 from service.api.problems import problems
 from service.errors import Expired, JobNotDone, NotFound
 from service.files import job_key
-from service.media_types import MEDIA_TYPES, content_disposition, video_filename
+from service.media_types import MEDIA_TYPES, content_disposition, media_type_of, video_filename
 from service.schemas import ThumbnailList
 from service.settings import Settings
 from service.storage import Storage
@@ -240,12 +240,6 @@ async def sprite(
     return await stored_file(request, storage, settings, job.id, name, "image/jpeg")
 
 
-# The poster's media type by its file suffix.
-_POSTER_MEDIA_TYPES: dict[str, str] = {
-    f".{suffix}": f"image/{fmt}" for fmt, suffix in POSTER_FORMATS.items()
-}
-
-
 @router.get(
     "/{job_id}/poster",
     operation_id="get_poster",
@@ -259,8 +253,7 @@ async def poster(
     name = _output(job).get("poster_path")
     if not name:
         raise NotFound(f"job {job.id} has no poster")
-    media_type = _POSTER_MEDIA_TYPES[Path(name).suffix]
-    return await stored_file(request, storage, settings, job.id, name, media_type)
+    return await stored_file(request, storage, settings, job.id, name, media_type_of(name))
 
 
 def _signed(request: Request, job: JobRecord, scope: str) -> str:
