@@ -1,23 +1,30 @@
-"""Benchmark: how right the ETA of a running job is, for every format, against the frame count.
+"""Benchmark: how right a running job's ETA is, for every format, against the frame count.
 
-Run: ``.venv/bin/python bench/eta.py [--width 960 --height 540 --frames 160 --hold 80]``
+Run: ``.venv/bin/python bench/eta.py`` (``--configs all`` for four overtures instead of one;
+``--save F`` / ``--load F`` keep the recorded renders; ``--fit`` fits :data:`service.eta.COSTS`)
 
-Each format's overture is rendered in this process by :func:`engine.pipeline.render_overture`,
-recording every progress report (the encoder's own frame count, as the worker writes it). At
-the reports where a quarter, half and three quarters of the frames are done, the ETA the
-service would answer (:func:`service.eta.seconds_left`) is compared with the time the render
-really still took; the baseline is the estimate by frame count alone (the rate so far times
-the frames left), computed from the same reports. Printed: the error of each, in per cent of
-the true time left (the target: within 15% from a quarter of the frames on).
+Each format's overture of ``examples/garden.jpg`` is rendered in this process by
+:func:`engine.pipeline.render_overture`, recording every progress report (the encoder's own
+frame count, as the worker gets it) with its time. At the reports where a quarter, half and
+three quarters of the frames are done, the ETA the service would answer (a
+:class:`service.eta.RenderClock` fed those reports, as the worker feeds it) is compared with
+the time the render really still took; the baseline is the estimate by frame count alone (the
+rate so far times the frames left), from the same reports. Printed: the error of each in per
+cent of the true time left (the target: within 15% from a quarter of the frames on), and the
+largest error of ours at any report from a quarter on while at least a second is left.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
+import json
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # bench/engine.py must not stand for the engine package
@@ -25,56 +32,215 @@ sys.path.insert(0, str(ROOT))  # bench/engine.py must not stand for the engine p
 from engine.output_spec import OutputSpec  # noqa: E402
 from engine.pipeline import render_overture  # noqa: E402
 from engine.spec import OvertureSpec  # noqa: E402
-from service.eta import seconds_left  # noqa: E402
+from service import eta  # noqa: E402
 
-FORMATS = ("mp4", "webm", "gif", "avi", "zip")
+#: Every format with its default codec, and mp4's other codecs.
+FORMATS = (
+    "mp4", "webm", "gif", "avi", "zip", "frames", "mov", "apng", "webp", "mp4/hevc", "mp4/av1",
+)  # fmt: skip
+#: The overtures measured: the first by default, all with ``--configs all``.
+CONFIGS: dict[str, dict[str, Any]] = {
+    "960x540, 160 + 80 hold": {"width": 960, "height": 540, "frames": 160, "hold": 80},
+    "640x480, 48 + 24 hold": {"width": 640, "height": 480, "frames": 48, "hold": 24},
+    "960x540 out, 120 + 60": {
+        "width": 960,
+        "height": 540,
+        "frames": 120,
+        "hold": 60,
+        "direction": "out",
+    },  # fmt: skip
+    "960x540 horizontal, lead 24": {
+        "width": 960,
+        "height": 540,
+        "frames": 120,
+        "hold": 60,
+        "lead": 24,
+        "axis": "horizontal",
+    },  # fmt: skip
+}
+SHARES = (0.25, 0.5, 0.75)
+#: Reports from a quarter on with less than this left are not in the "largest error" column.
+MIN_LEFT = 1.0
 EXAMPLE = ROOT / "examples" / "garden.jpg"
 
 
-def measure(fmt: str, spec: OvertureSpec, folder: Path) -> list[tuple[float, float, float]]:
+@dataclass
+class Run:
+    """One recorded render: its progress reports ``(seconds, frames done)`` and its end."""
+
+    config: str
+    key: str  # format or format/codec
+    marks: list[tuple[float, int]]
+    end: float
+    total: int
+
+    @property
+    def mapping(self) -> dict[str, Any]:
+        fmt, _, codec = self.key.partition("/")
+        spec = OvertureSpec(**CONFIGS[self.config])
+        return {**spec.to_mapping(), "format": fmt, "codec": codec or None}
+
+    @property
+    def aspect(self) -> float:
+        return CONFIGS[self.config]["width"] / CONFIGS[self.config]["height"]
+
+
+def record(config: str, key: str, folder: Path) -> Run:
+    fmt, _, codec = key.partition("/")
+    spec = OvertureSpec(**CONFIGS[config])
     marks: list[tuple[float, int]] = []
     start = time.monotonic()
+    output = folder / (f"out-{fmt}{codec}" + ("" if fmt == "frames" else f".{fmt}"))
     render_overture(
         EXAMPLE,
-        folder / f"out.{fmt}",
+        output,
         spec,
-        OutputSpec(format=fmt),
-        thumbnails=folder / f"thumbs-{fmt}",
+        OutputSpec(format=fmt, codec=codec or None),
+        thumbnails=folder / f"thumbs-{fmt}{codec}",
         on_progress=lambda done, total: marks.append((time.monotonic() - start, done)),
     )
-    end = time.monotonic() - start
-    total = spec.total_frames
-    mapping = {**spec.to_mapping(), "format": fmt}
-    rows = []
-    for share in (0.25, 0.5, 0.75):
-        at, done = next(m for m in marks if m[1] >= share * total)
-        ours = seconds_left(mapping, done, total, at) or 0.0
-        by_count = (total - done) * at / done
-        rows.append((end - at, ours, by_count))
-    return rows
+    return Run(config, key, marks, time.monotonic() - start, spec.total_frames)
+
+
+def clock_of(run: Run, weights: tuple[float, ...] | None = None, finish: float | None = None):
+    """The service's clock for the run (its weights, or the ones given, for fitting)."""
+    clock = eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
+    if weights is None:
+        return clock
+    repeats_from = clock.repeats_from
+    return eta.RenderClock(
+        run.total,
+        0.0,
+        weights=weights,
+        finish=clock.finish if finish is None else finish,
+        repeats_from=repeats_from,
+    )
+
+
+def ours_at(run: Run, index: int, clock: eta.RenderClock) -> float:
+    for at, done in run.marks[: index + 1]:
+        clock.report(done, at)
+    return clock.seconds_left() or 0.0
+
+
+def index_at(run: Run, share: float) -> int | None:
+    return next(
+        (j for j, (_, done) in enumerate(run.marks) if share * run.total <= done < run.total),
+        None,
+    )
+
+
+def report_rows(runs: list[Run]) -> float:
+    """Print each run's errors; return the largest at a quarter, half or three quarters."""
+    worst = 0.0
+    print("overture / format       done  true left  ETA (error)       frame count (error)")
+    for run in runs:
+        for share in SHARES:
+            j = index_at(run, share)
+            if j is None:
+                print(f"{run.config[:14]:14} {run.key:9} {share:4.0%}  no report in time")
+                continue
+            at, done = run.marks[j]
+            true = run.end - at
+            ours = ours_at(run, j, clock_of(run))
+            by_count = (run.total - done) * at / done
+            error, count_error = (ours - true) / true, (by_count - true) / true
+            worst = max(worst, abs(error))
+            print(
+                f"{run.config[:14]:14} {run.key:9} {share:4.0%}  {true:7.2f} s  "
+                f"{ours:6.2f} s ({error:+5.0%})  {by_count:6.2f} s ({count_error:+5.0%})"
+            )
+        largest = [
+            abs((ours_at(run, j, clock_of(run)) - (run.end - at)) / (run.end - at))
+            for j, (at, done) in enumerate(run.marks)
+            if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
+        ]
+        if largest:
+            print(f"{'':14} {run.key:9} largest error at any report from 25%: {max(largest):.0%}")
+    return worst
+
+
+def fit(runs: list[Run]) -> None:
+    """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the smallest
+    largest error at a quarter, half and three quarters (then at every report)."""
+    by_key: dict[str, list[Run]] = {}
+    for run in runs:
+        by_key.setdefault(run.key, []).append(run)
+    for key, group in by_key.items():
+        shapes = []
+        for run in group:
+            # reach of each frame (base 0) and which frames are repeats (repeat weight -1)
+            saved = dict(eta.COSTS)
+            eta.COSTS[key] = eta.FrameCosts(base=0.0, repeat=-1.0)
+            try:
+                reach = eta.frame_weights(run.mapping, aspect=run.aspect)
+            finally:
+                eta.COSTS.clear()
+                eta.COSTS.update(saved)
+            points = [j for j in (index_at(run, s) for s in SHARES) if j is not None]
+            extra = [
+                j
+                for j, (at, done) in enumerate(run.marks)
+                if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
+            ][::4]
+            shapes.append((run, reach, points, extra))
+        best: tuple[float, ...] | None = None
+        grid = itertools.product(
+            [b / 20 for b in range(21)],
+            [r / 50 for r in range(76)],
+            [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0],
+        )
+        for base, repeat, finish in grid:
+            main, wide = 0.0, 0.0
+            for run, reach, points, extra in shapes:
+                weights = tuple(repeat if w < 0 else base + (1 - base) * w for w in reach)
+                for js, is_main in ((points, True), (extra, False)):
+                    for j in js:
+                        at = run.marks[j][0]
+                        ours = ours_at(run, j, clock_of(run, weights, finish))
+                        error = abs(ours - (run.end - at)) / (run.end - at)
+                        if is_main:
+                            main = max(main, error)
+                        else:
+                            wide = max(wide, error)
+            score = main + 0.3 * wide
+            if best is None or score < best[0]:
+                best = (score, base, repeat, finish, main, wide)
+        assert best is not None
+        _, base, repeat, finish, main, wide = best
+        print(
+            f'    "{key}": FrameCosts(base={base:.2f}, repeat={repeat:.2f}, finish={finish:.1f}),'
+            f"  # {main:.0%} at 25/50/75%, {wide:.0%} at any report"
+        )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--width", type=int, default=960)
-    parser.add_argument("--height", type=int, default=540)
-    parser.add_argument("--frames", type=int, default=160)
-    parser.add_argument("--hold", type=int, default=80)
+    parser.add_argument("--configs", choices=("default", "all"), default="default")
+    parser.add_argument("--formats", default=",".join(FORMATS))
+    parser.add_argument("--save", type=Path, help="write the recorded reports to this file")
+    parser.add_argument("--load", type=Path, help="read recorded reports instead of rendering")
+    parser.add_argument("--fit", action="store_true", help="fit service.eta.COSTS to the runs")
     args = parser.parse_args()
-    spec = OvertureSpec(frames=args.frames, hold=args.hold, width=args.width, height=args.height)
-    print(f"{spec.total_frames} frames of {args.width}x{args.height} (garden.jpg)")
-    print("format  done  true left  ETA (error)       frame count (error)")
-    with tempfile.TemporaryDirectory() as folder:
-        for fmt in FORMATS:
-            for share, (true, ours, by_count) in zip(
-                (25, 50, 75), measure(fmt, spec, Path(folder)), strict=True
-            ):
-                ours_error = (ours - true) / true
-                count_error = (by_count - true) / true
-                print(
-                    f"{fmt:6}  {share:3}%  {true:7.2f} s  {ours:6.2f} s ({ours_error:+5.0%})"
-                    f"  {by_count:6.2f} s ({count_error:+5.0%})"
-                )
+    keys = args.formats.split(",")
+    configs = list(CONFIGS) if args.configs == "all" else list(CONFIGS)[:1]
+    if args.load:
+        runs = [Run(**row) for row in json.loads(args.load.read_text())]
+        runs = [r for r in runs if r.key in keys and r.config in configs]
+    else:
+        runs = []
+        with tempfile.TemporaryDirectory() as folder:
+            for config in configs:
+                for key in keys:
+                    runs.append(record(config, key, Path(folder)))
+                    print(f"rendered {config}, {key}: {runs[-1].end:.1f} s", file=sys.stderr)
+    if args.save:
+        args.save.write_text(json.dumps([run.__dict__ for run in runs]))
+    if args.fit:
+        fit(runs)
+        return
+    worst = report_rows(runs)
+    print(f"largest error at a quarter, half or three quarters: {worst:.0%} (target 15%)")
 
 
 if __name__ == "__main__":

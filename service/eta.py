@@ -1,110 +1,235 @@
-"""A running job's time left, from the work its frames still need rather than their count.
+"""A running job's time left, estimated by its worker from the render's own clock.
 
-Frames of an overture do not cost alike (measured with ``bench/eta.py``): the encoder repeats
-the lead and hold frames itself after the last frame is sent, at a small fraction of a new
-frame's cost for most formats (H.264 and GIF encode a still almost for free, VP9 does not);
-and a skew frame near 90 degrees shows mostly background, which every encoder compresses
-faster than the whole picture at 0 degrees. Counting frames (the rate so far times the frames
-left) therefore misjudged by about two: fast early frames and nearly free holds.
+Frames of an overture do not cost alike (measured with ``bench/eta.py``), so counting them
+(the rate so far times the frames left) misjudges by about two:
 
-So each frame of the plan (:func:`engine.plan.frame_plan`) gets a weight: a skew frame
-``base + (1 - base) * shown`` with ``shown`` the share of the picture in the frame
-at its angle (a sheared 4:3 picture, :func:`shown_share`) and ``base`` the format's
-:data:`SKEW_BASE`, a repeated frame its format's
-:data:`REPEAT_WEIGHT`. The time per unit of weight is measured over the frames done
-(``frames_done`` is the encoder's own count: :attr:`engine.media.FrameWriter.on_encoded`),
-and the time left is that rate times the weight still to go.
+- the encoder repeats the lead and hold frames itself (:class:`engine.media.Repeats`), at a
+  share of a new frame's cost that depends on the codec (:attr:`FrameCosts.repeat`: H.264 and
+  GIF encode a still almost for free, VP9, ProRes and WebP do not);
+- over a flat background a skew frame near 90 degrees costs little: the picture reaches only
+  the first columns (vertical skew: column ``n`` moves down by ``n tan(phi)``, eq. (2) of
+  the paper, and leaves the frame once that is more than its height), and an encoder spends
+  its time where the picture is (:func:`picture_reach`, :attr:`FrameCosts.base`);
+- the first frames also pay for the start (decoding the inputs, starting the encoder).
+
+So each frame of the plan (:func:`engine.plan.frame_plan`) gets a weight
+(:func:`frame_weights`), and :class:`RenderClock` takes the render's progress reports (the
+encoder's own count: :attr:`engine.media.FrameWriter.on_encoded`) as they come. The time per
+unit of weight is measured from the first report on, so the start is not taken for frame
+work; once the hold's repeats run it is measured on them alone. The time left is that rate
+times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush
+and the muxer's last pass). The worker stores the end it expects (``eta_at``,
+:meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
 """
 
 from __future__ import annotations
 
-import functools
-import json
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from itertools import accumulate
 from typing import Any
 
 from engine.errors import EngineError
 from engine.plan import frame_plan, repeated_ends
 from engine.spec import OvertureSpec
 
-#: A repeated (lead / hold) frame's cost as a share of a whole new frame's, per format.
-REPEAT_WEIGHT: dict[str, float] = {
-    "mp4": 0.07,
-    "webm": 0.75,
-    "gif": 0.03,
-    "avi": 1.0,  # uncompressed: every frame's bytes are written, a repeat's too
-    "zip": 0.02,
-    "frames": 0.02,
+
+@dataclass(frozen=True)
+class FrameCosts:
+    """What a format's frames cost, as shares of a new frame that shows the whole picture.
+
+    ``base``: a skew frame the picture does not reach at all (the background alone), the
+    rest growing with :func:`picture_reach`; ``repeat``: a frame the encoder repeats (the
+    lead's and hold's); ``finish``: the close after the last frame (flush, muxing), in frames.
+    """
+
+    base: float = 0.35
+    repeat: float = 0.3
+    finish: float = 1.0
+
+
+#: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
+#: first), fitted by ``bench/eta.py --fit`` to renders of ``examples/garden.jpg``.
+COSTS: dict[str, FrameCosts] = {
+    "mp4": FrameCosts(base=0.45, repeat=0.14, finish=1.0),
+    "mp4/hevc": FrameCosts(base=0.35, repeat=0.3, finish=1.0),
+    "mp4/av1": FrameCosts(base=0.35, repeat=0.05, finish=1.0),
+    "webm": FrameCosts(base=0.0, repeat=1.0, finish=1.0),
+    "gif": FrameCosts(base=0.25, repeat=0.04, finish=1.0),
+    "avi": FrameCosts(base=0.3, repeat=0.26, finish=1.0),
+    "zip": FrameCosts(base=0.25, repeat=0.02, finish=1.0),
+    "frames": FrameCosts(base=0.25, repeat=0.02, finish=1.0),
+    "mov": FrameCosts(base=0.75, repeat=0.84, finish=1.0),
+    "apng": FrameCosts(base=0.1, repeat=0.1, finish=1.0),
+    "webp": FrameCosts(base=0.35, repeat=1.0, finish=1.0),
 }
-#: A format not measured yet is taken as in between.
-DEFAULT_REPEAT_WEIGHT = 0.3
-#: The share of a skew frame's cost that does not depend on how much of the picture shows
-#: (GIF's palette and PNG's deflate work grow with the picture shown; AVI writes every
-#: frame's bytes alike).
-SKEW_BASE: dict[str, float] = {"gif": 0.25, "avi": 1.0, "zip": 0.1, "frames": 0.1}
-DEFAULT_SKEW_BASE = 0.35
-#: The picture's width over its height assumed by :func:`shown_share`.
-ASPECT = 4 / 3
+#: A format not measured yet.
+DEFAULT_COSTS = FrameCosts()
+#: The frame's width over its height when the job does not say (a 4:3 photograph).
+DEFAULT_ASPECT = 4 / 3
+#: Repeats measured on their own once they have run this long (seconds) and this many.
+MEASURED_REPEATS = (0.3, 8)
+
+_SPEC_FIELDS = frozenset(f.name for f in fields(OvertureSpec) if not f.name.startswith("_"))
 
 
-def shown_share(angle: float, axis: str) -> float:
-    """The share of the picture inside the frame when skewed by ``angle`` degrees: with the
-    vertical skew, column n moves down by ``n tan(angle)``, so it shows ``1 - (n / M) tan``
-    of its height (0 once past the bottom); the horizontal skew is the transposed case."""
+def costs_of(spec: Mapping[str, Any]) -> FrameCosts:
+    """The :data:`COSTS` of a job's format and codec (its stored spec mapping)."""
+    fmt, codec = str(spec.get("format")), spec.get("codec")
+    return COSTS.get(f"{fmt}/{codec}") or COSTS.get(fmt) or DEFAULT_COSTS
+
+
+def picture_reach(angle: float, axis: str, aspect: float) -> float:
+    """The share of the frame's columns (vertical skew) or rows (horizontal) that the skewed
+    picture still reaches at ``angle`` degrees: column ``n`` of ``N`` moves down by
+    ``n tan(angle)`` (eq. (2)), out of a frame ``M = N / aspect`` high once that is over
+    ``M``, so the columns up to ``M / tan(angle)`` show some of it."""
     tan = math.tan(math.radians(angle))
-    if tan <= 0:
+    along = aspect if axis == "vertical" else 1 / aspect  # the skewed side over the other
+    if tan * along <= 1:
         return 1.0
-    ratio = ASPECT if axis == "vertical" else 1 / ASPECT  # columns per row, along the shift
-    # mean over x = n / N in 0..1 of max(0, 1 - ratio * tan * x)
-    slope = ratio * tan
-    return 1 - slope / 2 if slope <= 1 else 1 / (2 * slope)
+    return 1 / (tan * along)
 
 
-@functools.lru_cache(maxsize=256)
-def _weights(spec_json: str) -> tuple[float, ...]:
-    data = json.loads(spec_json)
-    spec = OvertureSpec.from_mapping(
-        {
-            k: data.get(k)
-            for k in ("axis", "direction", "frames", "hold", "lead", "angles", "easing")
-        }
-    )
-    fmt = str(data.get("format"))
-    repeat = REPEAT_WEIGHT.get(fmt, DEFAULT_REPEAT_WEIGHT)
-    base = SKEW_BASE.get(fmt, DEFAULT_SKEW_BASE)
-    plan = frame_plan(spec)
-    first, last = repeated_ends(spec)
-    weights = []
-    for k, step in enumerate(plan):
-        if 1 <= k <= first or k >= len(plan) - last:
-            weights.append(repeat)
-        elif step.kind == "lead":  # sent once: the background alone
-            weights.append(base)
-        elif step.kind == "hold":  # sent once: the whole picture
-            weights.append(1.0)
-        else:
-            weights.append(base + (1 - base) * shown_share(step.angle or 0.0, spec.axis))
+def frame_weights(
+    spec: Mapping[str, Any],
+    *,
+    images: int = 1,
+    aspect: float = DEFAULT_ASPECT,
+    background: bool = False,
+) -> tuple[float, ...]:
+    """The cost of each frame of a job (its stored spec mapping), in showing order: a
+    sequence of ``images`` is its steps' plans one after the other. ``background``: the
+    frames are made over a background image, whose every pixel costs like the picture's."""
+    overture = OvertureSpec.from_mapping({k: v for k, v in spec.items() if k in _SPEC_FIELDS})
+    costs = costs_of(spec)
+    steps = overture.step_specs(images)
+    first, last = repeated_ends(steps[0])[0], repeated_ends(steps[-1])[1]
+    weights: list[float] = []
+    for k, step in enumerate(steps):
+        # Over an image (the background, or the sequence's last picture) no frame is flat.
+        base = 1.0 if background or k > 0 else costs.base
+        for frame in frame_plan(step):
+            if frame.kind == "lead":
+                reach = 0.0
+            elif frame.kind == "hold":
+                reach = 1.0
+            else:
+                reach = picture_reach(frame.angle or 0.0, step.axis, aspect)
+            weights.append(base + (1 - base) * reach)
+    total = len(weights)
+    for k in range(total):
+        if 1 <= k <= first or k >= total - last:
+            weights[k] = costs.repeat
     return tuple(weights)
 
 
-def frame_weights(spec: dict[str, Any]) -> tuple[float, ...]:
-    """The cost of each frame of a job's spec (its stored mapping), in showing order."""
-    return _weights(json.dumps(spec, sort_keys=True))
+class RenderClock:
+    """The time left of one render, from its progress reports.
 
+    ``weights``: :func:`frame_weights` (None: every frame alike); ``started``: when the
+    attempt began, on the clock the reports use (``time.monotonic``); ``finish``: the close,
+    in frames (:attr:`FrameCosts.finish`); ``repeats_from``: the first frame of the end's
+    repeats (the hold the encoder makes after the last frame is sent).
+    """
 
-def seconds_left(
-    spec: dict[str, Any], frames_done: int, frames_total: int, elapsed: float
-) -> float | None:
-    """Seconds left of a render that took ``elapsed`` seconds for ``frames_done`` frames;
-    None when nothing is done yet (no rate to go by)."""
-    if frames_done <= 0 or elapsed <= 0:
+    def __init__(
+        self,
+        frames_total: int,
+        started: float,
+        *,
+        weights: tuple[float, ...] | None = None,
+        finish: float = DEFAULT_COSTS.finish,
+        repeats_from: int | None = None,
+    ) -> None:
+        if weights is None or len(weights) != frames_total:
+            weights = (1.0,) * frames_total
+        self.frames_total = frames_total
+        self.started = started
+        self.finish = finish
+        self.repeats_from = frames_total if repeats_from is None else repeats_from
+        self._done = (0.0, *accumulate(weights))  # _done[n]: the weight of frames 0..n-1
+        self._first: tuple[float, int] | None = None
+        self._in_repeats: tuple[float, int] | None = None
+        self._last: tuple[float, int] | None = None
+        self._frame_rate = 0.0
+
+    @classmethod
+    def for_job(
+        cls,
+        spec: Mapping[str, Any],
+        frames_total: int,
+        started: float,
+        *,
+        images: int = 1,
+        aspect: float = DEFAULT_ASPECT,
+        background: bool = False,
+    ) -> RenderClock:
+        """The clock of a job's render (its stored spec mapping); frames counted alike when
+        the spec's plan is not the one rendered (another shape: no weights)."""
+        try:
+            weights = frame_weights(spec, images=images, aspect=aspect, background=background)
+        except (EngineError, ValueError, TypeError):
+            weights = None
+        repeats_from = None
+        if weights is not None and len(weights) == frames_total:
+            repeat = costs_of(spec).repeat
+            repeats_from = frames_total
+            while repeats_from > 1 and weights[repeats_from - 1] == repeat:
+                repeats_from -= 1
+        return cls(
+            frames_total,
+            started,
+            weights=weights,
+            finish=costs_of(spec).finish,
+            repeats_from=repeats_from,
+        )
+
+    def report(self, frames_done: int, at: float) -> None:
+        """``frames_done`` of the frames are finished at time ``at`` (reports come in order)."""
+        if frames_done <= 0 or (self._last is not None and frames_done <= self._last[1]):
+            return
+        point = (at, min(frames_done, self.frames_total))
+        if self._first is None:
+            self._first = point
+        if self._in_repeats is None and point[1] > self.repeats_from:
+            self._in_repeats = point
+            self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
+        self._last = point
+
+    def _rate(self) -> float | None:
+        """Seconds per unit of weight, from the first report to the last (from the start
+        while there is one report)."""
+        if self._last is None or self._first is None:
+            return None
+        at, done = self._last
+        first_at, first_done = self._first
+        work_done = self._done[done] - self._done[first_done]
+        if work_done > 0 and at > first_at:
+            return (at - first_at) / work_done
+        if self._done[done] > 0:
+            return (at - self.started) / self._done[done]  # one report: the start counts
         return None
-    try:
-        weights = frame_weights(spec)
-    except (EngineError, ValueError, TypeError):  # another shape (a sequence): count frames
-        weights = ()
-    if len(weights) != frames_total:
-        weights = (1.0,) * frames_total
-    done = sum(weights[:frames_done])
-    left = sum(weights[frames_done:])
-    return elapsed * left / done if done > 0 else None
+
+    def seconds_left(self) -> float | None:
+        """Seconds from the last report to the end; None before the first."""
+        rate = self._rate()
+        if rate is None or self._last is None:
+            return None
+        at, done = self._last
+        left = rate * (self._done[-1] - self._done[done] + self.finish)
+        if self._in_repeats is not None:
+            since, repeats_done = self._in_repeats
+            seconds, count = MEASURED_REPEATS
+            if at - since >= seconds and done - repeats_done >= count:
+                per_frame = (at - since) / (done - repeats_done)
+                left = per_frame * (self.frames_total - done) + self._frame_rate * self.finish
+        return max(left, 0.0)
+
+    def ends_at(self) -> float | None:
+        """When the render should end, on the reports' clock; None before the first report."""
+        left = self.seconds_left()
+        if left is None or self._last is None:
+            return None
+        return self._last[0] + left

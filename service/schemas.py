@@ -19,7 +19,6 @@ from pydantic import BaseModel, ConfigDict, Field
 from engine.media.formats import ALPHA_FORMATS, FILE_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
-from service.eta import seconds_left
 from service.links import LinkSigner
 from service.media_types import video_filename
 from service.settings import Settings
@@ -137,7 +136,8 @@ class Progress(BaseModel):
     frames_done: int
     frames_total: int
     eta_seconds: float | None = Field(
-        description="While running: seconds left at the rate so far; else null."
+        description="While running: seconds until the end its worker expects (each frame "
+        "weighed by its cost, at the rate measured so far); else null."
     )
 
 
@@ -268,19 +268,12 @@ def _time(seconds: float | None) -> datetime | None:
 
 
 def eta_seconds(record: JobRecord, now: float) -> float | None:
-    """Seconds left at the rate so far (:func:`service.eta.seconds_left`: the work of the
-    frames left, each weighed by what it costs to encode), from the time since the current
-    attempt started to the last progress report (``updated_at``), less the time since that
-    report."""
-    started = record.attempt_started_at or record.started_at
-    if record.status != "running" or started is None or record.frames_done <= 0:
+    """Seconds until the end the running attempt's worker expects (``eta_at``: its
+    :class:`service.eta.RenderClock`, from the render's own progress reports); None before
+    its first report."""
+    if record.status != "running" or record.eta_at is None or record.frames_done <= 0:
         return None
-    left = seconds_left(
-        record.spec, record.frames_done, record.frames_total, record.updated_at - started
-    )
-    if left is None:
-        return None
-    return round(max(left - (now - record.updated_at), 0.0), 3)
+    return round(max(record.eta_at - now, 0.0), 3)
 
 
 def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLinks:

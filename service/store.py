@@ -74,6 +74,8 @@ jobs = sa.Table(
     sa.Column("retention_seconds", sa.Float, nullable=True),
     sa.Column("expires_at", sa.Float, nullable=True),
     sa.Column("expired_at", sa.Float, nullable=True),
+    # migration 0005: when the running attempt should finish, by its worker's estimate.
+    sa.Column("eta_at", sa.Float, nullable=True),
 )
 
 # A row stored before migration 0004 keeps its files this long after it finished.
@@ -111,6 +113,7 @@ class JobRecord:
     retention_seconds: float | None = None
     expires_at: float | None = None
     expired_at: float | None = None
+    eta_at: float | None = None  # the running attempt's expected end (service.eta)
 
     @property
     def is_final(self) -> bool:
@@ -621,6 +624,7 @@ class JobStore:
             started_at=sa.func.coalesce(jobs.c.started_at, now),
             attempt_started_at=now,
             frames_done=0,
+            eta_at=None,
             updated_at=now,
         )
         return self.get(job_id) if claimed else None
@@ -633,15 +637,19 @@ class JobStore:
         *,
         frames_done: int | None = None,
         frames_total: int | None = None,
+        eta_at: float | None = None,
     ) -> bool:
-        """Renew the lease and record progress. False means the job is no longer ours
-        (canceled, or its lease expired and another worker took it)."""
+        """Renew the lease and record progress (and ``eta_at``, when the render should end).
+        False means the job is no longer ours (canceled, or its lease expired and another
+        worker took it)."""
         now = self._clock()
         values: dict[str, Any] = {"lease_expires_at": now + lease_seconds, "updated_at": now}
         if frames_done is not None:
             values["frames_done"] = frames_done
         if frames_total is not None:
             values["frames_total"] = frames_total
+        if eta_at is not None:
+            values["eta_at"] = eta_at
         return self._update(*self._held_by(job_id, worker), **values)
 
     def is_held(self, job_id: str, worker: str) -> bool:

@@ -47,6 +47,7 @@ import sqlalchemy as sa
 from engine.errors import EngineError, RenderCanceled
 from engine.media.formats import poster_format
 from service.errors import job_error
+from service.eta import DEFAULT_ASPECT, RenderClock
 from service.files import JobFiles, job_key, job_prefix
 from service.jobspec import JobRequest
 from service.media_types import content_disposition, media_type_of, video_filename
@@ -58,6 +59,7 @@ from service.webvtt import VTT_NAME, track_of
 
 if TYPE_CHECKING:
     from engine.pipeline import RenderResult
+    from engine.spec import OvertureSpec
 
 logger = logging.getLogger("overture.worker")
 
@@ -136,6 +138,23 @@ def warm_up() -> None:
         render_overture(image, Path(folder) / "frames", OvertureSpec(frames=2, hold=1))
 
 
+def frame_aspect(spec: OvertureSpec, foreground: Path, background: Path | None) -> float:
+    """The frames' width over their height (:func:`engine.fit.output_size`), from the
+    images' headers; :data:`service.eta.DEFAULT_ASPECT` when one can't be read (the render
+    then says why)."""
+    from engine.fit import output_size
+    from engine.media import peek_image
+
+    try:
+        fg = peek_image(foreground.read_bytes())
+        bg = None if background is None else peek_image(background.read_bytes())
+        bg_size = None if bg is None else (bg.width, bg.height)
+        width, height = output_size((fg.width, fg.height), bg_size, spec)
+    except (EngineError, OSError, ValueError):
+        return DEFAULT_ASPECT
+    return width / height if height > 0 else DEFAULT_ASPECT
+
+
 class Heartbeat(threading.Thread):
     """Renews the lease and writes progress while the render runs in the main thread.
 
@@ -153,6 +172,8 @@ class Heartbeat(threading.Thread):
         self.heartbeat_seconds = settings.heartbeat_seconds
         self.frames_done = 0
         self.frames_total: int | None = None
+        # The render's clock (set before it starts), which gives the ETA written with progress.
+        self.clock: RenderClock | None = None
         self.lost = threading.Event()
         self._stopped = threading.Event()
         # When the lease was last renewed (the claim just made it): it holds until then +
@@ -167,6 +188,13 @@ class Heartbeat(threading.Thread):
         # Two attribute stores: the thread reads them as a pair at its next beat.
         self.frames_total = frames_total
         self.frames_done = frames_done
+        if self.clock is not None:
+            self.clock.report(frames_done, time.monotonic())
+
+    def eta_at(self) -> float | None:
+        """When the render should end, by :attr:`clock`, on the store's clock (wall time)."""
+        ends = self.clock.ends_at() if self.clock is not None else None
+        return None if ends is None else time.time() + (ends - time.monotonic())
 
     def run(self) -> None:
         written: tuple[int, int | None] = (0, None)
@@ -183,6 +211,7 @@ class Heartbeat(threading.Thread):
                     self.lease_seconds,
                     frames_done=snapshot[0],
                     frames_total=snapshot[1],
+                    eta_at=self.eta_at(),
                 )
             except Exception:
                 # The lease has slack for a missed beat or two; the next one retries.
@@ -304,14 +333,24 @@ class JobRunner:
 
             video = attempt / files.video_path(request.output.format).name
             # A sequence's later images follow the first, in the order they were sent.
-            foregrounds = [job.inputs["foreground"], *job.inputs.get("sequence", ())]
-            background = job.inputs.get("background")
+            foregrounds = [
+                local(name) for name in (job.inputs["foreground"], *job.inputs.get("sequence", ()))
+            ]
+            background = local(job.inputs["background"]) if job.inputs.get("background") else None
+            heartbeat.clock = RenderClock.for_job(
+                job.spec,
+                job.frames_total,
+                started,
+                images=len(foregrounds),
+                aspect=frame_aspect(request.spec, foregrounds[0], background),
+                background=background is not None,
+            )
             result = render_overture(
-                [local(name) for name in foregrounds],
+                foregrounds,
                 video,
                 request.spec,
                 request.output,
-                background=local(background) if background else None,
+                background=background,
                 thumbnails=attempt / files.thumbnails_dir.name,
                 poster=attempt / files.poster_path(poster_format(request.spec.transparent)).name,
                 on_progress=heartbeat.progress,

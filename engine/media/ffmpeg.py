@@ -317,6 +317,10 @@ class FfmpegWriter(FrameWriter):
         self._partial = partial_path(path)
         self._repeats = repeats
         self._count = 0
+        # The frames ffmpeg has been given (the lead's clones with the first): the progress
+        # of an encoder whose own count lags to the end (Codec.counts_frames).
+        self._given = 0
+        self._counts_frames = OUTPUT_FORMATS[fmt].codec(encoding.codec).counts_frames
         self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
         # mp4 / webm frames go converted to yuv420p (half the bytes, no conversion in ffmpeg)
         yuv = sends_yuv420(fmt, width, height, alpha=encoding.alpha)
@@ -355,7 +359,7 @@ class FfmpegWriter(FrameWriter):
 
     @property
     def encoded(self) -> int | None:
-        return self._encoded
+        return self._encoded if self._counts_frames else self._given
 
     def _read_progress(self) -> None:
         """ffmpeg's ``-progress`` lines, read by a thread: ``frame=N`` is its count."""
@@ -380,6 +384,7 @@ class FfmpegWriter(FrameWriter):
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None
+        self._given = k + 1 if self._repeats is None or k else 1 + self._repeats.first
 
     def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         assert self._process.stdin is not None
@@ -406,7 +411,7 @@ class FfmpegWriter(FrameWriter):
             try:
                 return self._process.wait(timeout=_STOP_POLL_SECONDS)
             except subprocess.TimeoutExpired:
-                if self.on_encoded is not None and self._encoded > told:
+                if self.on_encoded is not None and self._encoded > told and self._counts_frames:
                     told = self._encoded
                     self.on_encoded(told)
                 if should_stop is not None and should_stop():

@@ -35,7 +35,9 @@ class Codec:
     rate factor (lower is better and larger), or None when it takes none. ``presets``: its
     speed presets (fastest first for x264 / x265; SVT-AV1's 0..13 run slowest to fastest),
     ``preset`` the default. ``tag``: the stream's ``-tag:v`` (``hvc1``: what Apple players
-    open HEVC by).
+    open HEVC by). ``counts_frames``: ffmpeg's ``-progress`` ``frame=`` count follows the
+    encoding (False for animated WebP: libwebp_anim hands its packets over only at the end,
+    so the count stays 0 until then while the frames are being encoded).
     """
 
     name: str
@@ -44,6 +46,7 @@ class Codec:
     presets: tuple[str, ...] = ()
     preset: str | None = None
     tag: str | None = None
+    counts_frames: bool = True
 
 
 #: Every codec a format of :data:`OUTPUT_FORMATS` is written with, by name.
@@ -58,7 +61,7 @@ CODECS: dict[str, Codec] = {
         Codec("rawvideo", "rawvideo"),
         Codec("gif", "gif"),
         Codec("apng", "apng"),
-        Codec("webp", "libwebp_anim"),
+        Codec("webp", "libwebp_anim", counts_frames=False),
         Codec("png", "png"),
     )
 }

@@ -24,7 +24,6 @@ from api_helpers import (
 
 from engine.spec import OvertureSpec
 from service.api import sse
-from service.eta import frame_weights
 from service.files import JobFiles
 from service.store import JobStore
 
@@ -269,45 +268,44 @@ def test_list_filters_by_status(client) -> None:
 # -- progress and ETA -----------------------------------------------------------------------
 
 
-def work_left_over_done(spec: dict, done: int) -> float:
-    weights = frame_weights(spec)
-    return sum(weights[done:]) / sum(weights[:done])
-
-
-def test_running_job_shows_progress_and_an_eta_from_the_rate(client) -> None:
+def test_running_job_shows_progress_and_the_eta_its_worker_wrote(client) -> None:
     job_id = submit(client, {"frames": 8, "hold": 2}).json()["id"]  # 10 frames
     now = time.time()
-    # The worker started 10 s ago and has done 5 of 10 frames: 10 s more at that rate.
     store = JobStore(worker_store(client).engine, clock=lambda: now - 10)
     assert store.claim(job_id, "w1", 60) is not None
+    job = client.get(f"/v1/jobs/{job_id}").json()
+    assert job["status"] == "running" and job["progress"]["eta_seconds"] is None  # no report
+    # The worker has done 5 of 10 frames and expects to end in 12 s (service.eta's clock).
     store = JobStore(store.engine, clock=lambda: now)
-    assert store.heartbeat(job_id, "w1", 60, frames_done=5, frames_total=10)
+    assert store.heartbeat(job_id, "w1", 60, frames_done=5, frames_total=10, eta_at=now + 12)
     job = client.get(f"/v1/jobs/{job_id}").json()
     assert job["status"] == "running" and job["attempts"] == 1
     assert job["progress"]["frames_done"] == 5 and job["progress"]["frames_total"] == 10
-    eta = job["progress"]["eta_seconds"]
-    # 10 s for the first 5 frames' work; the rest weighs what service.eta says it costs.
-    expected = 10 * work_left_over_done(job["spec"], 5)
-    assert expected - 1 <= eta <= expected
+    # Counted down from the worker's end, however long since its last beat.
+    assert 12 - (time.time() - now) - 0.01 <= job["progress"]["eta_seconds"] <= 12
     assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 10, abs=1e-3)
+    # A beat with no new estimate keeps the last; past the expected end it is 0, not negative.
+    assert store.heartbeat(job_id, "w1", 60, frames_done=6, frames_total=10)
+    store = JobStore(store.engine, clock=lambda: now + 20)
+    assert store.heartbeat(job_id, "w1", 60, frames_done=6, frames_total=10, eta_at=now - 1)
+    assert client.get(f"/v1/jobs/{job_id}").json()["progress"]["eta_seconds"] == 0
     store.close()
 
 
-def test_a_retried_job_estimates_from_its_current_attempt(client) -> None:
+def test_a_retried_job_has_no_eta_until_its_new_attempt_reports(client) -> None:
     job_id = submit(client, {"frames": 8, "hold": 2}).json()["id"]  # 10 frames
     now = time.time()
-    # The first attempt began 100 s ago and its worker died (its 5 s lease ran out); the
-    # second began 10 s ago and has done 5 of 10 frames: 10 s more, not 100.
+    # The first attempt's worker wrote an ETA, then died (its 5 s lease ran out).
     first = JobStore(worker_store(client).engine, clock=lambda: now - 100)
     assert first.claim(job_id, "w1", 5) is not None
+    assert first.heartbeat(job_id, "w1", 5, frames_done=5, frames_total=10, eta_at=now + 50)
     second = JobStore(first.engine, clock=lambda: now - 10)
     assert second.claim(job_id, "w2", 60) is not None
-    second = JobStore(first.engine, clock=lambda: now)
-    assert second.heartbeat(job_id, "w2", 60, frames_done=5, frames_total=10)
     job = client.get(f"/v1/jobs/{job_id}").json()
-    assert job["attempts"] == 2
-    expected = 10 * work_left_over_done(job["spec"], 5)
-    assert expected - 1 <= job["progress"]["eta_seconds"] <= expected
+    assert job["attempts"] == 2 and job["progress"]["eta_seconds"] is None
+    second = JobStore(first.engine, clock=lambda: now)
+    assert second.heartbeat(job_id, "w2", 60, frames_done=5, frames_total=10, eta_at=now + 8)
+    assert 7 <= client.get(f"/v1/jobs/{job_id}").json()["progress"]["eta_seconds"] <= 8
     assert parse_time(job["started_at"]).timestamp() == pytest.approx(now - 100, abs=1e-3)
     first.close()
     second.close()

@@ -1,81 +1,182 @@
-"""The ETA of a running job (service/eta.py): each frame weighed by what it costs to encode,
-the encoder's own count as the progress (engine.media's on_encoded)."""
+"""The ETA of a running job (service/eta.py): each frame weighed by what it costs, the rate
+measured from the render's own reports (the encoder's count: engine.media's on_encoded), the
+worker's expected end stored with its heartbeat."""
 
 from __future__ import annotations
 
 import math
+import time
 
 import pytest
+from waiting import wait_for
 
 from engine.output_spec import OutputSpec
 from engine.pipeline import render_overture
 from engine.spec import OvertureSpec
-from service.eta import REPEAT_WEIGHT, frame_weights, seconds_left, shown_share
+from service.eta import (
+    COSTS,
+    MEASURED_REPEATS,
+    RenderClock,
+    costs_of,
+    frame_weights,
+    picture_reach,
+)
+from service.worker import Heartbeat, frame_aspect
 
 
-def spec_of(fmt: str = "mp4", **fields) -> dict:
-    return {**OvertureSpec(**fields).to_mapping(), "format": fmt}
+def spec_of(fmt: str = "mp4", codec: str | None = None, **fields) -> dict:
+    return {**OvertureSpec(**fields).to_mapping(), "format": fmt, "codec": codec}
 
 
-def test_the_picture_shown_goes_from_all_at_0_degrees_to_none_at_90():
-    assert shown_share(0, "vertical") == 1
-    assert shown_share(90, "vertical") < 1e-9
-    shares = [shown_share(a, "vertical") for a in range(0, 91, 5)]
-    assert shares == sorted(shares, reverse=True)
-    # tan 45 = 1; 4:3, columns 4/3 of the height down at the far edge: 1 / (2 * 4/3) shows.
-    assert shown_share(45, "vertical") == pytest.approx(3 / 8)
+def test_the_picture_reaches_every_column_at_0_degrees_and_none_at_90():
+    assert picture_reach(0, "vertical", 4 / 3) == 1
+    assert picture_reach(90, "vertical", 4 / 3) < 1e-9
+    reach = [picture_reach(a, "vertical", 16 / 9) for a in range(0, 91, 5)]
+    assert reach == sorted(reach, reverse=True)
+    # tan 45 = 1: column n moves down by n; a 4:3 frame's columns past 3/4 of its width
+    # move down by more than its height, and show none of the picture.
+    assert picture_reach(45, "vertical", 4 / 3) == pytest.approx(3 / 4)
+    # The horizontal skew moves rows by m tan: the picture reaches every row of 4:3 at 45.
+    assert picture_reach(45, "horizontal", 4 / 3) == 1
 
 
-@pytest.mark.parametrize("fmt", sorted(REPEAT_WEIGHT))
-def test_repeated_lead_and_hold_frames_weigh_their_formats_share(fmt):
-    weights = frame_weights(spec_of(fmt, lead=3, frames=7, hold=3))
+@pytest.mark.parametrize("key", sorted(COSTS))
+def test_repeated_lead_and_hold_frames_weigh_their_formats_share(key):
+    fmt, _, codec = key.partition("/")
+    spec = spec_of(fmt, codec or None, lead=3, frames=7, hold=3)
+    weights = frame_weights(spec)
     assert len(weights) == 13
     # Frames 1, 2 repeat the lead's frame 0; the 3 hold frames repeat the skew frame at 0.
     for k in (1, 2, 10, 11, 12):
-        assert weights[k] == REPEAT_WEIGHT[fmt]
+        assert weights[k] == COSTS[key].repeat
+    assert weights[0] == COSTS[key].base  # the lead: the background alone
     skew = weights[3:10]
-    assert skew == tuple(sorted(skew))  # 90 degrees (mostly background) costs least
+    assert skew == tuple(sorted(skew))  # 90 degrees (the background alone) costs least
     assert skew[-1] == 1.0
-    assert fmt == "avi" or skew[0] < skew[-1]
+    assert COSTS[key].base == 1 or skew[0] < skew[-1]
+
+
+def test_over_a_background_image_every_new_frame_costs_alike():
+    weights = frame_weights(spec_of("webm", frames=7, hold=3), background=True)
+    assert weights[:7] == (1.0,) * 7 and weights[7:] == (COSTS["webm"].repeat,) * 3
+
+
+def test_a_sequence_weighs_each_steps_plan_and_its_later_steps_show_a_picture():
+    weights = frame_weights(spec_of("mp4", frames=6, hold=2), images=3)
+    assert len(weights) == OvertureSpec(frames=6, hold=2).sequence_frames(3) == 24
+    # Step 0 over the flat background; steps 1 and 2 over the image before them.
+    assert weights[0] == COSTS["mp4"].base
+    assert weights[8:22] == (1.0,) * 14
+    assert weights[22:] == (COSTS["mp4"].repeat,) * 2  # the last step's hold
 
 
 def test_out_holds_first_then_skews_away():
     weights = frame_weights(spec_of("mp4", direction="out", frames=5, hold=2))
     # The first hold frame is sent; the second and the skew frame at 0 degrees repeat it.
-    assert weights[0] == 1.0 and weights[1:3] == (REPEAT_WEIGHT["mp4"],) * 2
+    assert weights[0] == 1.0 and weights[1:3] == (COSTS["mp4"].repeat,) * 2
     assert list(weights[3:]) == sorted(weights[3:], reverse=True)
 
 
-@pytest.mark.parametrize("fmt", ["mp4", "webm", "gif", "avi", "zip"])
-def test_a_render_that_costs_what_the_weights_say_gets_the_exact_eta(fmt):
-    """Frames that take exactly their weight in seconds: at every frame the ETA is the true
-    time left, where the frame count alone would be off (by 2x for a long hold in mp4)."""
-    spec = spec_of(fmt, frames=24, hold=12, lead=2)
+def test_an_unmeasured_codec_takes_its_formats_costs_and_an_unknown_format_the_default():
+    assert costs_of(spec_of("mp4", "hevc")) is COSTS["mp4/hevc"]
+    assert costs_of(spec_of("webm", "vp9")) is COSTS["webm"]
+    assert costs_of({"format": "nope"}).repeat > 0
+
+
+def simulate(weights, *, start, rate, finish, reports=None):
+    """A render that takes ``start`` seconds before its first frame, then ``rate`` seconds a
+    unit of weight, then ``finish`` seconds: the times at which each frame is done."""
+    at, times = start, []
+    for w in weights:
+        at += rate * w
+        times.append(at)
+    return times, at + finish
+
+
+@pytest.mark.parametrize("key", ["mp4", "webm", "gif", "avi", "zip", "mov", "webp"])
+def test_a_render_that_costs_what_the_weights_say_gets_the_exact_eta(key):
+    """Frames that take exactly their weight: from the second report on, the ETA is the true
+    time left; the start (4 s) is not taken for frame work, where the frame count and the
+    rate from the attempt's start are off."""
+    spec = spec_of(key, frames=24, hold=12, lead=2)
     weights = frame_weights(spec)
     total = len(weights)
-    for done in range(total // 4, total):
-        elapsed = math.fsum(weights[:done])
-        true_left = math.fsum(weights[done:])
-        assert seconds_left(spec, done, total, elapsed) == pytest.approx(true_left)
-    if fmt == "avi":  # every frame costs alike: the frame count is right
-        assert set(weights) == {1.0}
-    if fmt not in ("mp4", "gif"):  # the hold is what the frame count misjudges most
-        return
-    by_count = (total - total // 2) * math.fsum(weights[: total // 2]) / (total // 2)
-    assert abs(by_count - math.fsum(weights[total // 2 :])) > 0.15 * math.fsum(
-        weights[total // 2 :]
-    )
+    rate = 0.1
+    finish = COSTS[key].finish * rate
+    times, end = simulate(weights, start=4.0, rate=rate, finish=finish)
+    clock = RenderClock.for_job(spec, total, 0.0)
+    for done in range(1, total):
+        clock.report(done, times[done - 1])
+        if done >= total // 4:
+            assert clock.seconds_left() == pytest.approx(end - times[done - 1])
+            assert clock.ends_at() == pytest.approx(end)
+    half = total // 2
+    by_count = (total - half) * times[half - 1] / half
+    assert abs(by_count - (end - times[half - 1])) > 0.15 * (end - times[half - 1])
 
 
-def test_nothing_done_has_no_eta_and_another_shape_counts_frames():
-    assert seconds_left(spec_of(), 0, 36, 5.0) is None
-    assert seconds_left({"steps": [1, 2]}, 5, 10, 5.0) == pytest.approx(5.0)
+def test_repeats_that_cost_otherwise_than_assumed_are_measured_once_they_run():
+    spec = spec_of("mp4", frames=40, hold=200)
+    weights = list(frame_weights(spec))
+    true = [w if w != COSTS["mp4"].repeat else 0.5 for w in weights]  # hold 7x dearer
+    times, end = simulate(true, start=1.0, rate=0.01, finish=COSTS["mp4"].finish * 0.01)
+    clock = RenderClock.for_job(spec, len(weights), 0.0)
+    for done in range(1, len(weights)):
+        clock.report(done, times[done - 1])
+        left = end - times[done - 1]
+        since = times[done - 1] - times[clock.repeats_from]
+        if done > clock.repeats_from + MEASURED_REPEATS[1] and since >= MEASURED_REPEATS[0]:
+            assert clock.seconds_left() == pytest.approx(left, rel=0.02)
+    assert clock.repeats_from == 40
 
 
-@pytest.mark.parametrize("fmt", ["mp4", "webm", "gif"])
+def test_nothing_reported_has_no_eta_and_a_plan_that_does_not_fit_counts_frames():
+    clock = RenderClock.for_job(spec_of(), 36, 0.0)
+    assert clock.seconds_left() is None and clock.ends_at() is None
+    clock.report(0, 1.0)  # nothing done yet
+    assert clock.seconds_left() is None
+    counted = RenderClock.for_job({"steps": "nope"}, 10, 0.0)
+    counted.report(2, 3.0)
+    counted.report(5, 6.0)  # 1 s a frame since the first report; the start is not counted
+    assert counted.seconds_left() == pytest.approx(5.0 + counted.finish)
+
+
+def test_the_frames_aspect_comes_from_the_inputs_and_the_spec(foreground, background, tmp_path):
+    assert frame_aspect(OvertureSpec(), foreground, None) == pytest.approx(64 / 48)
+    assert frame_aspect(OvertureSpec(width=90, height=30), foreground, None) == 3
+    broken = tmp_path / "broken.png"
+    broken.write_bytes(b"not an image")
+    assert frame_aspect(OvertureSpec(), broken, None) == pytest.approx(4 / 3)
+
+
+def test_the_workers_heartbeat_writes_the_end_its_clock_expects(store, settings):
+    spec = spec_of("mp4", frames=8, hold=2)
+    job = store.create(spec, {"foreground": "x.png"}, frames_total=10, max_attempts=1)[0]
+    assert store.claim(job.id, "w1", 60) is not None
+    heartbeat = Heartbeat(store, job.id, "w1", settings)
+    heartbeat.clock = RenderClock.for_job(spec, 10, time.monotonic() - 3)
+    heartbeat.progress(2, 10)
+    heartbeat.progress(5, 10)
+    left = heartbeat.clock.seconds_left()
+    assert left is not None and left > 0
+    expected = time.time() + left
+    heartbeat.start()
+    try:
+        row = wait_for(
+            lambda: (r := store.get(job.id)) is not None and r.frames_done == 5 and r,
+            timeout=10,
+            what="the heartbeat's progress",
+        )
+    finally:
+        heartbeat.stop()
+    assert row.eta_at == pytest.approx(expected, abs=0.5)
+
+
+@pytest.mark.parametrize("fmt", ["mp4", "webm", "gif", "webp"])
 def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foreground, fmt):
-    """ffmpeg repeats the hold after the last frame is sent: progress counts what it encoded,
-    so it does not reach the total while the hold is still being encoded."""
+    """ffmpeg repeats the hold after the last frame is sent: progress counts what it encoded
+    (WebP: what it was given, as libwebp_anim hands over its packets only at the end), so it
+    does not reach the total while the hold is still being encoded."""
     reports: list[int] = []
     spec = OvertureSpec(frames=6, hold=30, width=64, height=48, fps=24)
     result = render_overture(
@@ -88,5 +189,7 @@ def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foregr
     assert result.frames == 36
     assert reports[-1] == 36
     assert reports == sorted(reports)
-    # ffmpeg's count, not one report per frame written.
+    # the encoder's count, not one report per frame written
     assert len(reports) < 36
+    if fmt == "webp":  # the skew frames as they go, then the hold's end
+        assert reports[:-1] and max(reports[:-1]) == 6 and math.isclose(reports[-1], 36)
