@@ -313,14 +313,17 @@ class FfmpegWriter(FrameWriter):
     ) -> None:
         self.path, self.format, self._size = path, fmt, (width, height)
         encoding = encoding or Encoding()
+        # The frames ffmpeg has been given (the lead's clones with the first) are the progress
+        # of an encoder whose own count stays 0 to the end (Codec.counts_frames); it is given
+        # the hold's frames too, so that its progress goes on through the hold.
+        self._given = 0
+        self._counts_frames = OUTPUT_FORMATS[fmt].codec(encoding.codec).counts_frames
+        if repeats is not None and not self._counts_frames:
+            repeats = repeats._replace(last=0)
         self._channels = 4 if encoding.alpha else 3
         self._partial = partial_path(path)
         self._repeats = repeats
         self._count = 0
-        # The frames ffmpeg has been given (the lead's clones with the first): the progress
-        # of an encoder whose own count lags to the end (Codec.counts_frames).
-        self._given = 0
-        self._counts_frames = OUTPUT_FORMATS[fmt].codec(encoding.codec).counts_frames
         self._sent: np.ndarray | None = None  # the last frame sent, which ffmpeg may repeat
         # mp4 / webm frames go converted to yuv420p (half the bytes, no conversion in ffmpeg)
         yuv = sends_yuv420(fmt, width, height, alpha=encoding.alpha)
@@ -337,9 +340,9 @@ class FfmpegWriter(FrameWriter):
             pixels=pixels,
             encoding=encoding,
         )
-        # ffmpeg reports the frames it has encoded ("frame=N" lines on stdout, 4 times a
+        # ffmpeg reports the frames it has encoded ("frame=N" lines on stdout, 10 times a
         # second): how far the output really is, which the frames sent are not.
-        command[1:1] = ["-nostats", "-progress", "pipe:1", "-stats_period", "0.25"]
+        command[1:1] = ["-nostats", "-progress", "pipe:1", "-stats_period", "0.1"]
         self._process = subprocess.Popen(
             command,
             stdin=subprocess.PIPE,

@@ -4,7 +4,6 @@ worker's expected end stored with its heartbeat."""
 
 from __future__ import annotations
 
-import math
 import time
 
 import pytest
@@ -174,9 +173,9 @@ def test_the_workers_heartbeat_writes_the_end_its_clock_expects(store, settings)
 
 @pytest.mark.parametrize("fmt", ["mp4", "webm", "gif", "webp"])
 def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foreground, fmt):
-    """ffmpeg repeats the hold after the last frame is sent: progress counts what it encoded
-    (WebP: what it was given, as libwebp_anim hands over its packets only at the end), so it
-    does not reach the total while the hold is still being encoded."""
+    """ffmpeg repeats the hold after the last frame is sent: progress counts what it encoded,
+    so it does not reach the total while the hold is still being encoded. libwebp_anim hands
+    over its packets only at the end: WebP's progress is the frames given (the hold's too)."""
     reports: list[int] = []
     spec = OvertureSpec(frames=6, hold=30, width=64, height=48, fps=24)
     result = render_overture(
@@ -189,7 +188,7 @@ def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foregr
     assert result.frames == 36
     assert reports[-1] == 36
     assert reports == sorted(reports)
-    # the encoder's count, not one report per frame written
-    assert len(reports) < 36
-    if fmt == "webp":  # the skew frames as they go, then the hold's end
-        assert reports[:-1] and max(reports[:-1]) == 6 and math.isclose(reports[-1], 36)
+    if fmt == "webp":  # the frames given, the hold's among them: it goes on through the hold
+        assert any(6 < done < 36 for done in reports)
+    else:  # the encoder's count, not one report per frame written
+        assert len(reports) < 36
