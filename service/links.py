@@ -2,7 +2,8 @@
 
 ``?expires=<unix seconds>&signature=<base64url HMAC-SHA256>`` over ``job id``, the link's
 ``scope`` (``events``, ``video``, ``poster``, ``sprite``, ``vtt``, ``thumbnails``: a
-thumbnails link is a template whose ``{k}`` any index may fill) and ``expires``, keyed by
+thumbnails link is a template whose ``{k}`` any index may fill; ``inputs``: the uploaded
+images, a template whose ``{role}`` any input's role may fill) and ``expires``, keyed by
 the service's secret (``OVERTURE_URL_SIGNING_SECRET``, else generated once into the job
 database, so that every API process checks what any other signed). A check compares with
 :func:`hmac.compare_digest`.
@@ -28,7 +29,7 @@ LINK_SECRET_NAME = "url-signing"
 # The paths a link may open, by scope (the job id first).
 _SCOPED_PATH = re.compile(
     r"/v1/jobs/(?P<job>[0-9a-f]{32})/"
-    r"(?P<what>events|video|poster|sprite\.jpg|thumbnails\.vtt|thumbnails/[^/]+)"
+    r"(?P<what>events|video|poster|sprite\.jpg|thumbnails\.vtt|thumbnails/[^/]+|inputs/[^/]+)"
 )
 _SCOPES = {
     "events": "events",
@@ -44,6 +45,7 @@ LINK_SUFFIXES = {
     "sprite": "sprite.jpg",
     "vtt": "thumbnails.vtt",
     "thumbnails": "thumbnails/{k}",
+    "inputs": "inputs/{role}",
 }
 
 
@@ -53,6 +55,8 @@ def scope_of(path: str) -> tuple[str, str] | None:
     if match is None:
         return None
     what = match["what"]
+    if what.startswith("inputs/"):
+        return match["job"], "inputs"
     return match["job"], _SCOPES.get(what, "thumbnails")
 
 

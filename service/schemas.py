@@ -16,7 +16,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from engine.media.formats import ALPHA_FORMATS, FILE_FORMATS
+from engine.media.formats import ALPHA_FORMATS, CODECS, FILE_FORMATS, OUTPUT_FORMATS
 from engine.output_spec import OutputSpec
 from engine.spec import Axis, Composite, Direction, Easing, Edge, Fit, Interpolation, OvertureSpec
 from service.eta import seconds_left
@@ -180,6 +180,26 @@ class SignedLinks(BaseModel):
     thumbnails: str | None = Field(
         default=None, description="A template: put the frame's index in place of {k}."
     )
+    inputs: str | None = Field(
+        default=None,
+        description="While the job's inputs are kept: a template, put an input's role in "
+        "place of {role} (each of Job.inputs has its own signed_link too).",
+    )
+
+
+class JobInput(BaseModel):
+    """One stored input of a job (an uploaded image), while it is kept: every job but a
+    canceled one, until its retention ends."""
+
+    role: str = Field(
+        description="foreground (the first image), background, or sequence-N: the image N+1 "
+        "of a sequence (N from 1)."
+    )
+    name: str | None = Field(description="The file name the client gave (display only).")
+    link: str = Field(description="GET it: the bytes as uploaded, with their Content-Type.")
+    signed_link: str | None = Field(
+        default=None, description="The same, without an Authorization header, until it expires."
+    )
 
 
 class Job(BaseModel):
@@ -210,6 +230,11 @@ class Job(BaseModel):
     )
     background_name: str | None = Field(
         default=None, description="The uploaded background's file name, as foreground_name."
+    )
+    inputs: list[JobInput] = Field(
+        default_factory=list,
+        description="The job's uploaded images while they are kept (empty once canceled or "
+        "past retention): the foreground, the later images of a sequence, the background.",
     )
 
 
@@ -299,6 +324,8 @@ def signed_links(record: JobRecord, signer: LinkSigner, now: float) -> SignedLin
             kinds += ("thumbnails",)
         if output.get("sprite"):
             kinds += ("sprite", "vtt")
+    if inputs_kept(record, now):
+        kinds += ("inputs",)
     return _signed_links(signer, record.id, signer.expiry(now), kinds)
 
 
@@ -307,6 +334,44 @@ def _signed_links(
     signer: LinkSigner, job_id: str, expires: int, kinds: tuple[str, ...]
 ) -> SignedLinks:
     return SignedLinks(**{kind: signer.link(job_id, kind, expires) for kind in kinds})
+
+
+def inputs_kept(record: JobRecord, now: float) -> bool:
+    """Whether the job's uploaded images are still stored: every job but a canceled one (its
+    inputs are removed at once) until its retention ends."""
+    return record.status != "canceled" and not record.is_expired(now)
+
+
+def input_roles(record: JobRecord) -> list[tuple[str, str, str | None]]:
+    """``(role, stored name, display name)`` of each input the job row names, in the order of
+    the upload: ``foreground``, ``sequence-1`` .. (the later images of a sequence), then
+    ``background``."""
+    inputs = record.inputs
+    roles: list[tuple[str, str, str | None]] = []
+    if inputs.get("foreground"):
+        roles.append(("foreground", inputs["foreground"], inputs.get("foreground_name")))
+    names = inputs.get("sequence_names") or []
+    for n, stored in enumerate(inputs.get("sequence") or (), start=1):
+        roles.append((f"sequence-{n}", stored, names[n - 1] if n - 1 < len(names) else None))
+    if inputs.get("background"):
+        roles.append(("background", inputs["background"], inputs.get("background_name")))
+    return roles
+
+
+def job_inputs(record: JobRecord, now: float, signed: SignedLinks | None) -> list[JobInput]:
+    """The job's inputs as the Job JSON lists them (none once they are removed)."""
+    if not inputs_kept(record, now):
+        return []
+    template = signed.inputs if signed is not None else None
+    return [
+        JobInput(
+            role=role,
+            name=name,
+            link=f"/v1/jobs/{record.id}/inputs/{role}",
+            signed_link=template.replace("{role}", role) if template else None,
+        )
+        for role, _, name in input_roles(record)
+    ]
 
 
 def _stored_spec(spec: dict[str, Any]) -> JobSpec:
@@ -339,6 +404,7 @@ def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = N
         error = JobErrorInfo(
             type=str(record.error.get("type", "error")), detail=str(record.error.get("detail", ""))
         )
+    signed = signed_links(record, signer, now) if signer is not None else None
     return Job(
         id=record.id,
         status=record.status,  # type: ignore[arg-type]
@@ -358,7 +424,67 @@ def job_from_record(record: JobRecord, now: float, signer: LinkSigner | None = N
         output=output,
         links=job_links(record.id),
         expires_at=_time(record.expires_at),
-        signed_links=signed_links(record, signer, now) if signer is not None else None,
+        signed_links=signed,
         foreground_name=record.inputs.get("foreground_name"),
         background_name=record.inputs.get("background_name"),
+        inputs=job_inputs(record, now, signed),
     )
+
+
+class CrfRange(BaseModel):
+    """A codec's constant rate factor: lower is better (and larger)."""
+
+    min: int
+    max: int
+    default: int
+
+
+class CodecInfo(BaseModel):
+    name: str = Field(description="The value of the spec's codec.")
+    crf: CrfRange | None = Field(description="Its crf range; null: it takes no crf.")
+    presets: list[str] = Field(description="Its speed presets (empty: it takes none).")
+    default_preset: str | None
+
+
+class FormatInfo(BaseModel):
+    name: str = Field(description="The value of the spec's format.")
+    media_type: str
+    suffix: str
+    alpha: bool = Field(description="Keeps transparency (background_color 'transparent').")
+    max_fps: float | None = Field(description="The highest fps it plays as asked, if lower.")
+    codecs: list[CodecInfo] = Field(description="What it can be written with, the default first.")
+
+
+class FormatList(BaseModel):
+    items: list[FormatInfo]
+
+
+def format_list() -> FormatList:
+    """The job formats of the engine's table (:data:`engine.media.formats.OUTPUT_FORMATS`,
+    one-file formats only) with their codecs, crf ranges and presets."""
+    items = []
+    for name in FILE_FORMATS:
+        kind = OUTPUT_FORMATS[name]
+        codecs = []
+        for codec_name in kind.codecs:
+            codec = CODECS[codec_name]
+            crf = CrfRange(min=codec.crf[0], max=codec.crf[1], default=codec.crf[2]) if codec.crf else None
+            codecs.append(
+                CodecInfo(
+                    name=codec.name,
+                    crf=crf,
+                    presets=list(codec.presets),
+                    default_preset=codec.preset,
+                )
+            )
+        items.append(
+            FormatInfo(
+                name=name,
+                media_type=kind.media_type or "",
+                suffix=kind.suffix,
+                alpha=kind.alpha,
+                max_fps=kind.max_fps,
+                codecs=codecs,
+            )
+        )
+    return FormatList(items=items)

@@ -520,6 +520,8 @@ def store_job(
         for upload in (form.foreground, form.background):
             if upload is not None and upload.name is not None:
                 inputs[f"{upload.role}_name"] = upload.name
+        if len(form.foregrounds) > 1 and any(u.name for u in form.foregrounds[1:]):
+            inputs["sequence_names"] = [upload.name for upload in form.foregrounds[1:]]
         job, created = store.create(
             request.to_mapping(),
             inputs,

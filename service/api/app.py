@@ -19,7 +19,7 @@ from fastapi import FastAPI
 from sqlalchemy.exc import OperationalError
 from starlette.concurrency import run_in_threadpool
 
-from service.api import account, health, jobs, outputs, web
+from service.api import account, formats, health, inputs, jobs, outputs, web
 from service.api.auth import Authentication, AuthState
 from service.api.guards import RequestGuards
 from service.api.openapi import api_routes, build_openapi
@@ -143,6 +143,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handler(app)
     app.include_router(jobs.router)
     app.include_router(outputs.router)
+    app.include_router(inputs.router)
+    app.include_router(formats.router)
     app.include_router(account.router)
     account.add_webhooks(app)
     app.include_router(health.router)

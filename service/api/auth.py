@@ -53,7 +53,7 @@ from service.ratelimit import RateLimiter, RateState
 from service.settings import Settings
 
 SCOPE_KEY = "overture.principal"
-OPEN_PATHS = frozenset({"/healthz", "/readyz", "/", "/openapi.json"})
+OPEN_PATHS = frozenset({"/healthz", "/readyz", "/", "/openapi.json", "/v1/formats"})
 # How long a process trusts what it read of the keys: a revoked key stops, and auto turns on
 # after the first key, within this (plus a request) on every API process.
 CACHE_SECONDS = 1.0

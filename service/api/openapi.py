@@ -98,7 +98,7 @@ def _add_guard_problems(method: str, operation: dict[str, Any]) -> None:
 
 
 # Paths the authentication middleware lets through without a key (service.api.auth).
-_OPEN_OPERATIONS = frozenset({"healthz", "readyz"})
+_OPEN_OPERATIONS = frozenset({"healthz", "readyz", "list_formats"})
 _UNAUTHORIZED = (
     "Auth is on (OVERTURE_AUTH) and the API key is missing, unknown or revoked "
     "(unauthorized), with WWW-Authenticate: Bearer."

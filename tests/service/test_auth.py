@@ -15,7 +15,7 @@ from service.api.openapi import api_routes
 from service.keys import KeyStore
 from service.store import JobStore
 
-OPEN = ("/healthz", "/readyz")
+OPEN = ("/healthz", "/readyz", "/v1/formats")
 
 
 def keys_of(client) -> KeyStore:
@@ -116,7 +116,7 @@ def test_idempotency_keys_are_scoped_to_the_api_key(client_with) -> None:
 
 
 def _url(path: str, job_id: str) -> str:
-    return path.replace("{job_id}", job_id).replace("{k}", "0")
+    return path.replace("{job_id}", job_id).replace("{k}", "0").replace("{role}", "foreground")
 
 
 def _job_routes(app) -> list[tuple[str, str]]:
