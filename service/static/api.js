@@ -94,10 +94,14 @@ export function newIdempotencyKey() {
   return Array.from(bytes, (b) => b.toString(16).padStart(2, '0')).join('');
 }
 
-/** POST /v1/jobs (multipart: foreground, background?, spec JSON) -> {job, created}. */
-export async function createJob({ foreground, background, spec, key }) {
+/**
+ * POST /v1/jobs (multipart: foreground, repeated for the later images of a sequence, in order;
+ * background?; spec JSON) -> the Job.
+ */
+export async function createJob({ foreground, sequence = [], background, spec, key }) {
   const body = new FormData();
   body.append('foreground', foreground);
+  for (const file of sequence) body.append('foreground', file);
   if (background) body.append('background', background);
   body.append('spec', JSON.stringify(spec));
   return request('/v1/jobs', { method: 'POST', body, headers: { 'Idempotency-Key': key } });
@@ -109,6 +113,33 @@ export const listJobs = ({ limit = 8, cursor = null } = {}) =>
 export const deleteJob = (id) =>
   request(`/v1/jobs/${encodeURIComponent(id)}`, { method: 'DELETE' });
 export const getJson = (url) => request(url);
+
+/** GET /v1/formats: the output formats with their codecs, crf ranges and presets (no key). */
+export async function getFormats() {
+  const response = await fetch('/v1/formats', { headers: { Accept: 'application/json' } });
+  if (!response.ok) throw new ProblemError({ status: response.status, title: response.statusText });
+  return (await response.json()).items;
+}
+
+/**
+ * The job's stored inputs (Job.inputs) as Files named as they were uploaded, by role
+ * (foreground, sequence-N, background); each fetched by its signed link when the job has one.
+ */
+export async function fetchInputs(job) {
+  await ensureAuth();
+  const found = {};
+  for (const item of job.inputs ?? []) {
+    const url = item.signed_link ?? item.link;
+    const response = await fetch(url, { headers: item.signed_link ? {} : authHeaders() });
+    if (!response.ok) {
+      throw new ProblemError({ status: response.status, title: response.statusText,
+        detail: `The ${item.role} image is no longer kept by the service.` });
+    }
+    const blob = await response.blob();
+    found[item.role] = new File([blob], item.name ?? `${item.role}`, { type: blob.type });
+  }
+  return found;
+}
 
 /** GET a text resource (the WebVTT of the sprite sheet); redirects are followed. */
 export async function getText(url) {

@@ -3,14 +3,14 @@
 // result and the library (the API key, when the service asks for one: auth.js).
 
 import {
-  connection, createJob, deleteJob, getJob, newIdempotencyKey, watchJob, ProblemError,
-  FINAL_STATUSES,
+  connection, createJob, deleteJob, fetchInputs, getFormats, getJob, newIdempotencyKey,
+  watchJob, ProblemError, FINAL_STATUSES,
 } from './api.js';
 import { ensureAuth } from './auth.js';
-import { JobForm, PRESETS, showMessage, totalFrames } from './form.js';
+import { JobForm, LIMITS, PRESETS, showMessage, totalFrames } from './form.js';
 import { JobList, STATUS_WORDS } from './jobs.js';
 import { Player } from './player.js';
-import { decodeImage, FrameSource, skewAngles } from './preview.js';
+import { decodeImage, FrameSource, SequenceSource, skewAngles } from './preview.js';
 
 const $ = (id) => document.getElementById(id);
 
@@ -20,7 +20,10 @@ const general = $('general-message');
 const player = new Player($('result-panel'));
 const images = { foreground: null, background: null }; // decoded bitmaps
 const files = { foreground: null, background: null }; // the File objects being used
-const kept = new Map(); // job id -> {foreground, background} Files, for "Edit these settings"
+// The later images of a sequence, in order, after files.foreground: {file, bitmap}.
+let later = [];
+// job id -> {foreground, sequence, background} Files, for "Edit these settings"
+const kept = new Map();
 const undecodable = { foreground: null, background: null }; // files this browser cannot show
 const sample = makeSample();
 const BASE_TITLE = document.title;
@@ -68,8 +71,125 @@ function useFile(field, file) {
 for (const field of ['foreground', 'background']) {
   const input = formEl.elements[field];
   input.addEventListener('change', () => {
-    if (input.files[0]) useFile(field, input.files[0]);
+    // Several chosen at once: they are the sequence; one replaces the first image only.
+    if (field === 'foreground' && input.files.length > 1) setForegrounds([...input.files]);
+    else if (input.files[0]) useFile(field, input.files[0]);
   });
+}
+$('f-more').addEventListener('change', (event) => {
+  const chosen = [...event.target.files];
+  event.target.value = ''; // the same file may be added again
+  if (chosen.length) setForegrounds([...foregroundFiles(), ...chosen]);
+});
+
+// A sequence: the foreground and the later images, each entering over the one before.
+
+/** Every foreground image in order: files.foreground, then the later ones. */
+function foregroundFiles() {
+  return [files.foreground, ...later.map((e) => e.file)].filter(Boolean);
+}
+
+/** Make `list` (Files, in order) the images of the sequence; the first is the foreground. */
+function setForegrounds(list) {
+  const [first, ...rest] = list;
+  const decoded = new Map(later.map((e) => [e.file, e.bitmap]));
+  if (files.foreground) decoded.set(files.foreground, images.foreground);
+  later = rest.map((file) => ({ file, bitmap: decoded.get(file) ?? null }));
+  for (const entry of later) if (!entry.bitmap) decodeLater(entry);
+  draftKey = newIdempotencyKey();
+  if (!first) {
+    files.foreground = null;
+    images.foreground = null;
+    undecodable.foreground = null;
+    formEl.elements.foreground.value = '';
+    showSource('foreground', null);
+  } else if (first !== files.foreground) {
+    if (decoded.get(first)) {
+      files.foreground = first;
+      images.foreground = decoded.get(first);
+      undecodable.foreground = null;
+      showSource('foreground', first);
+    } else {
+      useFile('foreground', first);
+    }
+  }
+  showSequence();
+  summarise();
+  schedulePreview();
+}
+
+async function decodeLater(entry) {
+  decoding += 1;
+  markPending();
+  try {
+    entry.bitmap = await decodeImage(entry.file);
+  } catch {
+    entry.bitmap = null; // the service says whether it can use it
+  } finally {
+    decoding -= 1;
+  }
+  schedulePreview();
+}
+
+let sequenceUrls = [];
+function showSequence() {
+  const all = foregroundFiles();
+  const box = $('sequence');
+  box.hidden = all.length < 2;
+  $('more-choose').textContent = files.foreground ? 'Add images after it' : 'Add images';
+  $('sequence-limit').textContent = String(LIMITS.max_sequence_images);
+  $('sequence-title').textContent = `A sequence of ${all.length} images (at most `
+    + `${LIMITS.max_sequence_images}): each enters over the one before.`;
+  for (const url of sequenceUrls) URL.revokeObjectURL(url);
+  sequenceUrls = [];
+  const focused = document.activeElement?.dataset?.seqAction
+    ? [document.activeElement.dataset.seqAction, document.activeElement.dataset.seqIndex] : null;
+  $('sequence-list').replaceChildren(...(all.length < 2 ? [] : all.map((file, i) => {
+    const li = document.createElement('li');
+    li.className = 'sequence-item';
+    const thumb = document.createElement('img');
+    thumb.className = 'source-thumb';
+    thumb.alt = '';
+    const url = URL.createObjectURL(file);
+    sequenceUrls.push(url);
+    thumb.src = url;
+    const name = document.createElement('span');
+    name.className = 'source-name';
+    name.textContent = `${i + 1}. ${file.name}`;
+    const button = (action, text, label, disabled, run) => {
+      const b = document.createElement('button');
+      b.type = 'button';
+      b.className = 'secondary small';
+      b.textContent = text;
+      b.setAttribute('aria-label', label);
+      b.dataset.seqAction = action;
+      b.dataset.seqIndex = String(i);
+      b.disabled = disabled;
+      b.addEventListener('click', run);
+      return b;
+    };
+    const move = (to) => () => {
+      const list = foregroundFiles();
+      const [item] = list.splice(i, 1);
+      list.splice(to, 0, item);
+      setForegrounds(list);
+      const again = document.querySelector(`[data-seq-index="${to}"][data-seq-action="${to < i ? 'up' : 'down'}"]`);
+      (again && !again.disabled ? again : $('sequence-list').querySelector(`[data-seq-index="${to}"]`))?.focus();
+    };
+    li.append(thumb, name,
+      button('up', 'Earlier', `Move ${file.name} earlier`, i === 0, move(i - 1)),
+      button('down', 'Later', `Move ${file.name} later`, i === all.length - 1, move(i + 1)),
+      button('remove', 'Remove', `Remove ${file.name} from the sequence`, false, () => {
+        const list = foregroundFiles();
+        list.splice(i, 1);
+        setForegrounds(list);
+        ($('sequence-list').querySelector('[data-seq-action="remove"]') ?? $('more-choose'))?.focus();
+      }));
+    return li;
+  })));
+  if (focused) {
+    document.querySelector(`[data-seq-action="${focused[0]}"][data-seq-index="${focused[1]}"]`)?.focus();
+  }
 }
 
 let dragDepth = 0;
@@ -92,11 +212,13 @@ document.addEventListener('drop', (event) => {
   event.preventDefault();
   dragDepth = 0;
   overlay.hidden = true;
-  const file = [...(event.dataTransfer?.files ?? [])].find((f) => f.type.startsWith('image/'))
-    ?? event.dataTransfer?.files?.[0];
+  const dropped = [...(event.dataTransfer?.files ?? [])];
+  const pictures = dropped.filter((f) => f.type.startsWith('image/'));
+  const file = pictures[0] ?? dropped[0];
   if (!file) return;
   const onBackground = event.target instanceof Element && event.target.closest('#background-source');
-  useFile(onBackground ? 'background' : 'foreground', file);
+  if (!onBackground && pictures.length > 1) setForegrounds(pictures); // several: a sequence
+  else useFile(onBackground ? 'background' : 'foreground', file);
 });
 document.addEventListener('paste', (event) => {
   const file = [...(event.clipboardData?.files ?? [])].find((f) => f.type.startsWith('image/'));
@@ -183,14 +305,16 @@ function markPreset(name) {
 
 function summarise() {
   const spec = form.spec();
-  const total = totalFrames(spec);
+  const count = foregroundFiles().length || 1;
+  const total = totalFrames(spec, count);
   const fps = Number(spec.fps);
   const ok = total !== null && Number.isFinite(fps) && fps > 0;
   const lead = spec.lead ?? 0;
   const skew = Array.isArray(spec.angles) ? spec.angles.length : spec.frames;
   const hold = spec.hold ?? 0;
+  const parts = `${lead ? `${lead} background, ` : ''}${skew} skew, ${hold} held`;
   $('frame-summary').textContent = ok
-    ? `${total} frames in all (${lead ? `${lead} background, ` : ''}${skew} skew, ${hold} held): `
+    ? `${total} frames in all (${count > 1 ? `${count} images; ${parts} each` : parts}): `
       + `${(total / fps).toFixed(2)} s.`
     : 'Frames and timing need fixing before the length is known.';
   const format = formEl.elements.format.selectedOptions[0]?.value.toUpperCase() ?? '';
@@ -231,7 +355,10 @@ function rebuildPreview() {
     && skewAngles(spec).every((a) => Number.isFinite(a) && a >= 0 && a <= 90);
   if (!valid) return; // the last good preview stays while a field is being fixed
   const foreground = images.foreground ?? sample;
-  frames = new FrameSource({ foreground, background: images.background }, spec);
+  const rest = images.foreground ? later.map((e) => e.bitmap).filter(Boolean) : [];
+  frames = rest.length
+    ? new SequenceSource({ foregrounds: [foreground, ...rest], background: images.background }, spec)
+    : new FrameSource({ foreground, background: images.background }, spec);
   canvas.width = frames.width;
   canvas.height = frames.height;
   canvas.dataset.source = images.foreground ? 'foreground' : 'sample';
@@ -240,6 +367,7 @@ function rebuildPreview() {
   $('canvas-box').dataset.transparent = String(frames.transparent && !images.background);
   scrubber.max = String(frames.count - 1);
   canvas.dataset.frames = String(frames.count);
+  canvas.dataset.images = String(1 + rest.length);
   if (!playing) startedAt = performance.now() - pausedAt;
   shown = -1;
   drawFrame(playing ? frameNow() : Math.min(Number(scrubber.value), frames.count - 1));
@@ -345,7 +473,7 @@ formEl.addEventListener('change', onEdit);
 formEl.addEventListener('submit', async (event) => {
   event.preventDefault();
   if (submitting) return;
-  const errors = form.check({ foreground: files.foreground });
+  const errors = form.check({ foreground: files.foreground, images: foregroundFiles().length });
   if (errors.length) {
     form.showErrors(errors);
     showMessage(general, '');
@@ -357,7 +485,9 @@ formEl.addEventListener('submit', async (event) => {
   submit.disabled = true;
   submit.setAttribute('aria-busy', 'true');
   showMessage(general, 'Uploading…');
-  const sent = { foreground: files.foreground, background: files.background };
+  const sent = {
+    foreground: files.foreground, sequence: later.map((e) => e.file), background: files.background,
+  };
   try {
     const job = await createJob({ ...sent, spec: form.spec(), key: draftKey });
     kept.set(job.id, sent);
@@ -594,14 +724,31 @@ $('edit-settings').addEventListener('click', async () => {
   if (!job) return;
   form.apply(job.spec);
   markPreset(null);
-  const saved = kept.get(job.id);
+  let saved = kept.get(job.id);
+  let why = 'is not kept in this tab';
+  if (!saved?.foreground && job.inputs?.length) {
+    // Not in this tab (another tab, a reload): the service keeps them until the job expires.
+    $('preset-note').textContent = 'Fetching the images of that render…';
+    try {
+      const got = await fetchInputs(job);
+      const number = (role) => Number(role.slice('sequence-'.length));
+      const sequence = Object.keys(got).filter((r) => r.startsWith('sequence-'))
+        .sort((a, b) => number(a) - number(b)).map((r) => got[r]);
+      saved = { foreground: got.foreground, sequence, background: got.background ?? null };
+      kept.set(job.id, saved);
+    } catch {
+      why = 'could not be fetched from the service';
+    }
+  } else if (!saved?.foreground) {
+    why = 'is no longer kept by the service';
+  }
   if (saved?.foreground) {
-    useFile('foreground', saved.foreground);
+    setForegrounds([saved.foreground, ...(saved.sequence ?? [])]);
     if (saved.background) useFile('background', saved.background);
     else $('background-clear').click();
     $('preset-note').textContent = 'The settings and images of that render are back: change anything and render again.';
   } else {
-    $('preset-note').textContent = `The settings of that render are back; its image${job.foreground_name ? ` (${job.foreground_name})` : ''} is not kept in this tab: choose it again.`;
+    $('preset-note').textContent = `The settings of that render are back; its image${job.foreground_name ? ` (${job.foreground_name})` : ''} ${why}: choose it again.`;
   }
   formEl.querySelector('.presets legend')?.scrollIntoView({ block: 'nearest' });
   $('f-direction').focus();
@@ -660,6 +807,14 @@ form.apply({});
 markPreset('defaults');
 summarise();
 schedulePreview();
+showSequence();
+// The formats, their codecs, crf ranges and presets: the service's list, read once.
+getFormats().then((items) => {
+  form.setFormats(items);
+  summarise();
+}).catch(() => {
+  $('hint-codec').textContent = 'The formats could not be read: the defaults are used.';
+});
 // With API keys on, auth.js asks for one first (and the requests wait for it).
 ensureAuth().catch(() => null).then(() => {
   jobs.refresh();

@@ -21,6 +21,9 @@ export const DEFAULTS = Object.freeze({
   angles: null,
   easing: 'linear',
   format: 'mp4',
+  codec: null, // the format's first (GET /v1/formats)
+  crf: null, // the codec's default
+  preset: null, // the codec's default
   thumbnail_width: 160,
 });
 
@@ -62,7 +65,56 @@ const EDGE_WORDS = { left: 'Left', right: 'Right', top: 'Top', bottom: 'Bottom' 
 export const LIMITS = {
   max_frames: 2000, max_side: 8192, max_output_pixels: 8294400,
   min_thumbnail_width: 16, max_thumbnail_width: 1024, max_fps: 240, min_fps: 0.01, gif_fps: 50,
+  max_sequence_images: 20,
 };
+
+/**
+ * The output formats as the service lists them (GET /v1/formats, read from the engine's one
+ * table): name -> {alpha, max_fps, codecs: [{name, crf: {min, max, default} | null, presets,
+ * default_preset}]}. Empty until the list arrives; the form then offers codec, quality and
+ * speed only where the chosen format takes them.
+ */
+export const FORMATS = new Map();
+
+/** Plain words for the codecs of the list (a codec the page does not know shows its name). */
+export const CODEC_WORDS = {
+  h264: 'H.264 (plays everywhere)', hevc: 'HEVC / H.265 (smaller files)',
+  av1: 'AV1 (smallest, slowest to encode)', vp9: 'VP9', prores: 'ProRes 4444',
+  rawvideo: 'Uncompressed', gif: 'GIF', apng: 'APNG', webp: 'WebP', png: 'PNG',
+};
+
+/** The codec row of the chosen format and codec name (null: the list is not known yet). */
+export function codecOf(spec) {
+  const format = FORMATS.get(spec.format);
+  if (!format) return null;
+  return format.codecs.find((c) => c.name === spec.codec) ?? format.codecs[0];
+}
+
+function codecName(codec) {
+  return CODEC_WORDS[codec.name] ? CODEC_WORDS[codec.name].replace(/ \(.*\)$/, '') : codec.name;
+}
+
+/** The sentence for a bad codec, crf or preset, in the words of the form's labels. */
+function encodingRule(field, spec) {
+  const codec = codecOf(spec);
+  const format = FORMATS.get(spec.format);
+  if (field === 'codec') {
+    const names = format ? format.codecs.map(codecName).join(', ') : '';
+    return `Codec must be one of those offered for ${String(spec.format).toUpperCase()}`
+      + `${names ? `: ${names}` : ''}.`;
+  }
+  if (field === 'crf') {
+    if (codec && !codec.crf) return `${String(spec.format).toUpperCase()} takes no quality setting: leave it empty.`;
+    const crf = codec?.crf ?? { min: 0, max: 63, default: 32 };
+    return `Quality (CRF, lower is better) must be a whole number from ${crf.min} to ${crf.max}`
+      + ` for ${codec ? codecName(codec) : 'this codec'}, or empty for the default (${crf.default}).`;
+  }
+  if (field === 'preset') {
+    if (codec && !codec.presets.length) return `${String(spec.format).toUpperCase()} takes no encoding speed: leave it at the default.`;
+    return `Encoding speed must be one of those offered for ${codec ? codecName(codec) : 'this codec'}.`;
+  }
+  return null;
+}
 
 const NUMBER_FIELDS = ['frames', 'hold', 'lead', 'fps', 'width', 'height', 'thumbnail_width'];
 
@@ -73,7 +125,8 @@ export const FIELD_NAMES = {
   lead: 'Background-only frames', fps: 'Frames per second', interpolation: 'Edges',
   composite: 'Blend', fit: 'Fit', format: 'Format', width: 'Width', height: 'Height',
   thumbnail_width: 'Thumbnail width', edge: 'Fixed edge', sign: 'Lean', easing: 'Pace',
-  angles: 'Angles', spec: 'Settings',
+  angles: 'Angles', spec: 'Settings', codec: 'Codec', crf: 'Quality (CRF, lower is better)',
+  preset: 'Encoding speed',
 };
 
 const whole = (v) => Number.isInteger(v);
@@ -108,7 +161,7 @@ function rule(field, limits = LIMITS, spec = {}) {
 }
 
 /** The sentence for a field the service refused (its problem+json `errors` item). */
-export function plainMessage(item, problem = {}) {
+export function plainMessage(item, problem = {}, spec = {}) {
   const { field } = item;
   const limits = { ...LIMITS };
   if (problem.limit) limits[problem.limit] = problem.limit_value;
@@ -124,6 +177,9 @@ export function plainMessage(item, problem = {}) {
   if (problem.limit === 'max_frames') {
     return `That is too many frames in all: the most is ${problem.limit_value}.`;
   }
+  if (problem.limit === 'max_sequence_images') {
+    return `That is too many images for one sequence: the most is ${problem.limit_value}.`;
+  }
   if (problem.limit === 'max_image_pixels') {
     return `This image is too large: the most is ${(problem.limit_value / 1e6).toFixed(0)}`
       + ' megapixels. Choose a smaller one.';
@@ -137,6 +193,8 @@ export function plainMessage(item, problem = {}) {
   }
   if (field === 'edge') return 'Choose one of the fixed edges offered.';
   if (field === 'background_color') return 'Choose a colour with the colour picker.';
+  const encoding = ['codec', 'crf', 'preset'].includes(field) ? encodingRule(field, spec) : null;
+  if (encoding) return encoding;
   if (field === 'Idempotency-Key') return 'This render was already sent with other settings; send it again.';
   const known = rule(field, limits);
   if (known) return known[1];
@@ -155,6 +213,77 @@ export class JobForm {
     this.edge = form.elements.edge;
     this.axis.addEventListener('change', () => this.fillEdges());
     this.fillEdges();
+    const el = form.elements;
+    el.format.addEventListener('change', () => this.fillEncoding());
+    el.codec.addEventListener('change', () => this.fillEncoding());
+    this.fillEncoding();
+  }
+
+  /** Take the service's format list (GET /v1/formats) and offer what the chosen format allows. */
+  setFormats(items) {
+    FORMATS.clear();
+    for (const item of items) FORMATS.set(item.name, item);
+    this.fillEncoding();
+  }
+
+  /**
+   * Offer the chosen format's codecs, the chosen codec's crf range and presets; a field the
+   * format takes none of is hidden and disabled. `wanted` keeps (or sets) the choices.
+   */
+  fillEncoding(wanted = null) {
+    const el = this.form.elements;
+    const want = wanted ?? { codec: el.codec.value, crf: el.crf.value, preset: el.preset.value };
+    const format = FORMATS.get(el.format.value);
+    const codecs = format?.codecs ?? [];
+    el.codec.replaceChildren(...codecs.map((codec, i) => {
+      const option = document.createElement('option');
+      option.value = codec.name;
+      option.textContent = (CODEC_WORDS[codec.name] ?? codec.name) + (i === 0 && codecs.length > 1 ? ', the default' : '');
+      return option;
+    }));
+    const names = codecs.map((c) => c.name);
+    el.codec.value = names.includes(want.codec) ? want.codec : (names[0] ?? '');
+    el.codec.disabled = codecs.length < 2;
+    const hintCodec = this.form.ownerDocument.getElementById('hint-codec');
+    hintCodec.textContent = !format ? 'Loading the formats…'
+      : codecs.length < 2 ? `The only one for ${el.format.value.toUpperCase()}.` : 'Lower sizes take longer to encode.';
+    const codec = codecs.find((c) => c.name === el.codec.value) ?? null;
+    const crf = codec?.crf ?? null;
+    this.showField('crf', Boolean(crf));
+    el.crf.min = crf ? String(crf.min) : '';
+    el.crf.max = crf ? String(crf.max) : '';
+    el.crf.placeholder = crf ? `default ${crf.default}` : '';
+    el.crf.value = crf && want.crf !== null && want.crf !== undefined ? String(want.crf) : '';
+    this.form.ownerDocument.getElementById('hint-crf').textContent = crf
+      ? `${crf.min} to ${crf.max}; empty for the default (${crf.default})` : '';
+    const presets = codec?.presets ?? [];
+    this.showField('preset', presets.length > 0);
+    const numeric = presets.every((p) => /^\d+$/.test(p));
+    const words = (p) => {
+      if (!numeric) return p;
+      if (p === presets[0]) return `${p} (slowest, smallest)`;
+      if (p === presets[presets.length - 1]) return `${p} (fastest)`;
+      return p;
+    };
+    const fallback = document.createElement('option');
+    fallback.value = '';
+    fallback.textContent = codec?.default_preset ? `Default (${codec.default_preset})` : 'Default';
+    el.preset.replaceChildren(fallback, ...presets.map((p) => {
+      const option = document.createElement('option');
+      option.value = p;
+      option.textContent = words(p);
+      return option;
+    }));
+    const preset = want.preset === null || want.preset === undefined ? '' : String(want.preset);
+    el.preset.value = presets.includes(preset) ? preset : '';
+  }
+
+  /** Show a field and enable its control, or hide and disable it. */
+  showField(name, on) {
+    const control = this.form.elements[name];
+    control.disabled = !on;
+    const field = control.closest('.field');
+    if (field) field.hidden = !on;
   }
 
   control(name) {
@@ -179,13 +308,14 @@ export class JobForm {
     const values = { ...DEFAULTS, ...spec };
     for (const [name, value] of Object.entries(values)) {
       const control = this.form.elements[name];
-      if (!control || name === 'edge') continue;
+      if (!control || ['edge', 'codec', 'crf', 'preset'].includes(name)) continue;
       if (name === 'background_color') this.form.elements.transparent.checked = value === 'transparent';
       if (name === 'angles') control.value = value ? value.join(', ') : '';
       else if (name === 'background_color') control.value = toHex(value);
       else control.value = value === null ? '' : String(value);
     }
     this.fillEdges(values.edge ?? EDGES_BY_AXIS[values.axis][0]);
+    this.fillEncoding({ codec: values.codec, crf: values.crf, preset: values.preset });
     this.form.dispatchEvent(new Event('input', { bubbles: true }));
   }
 
@@ -208,22 +338,41 @@ export class JobForm {
       const text = el[name].value.trim();
       if (text !== '') spec[name] = numberOrText(text);
     }
+    // Only what the format takes, and only a choice the form offers (else the defaults).
+    if (!el.codec.disabled && el.codec.value) spec.codec = el.codec.value;
+    const crf = el.crf.value.trim();
+    if (!el.crf.disabled && crf !== '') spec.crf = numberOrText(crf);
+    if (!el.preset.disabled && el.preset.value) spec.preset = el.preset.value;
     const angles = el.angles.value.trim();
     if (angles !== '') spec.angles = angles.split(/[\s,;]+/).filter(Boolean).map(numberOrText);
     return spec;
   }
 
   /** Every problem of the form as {field, message}, checked here before any upload. */
-  check({ foreground } = {}) {
+  check({ foreground, images = 1 } = {}) {
     const spec = this.spec();
     const errors = [];
     if (!foreground) errors.push({ field: 'foreground', message: 'Choose an image to animate.' });
+    if (images > LIMITS.max_sequence_images) {
+      errors.push({ field: 'foreground', message: `A sequence takes at most `
+        + `${LIMITS.max_sequence_images} images; remove ${images - LIMITS.max_sequence_images}.` });
+    }
+    const codec = codecOf(spec);
+    if (spec.crf !== undefined) {
+      const crf = codec?.crf;
+      const ok = crf && whole(spec.crf) && spec.crf >= crf.min && spec.crf <= crf.max;
+      if (this.form.elements.crf.validity?.badInput || !ok) {
+        errors.push({ field: 'crf', message: encodingRule('crf', spec) });
+      }
+    }
     for (const field of [...NUMBER_FIELDS, 'angles']) {
       const control = this.form.elements[field];
       const [ok, message] = rule(field, LIMITS, spec);
       if (control.validity?.badInput || !ok(spec[field])) errors.push({ field, message });
     }
-    if (spec.background_color === 'transparent' && ['mp4', 'avi'].includes(spec.format)) {
+    const noAlpha = FORMATS.size
+      ? [...FORMATS.values()].filter((f) => !f.alpha).map((f) => f.name) : ['mp4', 'avi'];
+    if (spec.background_color === 'transparent' && noAlpha.includes(spec.format)) {
       errors.push({ field: 'format', message: 'MP4 and AVI cannot keep a transparent background: '
         + 'choose WebM, MOV, GIF, animated PNG or WebP, or ZIP.' });
     }
@@ -236,7 +385,7 @@ export class JobForm {
       errors.push({ field: 'width', message: `${spec.width} × ${spec.height} is too large: the `
         + 'most is 8.3 megapixels (3840 × 2160).' });
     }
-    const total = totalFrames(spec);
+    const total = totalFrames(spec, images);
     if (total !== null && total > LIMITS.max_frames && !['frames', 'hold', 'lead'].some((f) => bad.has(f))) {
       errors.push({ field: 'frames', message: `That makes ${total} frames in all; the most is `
         + `${LIMITS.max_frames}.` });
@@ -250,7 +399,7 @@ export class JobForm {
     const shown = [];
     for (const { field, message } of errors) {
       const slot = field ? document.querySelector(`[data-error-for="${CSS.escape(field)}"]`) : null;
-      const text = problem ? plainMessage({ field, message }, problem) : message;
+      const text = problem ? plainMessage({ field, message }, problem, this.spec()) : message;
       shown.push({ field: slot ? field : null, text });
       if (!slot) continue;
       slot.textContent = slot.hidden ? text : `${slot.textContent} ${text}`;
@@ -296,13 +445,16 @@ export class JobForm {
   }
 }
 
-/** Lead + skew + hold, or null when a part is not a valid count. */
-export function totalFrames(spec) {
+/**
+ * Lead + skew + hold (a sequence of `images`: lead + each image's skew and hold), or null when
+ * a part is not a valid count.
+ */
+export function totalFrames(spec, images = 1) {
   const skew = Array.isArray(spec.angles) ? spec.angles.length : (spec.frames ?? DEFAULTS.frames);
   const lead = spec.lead ?? DEFAULTS.lead;
   const hold = spec.hold ?? DEFAULTS.hold;
   const ok = (v, min) => whole(v) && v >= min;
-  return ok(skew, 1) && ok(lead, 0) && ok(hold, 0) ? lead + skew + hold : null;
+  return ok(skew, 1) && ok(lead, 0) && ok(hold, 0) ? lead + images * (skew + hold) : null;
 }
 
 /** Show text in a message area (hidden when empty); kind is '', 'error' or 'ok'. */

@@ -319,3 +319,64 @@ export class FrameSource {
     return image;
   }
 }
+
+/**
+ * The frames of a sequence (README, "Sequences"): image 1 over the background as one overture
+ * would, then each later image entering over the one before it (fitted by `fit` over the
+ * background), with the same spec; the lead only before the first. Per-step fields are the
+ * spec's own (the form sets none).
+ */
+export class SequenceSource {
+  /**
+   * @param {{foregrounds: Array<ImageBitmap|OffscreenCanvas>, background: ImageBitmap|null}} images
+   * @param {object} spec  the form's spec
+   */
+  constructor({ foregrounds, background }, spec) {
+    const first = new FrameSource({ foreground: foregrounds[0], background }, spec);
+    this.width = first.width;
+    this.height = first.height;
+    this.spec = spec;
+    this.transparent = first.transparent;
+    this.parts = [first];
+    for (let k = 1; k < foregrounds.length; k++) {
+      const under = this.underneath(foregrounds[k - 1], background, spec);
+      this.parts.push(new FrameSource({ foreground: foregrounds[k], background: under },
+        { ...spec, lead: 0 }));
+    }
+    this.plan = this.parts.flatMap((part) => part.plan);
+  }
+
+  /** What image k enters over: image k-1 fitted by `fit` over the background (or colour). */
+  underneath(previous, background, spec) {
+    const { width, height } = this;
+    const canvas = new OffscreenCanvas(width, height);
+    const ctx = canvas.getContext('2d');
+    if (spec.background_color !== 'transparent') {
+      const [r, g, b] = parseHexColor(spec.background_color);
+      ctx.fillStyle = `rgb(${r}, ${g}, ${b})`;
+      ctx.fillRect(0, 0, width, height);
+    }
+    if (background) {
+      const r = fitRect(background.width, background.height, width, height, 'cover');
+      ctx.drawImage(background, r.x, r.y, r.width, r.height);
+    }
+    const r = fitRect(previous.width, previous.height, width, height, spec.fit || 'contain');
+    ctx.drawImage(previous, r.x, r.y, r.width, r.height);
+    return canvas;
+  }
+
+  get count() {
+    return this.plan.length;
+  }
+
+  /** Frame k of the whole sequence (ImageData). */
+  frame(k) {
+    let rest = Math.min(Math.max(0, k), this.plan.length - 1);
+    for (const part of this.parts) {
+      if (rest < part.count) return part.frame(rest);
+      rest -= part.count;
+    }
+    const last = this.parts[this.parts.length - 1];
+    return last.frame(last.count - 1);
+  }
+}
