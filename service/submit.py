@@ -259,6 +259,10 @@ _CHECKED_TOGETHER: dict[str, tuple[str, ...]] = {
     "width": ("width", "height"),
     "height": ("width", "height"),
     "edge": ("axis", "edge"),
+    # The codecs are the format's, the crf range and presets the codec's.
+    "codec": ("format", "codec"),
+    "crf": ("format", "codec", "crf"),
+    "preset": ("format", "codec", "preset"),
 }
 
 

@@ -462,3 +462,32 @@ def test_any_json_spec_is_accepted_or_refused_with_a_422(spec: dict) -> None:
     except ServiceError as exc:
         assert exc.status == 422 and exc.slug == "validation-error"
         assert exc.extensions["field"] in (*JobSpec.model_fields, "spec")
+
+
+@pytest.mark.parametrize(
+    ("spec", "errors"),
+    [
+        # Each field is checked with the ones it depends on: the crf range is the codec's, the
+        # codecs the format's (before the fix: "codec for mp4 ...; got 'vp9'", "crf for h264").
+        (
+            {"format": "webm", "codec": "vp9", "crf": 64},
+            [("crf", "crf for vp9 must be an integer 0..63 (default 32), got 64")],
+        ),
+        (
+            {"format": "mp4", "codec": "av1", "crf": 64, "preset": "14", "frames": 1},
+            [
+                ("crf", "crf for av1 must be an integer 0..63 (default 32), got 64"),
+                ("preset", "preset for av1 must be one of"),
+                ("frames", ""),
+            ],
+        ),
+        ({"format": "gif", "codec": "h264"}, [("codec", "codec for gif must be one of gif")]),
+    ],
+)
+def test_encoding_fields_are_checked_with_their_format_and_codec(spec, errors) -> None:
+    with pytest.raises(ServiceError) as caught:
+        parse_spec(json.dumps(spec))
+    found = [(e["field"], e["message"]) for e in caught.value.extensions["errors"]]
+    assert sorted(f for f, _ in found) == sorted(f for f, _ in errors), found
+    for field, start in errors:
+        assert dict(found)[field].startswith(start), found
