@@ -209,6 +209,7 @@ def test_a_fresh_tab_reopening_a_job_gets_its_spec_and_images_back(
     choose_foreground(first, images["picture"])
     first.locator("#f-background").set_input_files(images["background"])
     first.wait_for_function("() => document.getElementById('preview-canvas').dataset.composite")
+    open_advanced(first)
     fill(first, frames=3, hold=1, fps=12, composite="paper-xor")
     render_button(first).click()
     assert wait_final(first, timeout=90_000) == "succeeded"
@@ -250,14 +251,8 @@ def test_a_fresh_tab_reopening_a_job_gets_its_spec_and_images_back(
     assert np.abs(np.array(shown[2][:3]) - expected[20, 100]).max() <= 2
     axe_check(page, "edited from a fresh tab")
     # Rendering again sends both images (a new job with the same inputs).
-    posts: list[bytes] = []
-    page.on(
-        "request",
-        lambda r: posts.append(r.post_data_buffer or b"")
-        if r.method == "POST" and "/v1/jobs" in r.url
-        else None,
-    )
     render_button(page).click()
+    page.wait_for_function(f"() => !location.hash.endsWith('{job_id}')")
     assert wait_final(page, timeout=90_000) == "succeeded"
     again = page.request.get(f"{server_url}/v1/jobs/{current_job_id(page)}").json()
     assert again["id"] != job_id
@@ -266,4 +261,6 @@ def test_a_fresh_tab_reopening_a_job_gets_its_spec_and_images_back(
         "background.png",
     )
     assert again["spec"]["composite"] == "paper-xor"
-    assert images["picture"].read_bytes() in posts[0]
+    for role, name in (("foreground", "picture"), ("background", "background")):
+        sent = page.request.get(f"{server_url}/v1/jobs/{again['id']}/inputs/{role}")
+        assert sent.body() == images[name].read_bytes(), role
