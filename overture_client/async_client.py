@@ -353,6 +353,11 @@ class AsyncJob(JobView):
         """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""
         return await self._media(self._poster_link())
 
+    async def input(self, role: str = "foreground") -> bytes:
+        """An uploaded image as it was sent, while the service keeps it (``foreground``,
+        ``sequence-N``, ``background``); NotFound once it is removed."""
+        return await self._media(f"{self.links.self}/inputs/{role}")
+
     async def vtt(self) -> str:
         """The WebVTT track mapping each frame's time range to its tile of the sprite."""
         return (await self.client.request("GET", self.links.vtt)).text

@@ -344,6 +344,11 @@ class Job(JobView):
         """The poster: the first frame showing the whole image (JPEG, PNG when transparent)."""
         return self._media(self._poster_link())
 
+    def input(self, role: str = "foreground") -> bytes:
+        """An uploaded image as it was sent, while the service keeps it (``foreground``,
+        ``sequence-N``, ``background``); NotFound once it is removed."""
+        return self._media(f"{self.links.self}/inputs/{role}")
+
     def vtt(self) -> str:
         """The WebVTT track mapping each frame's time range to its tile of the sprite."""
         return self.client.request("GET", self.links.vtt).text

@@ -125,6 +125,17 @@ class SignedLinks(_Model):
     sprite: str | None = None
     vtt: str | None = None
     thumbnails: str | None = None
+    inputs: str | None = None
+
+
+class JobInput(_Model):
+    """One uploaded image of a job while the service keeps it: ``role`` is ``foreground``,
+    ``sequence-N`` (image N+1 of a sequence) or ``background``; ``link`` answers its bytes."""
+
+    role: str
+    name: str | None
+    link: str
+    signed_link: str | None = None
 
 
 class JobInfo(_Model):
@@ -148,6 +159,8 @@ class JobInfo(_Model):
     # The uploads' file names, for display only (None when the upload had none).
     foreground_name: str | None = None
     background_name: str | None = None
+    # The uploaded images while they are kept; empty from a service before them.
+    inputs: list[JobInput] = []
 
     @property
     def is_final(self) -> bool:
@@ -246,6 +259,7 @@ SCHEMAS: dict[str, type[BaseModel]] = {
     "JobList": JobList,
     "ThumbnailList": ThumbnailList,
     "SignedLinks": SignedLinks,
+    "JobInput": JobInput,
     "KeyInfo": KeyInfo,
     "Me": Me,
     "WebhookAttempt": WebhookAttempt,

@@ -82,6 +82,7 @@ HEAD_OPERATIONS = frozenset(
     {
         "list_jobs",
         "get_job",
+        "list_formats",
         "list_thumbnails",
         "get_thumbnails_vtt",
         "healthz",

@@ -199,3 +199,15 @@ with Client({service.url!r}) as client:
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert int(done.stdout) == (tmp_path / "out.gif").stat().st_size > 0
+
+
+def test_the_inputs_of_a_job_while_kept(client: Client, png: Any) -> None:
+    first, second, behind = png(32, 24, seed=1), png(32, 24, seed=2), png(32, 24, seed=3)
+    job = client.submit([first, second], background=behind, spec=SMALL)
+    assert [i.role for i in job.info.inputs] == ["foreground", "sequence-1", "background"]
+    assert job.input() == first
+    assert job.input("sequence-1") == second
+    assert job.input("background") == behind
+    job.delete()  # canceled (its inputs removed at once) or, finished already, deleted
+    with pytest.raises(NotFoundError):
+        job.input()

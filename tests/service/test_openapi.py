@@ -30,6 +30,8 @@ OPERATIONS = {
     ("get", "/v1/jobs/{job_id}/sprite.jpg"): "get_sprite",
     ("get", "/v1/jobs/{job_id}/thumbnails.vtt"): "get_thumbnails_vtt",
     ("get", "/v1/jobs/{job_id}/poster"): "get_poster",
+    ("get", "/v1/jobs/{job_id}/inputs/{role}"): "get_input",
+    ("get", "/v1/formats"): "list_formats",
     ("get", "/healthz"): "healthz",
     ("get", "/readyz"): "readyz",
     ("get", "/metrics"): "metrics",
