@@ -3,8 +3,11 @@ sent, while they are kept (every job but a canceled one, until its retention end
 client that did not keep them (the page reopened in a fresh tab) can edit a render again.
 
 Owner-checked like every job route (another key's job is 404), openable by a signed link of
-scope ``inputs`` (:mod:`service.links`). Served like the outputs: local files with Range and
-validators, objects in a bucket by a 307 to a presigned URL or proxied (:mod:`.objects`).
+scope ``inputs`` (:mod:`service.links`). Local files are served like the outputs (Range,
+validators); objects in a bucket are always streamed through the API
+(:func:`.objects.proxied_response`), never redirected: the page ``fetch()``es them to upload
+again, and a redirect to the bucket's origin would need the bucket to answer CORS. They are
+images of at most ``max_upload_bytes``, read once per edit.
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ from fastapi import APIRouter, Request, Response
 from fastapi import Path as PathParam
 from fastapi.responses import FileResponse
 
-from service.api.deps import JobDep, SettingsDep, StorageDep
-from service.api.objects import object_response
+from service.api.deps import JobDep, StorageDep
+from service.api.objects import proxied_response
 from service.api.outputs import _file_responses, file_response
 from service.errors import NotFound
 from service.files import job_key
@@ -46,13 +49,19 @@ def named_disposition(kind: str, filename: str | None) -> str:
     "/{job_id}/inputs/{role}",
     operation_id="get_input",
     response_class=FileResponse,
-    responses=_file_responses("image/png", "image/jpeg", "image/webp", "image/gif"),
+    # Never a redirect (see the module): the file answers without the 307.
+    responses={
+        code: answer
+        for code, answer in _file_responses(
+            "image/png", "image/jpeg", "image/webp", "image/gif", "image/bmp", "image/tiff"
+        ).items()
+        if code != 307
+    },
     summary="An uploaded image of the job, while it is kept (404 once removed)",
 )
 async def job_input(
     request: Request,
     job: JobDep,
-    settings: SettingsDep,
     storage: StorageDep,
     role: Annotated[
         str,
@@ -79,8 +88,8 @@ async def job_input(
         response = await file_response(request, local, media_type, disposition="inline")
         response.headers["Content-Disposition"] = named_disposition("inline", display)
         return response
-    return await object_response(
-        request, storage, settings, key, media_type, named_disposition("inline", display)
+    return await proxied_response(
+        request, storage, key, media_type, named_disposition("inline", display)
     )
 
 

@@ -78,8 +78,7 @@ export const FORMATS = new Map();
 
 /** Plain words for the codecs of the list (a codec the page does not know shows its name). */
 export const CODEC_WORDS = {
-  h264: 'H.264 (plays everywhere)', hevc: 'HEVC / H.265 (smaller files)',
-  av1: 'AV1 (smallest, slowest to encode)', vp9: 'VP9', prores: 'ProRes 4444',
+  h264: 'H.264', hevc: 'HEVC (H.265)', av1: 'AV1', vp9: 'VP9', prores: 'ProRes 4444',
   rawvideo: 'Uncompressed', gif: 'GIF', apng: 'APNG', webp: 'WebP', png: 'PNG',
 };
 
@@ -235,10 +234,10 @@ export class JobForm {
     const want = wanted ?? { codec: el.codec.value, crf: el.crf.value, preset: el.preset.value };
     const format = FORMATS.get(el.format.value);
     const codecs = format?.codecs ?? [];
-    el.codec.replaceChildren(...codecs.map((codec, i) => {
+    el.codec.replaceChildren(...codecs.map((codec) => {
       const option = document.createElement('option');
       option.value = codec.name;
-      option.textContent = (CODEC_WORDS[codec.name] ?? codec.name) + (i === 0 && codecs.length > 1 ? ', the default' : '');
+      option.textContent = CODEC_WORDS[codec.name] ?? codec.name;
       return option;
     }));
     const names = codecs.map((c) => c.name);
@@ -246,7 +245,8 @@ export class JobForm {
     el.codec.disabled = codecs.length < 2;
     const hintCodec = this.form.ownerDocument.getElementById('hint-codec');
     hintCodec.textContent = !format ? 'Loading the formats…'
-      : codecs.length < 2 ? `The only one for ${el.format.value.toUpperCase()}.` : 'Lower sizes take longer to encode.';
+      : codecs.length < 2 ? `The only one for ${el.format.value.toUpperCase()}.`
+        : `${CODEC_WORDS[codecs[0].name] ?? codecs[0].name} plays everywhere (the default); the others make smaller files, more slowly.`;
     const codec = codecs.find((c) => c.name === el.codec.value) ?? null;
     const crf = codec?.crf ?? null;
     this.showField('crf', Boolean(crf));
@@ -261,7 +261,7 @@ export class JobForm {
     const numeric = presets.every((p) => /^\d+$/.test(p));
     const words = (p) => {
       if (!numeric) return p;
-      if (p === presets[0]) return `${p} (slowest, smallest)`;
+      if (p === presets[0]) return `${p} (slowest)`;
       if (p === presets[presets.length - 1]) return `${p} (fastest)`;
       return p;
     };

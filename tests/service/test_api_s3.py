@@ -338,3 +338,28 @@ def test_with_auth_on_signed_links_redirect_and_the_vtt_cues_are_signed(
     sprite = client.get(cues[0].split("#")[0], follow_redirects=False)
     assert sprite.status_code == 307
     assert httpx.get(sprite.headers["location"]).headers["content-type"] == "image/jpeg"
+
+
+def test_the_inputs_are_streamed_from_the_bucket_with_their_type_and_name(
+    s3_app: Callable[..., TestClient],
+) -> None:
+    client = s3_app()
+    png = image_bytes(*FG_SIZE)
+    jpeg = image_bytes(*FG_SIZE, "JPEG", seed=3)
+    files = {
+        "foreground": ("front.png", png, "image/png"),
+        "background": ("behind.jpg", jpeg, "image/jpeg"),
+    }
+    job = client.post("/v1/jobs", files=files, data={"spec": '{"frames": 2}'}).json()
+    for role, data, media_type, name in (
+        ("foreground", png, "image/png", "front.png"),
+        ("background", jpeg, "image/jpeg", "behind.jpg"),
+    ):
+        # Through the API, not a redirect: the page fetch()es them (no CORS on the bucket).
+        answer = client.get(f"/v1/jobs/{job['id']}/inputs/{role}", follow_redirects=False)
+        assert answer.status_code == 200, answer.text
+        assert answer.content == data
+        assert answer.headers["content-type"] == media_type
+        assert answer.headers["content-disposition"] == f'inline; filename="{name}"'
+    assert client.delete(f"/v1/jobs/{job['id']}").status_code == 202
+    assert_problem(client.get(f"/v1/jobs/{job['id']}/inputs/foreground"), 404, "not-found")
