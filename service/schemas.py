@@ -468,7 +468,9 @@ def format_list() -> FormatList:
         codecs = []
         for codec_name in kind.codecs:
             codec = CODECS[codec_name]
-            crf = CrfRange(min=codec.crf[0], max=codec.crf[1], default=codec.crf[2]) if codec.crf else None
+            crf = None
+            if codec.crf is not None:
+                crf = CrfRange(min=codec.crf[0], max=codec.crf[1], default=codec.crf[2])
             codecs.append(
                 CodecInfo(
                     name=codec.name,

@@ -52,9 +52,7 @@ def test_the_inputs_are_listed_and_answer_the_uploaded_bytes(client) -> None:
 
 def test_a_sequence_lists_each_image_in_order(client) -> None:
     parts = [image_bytes(24, 16, seed=k) for k in range(3)]
-    files = [
-        ("foreground", (f"step-{k}.png", data, "image/png")) for k, data in enumerate(parts)
-    ]
+    files = [("foreground", (f"step-{k}.png", data, "image/png")) for k, data in enumerate(parts)]
     job = client.post("/v1/jobs", files=files, data={"spec": '{"frames": 2}'}).json()
     listed = roles_of(job)
     assert list(listed) == ["foreground", "sequence-1", "sequence-2"]
@@ -94,9 +92,7 @@ def test_inputs_past_retention_are_404(client) -> None:
     assert run_worker(client, job["id"]) == "succeeded"
     link = f"/v1/jobs/{job['id']}/inputs/foreground"
     assert client.get(link).status_code == 200
-    wait_for(
-        lambda: client.get(link).status_code == 404, timeout=10, what="the inputs to expire"
-    )
+    wait_for(lambda: client.get(link).status_code == 404, timeout=10, what="the inputs to expire")
     store = JobStore.from_url(client.settings.resolved_database_url)
     assert expire_jobs(store, client.settings) == [job["id"]]
     assert_problem(client.get(link), 404, "not-found")
