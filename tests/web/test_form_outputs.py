@@ -44,6 +44,20 @@ def field_shown(page, name: str) -> bool:
     return page.locator(f"#f-{name}").is_visible() and page.locator(f"#f-{name}").is_enabled()
 
 
+def cut_options(page, *names: str) -> list[str]:
+    """Options of the selects whose words do not fit their control (as test_browser checks
+    every select of the form at rest)."""
+    return page.evaluate(
+        """(ids) => { const c = document.createElement('canvas').getContext('2d');
+            return ids.flatMap((id) => { const s = document.getElementById(id);
+              c.font = getComputedStyle(s).font;
+              const room = s.clientWidth - 34;
+              return [...s.options].filter((o) => c.measureText(o.text).width > room)
+                                   .map((o) => `${id}: ${o.text}`); }); }""",
+        [f"f-{name}" for name in names],
+    )
+
+
 def formats_loaded(page) -> None:
     page.wait_for_function("() => document.querySelectorAll('#f-codec option').length > 0")
 
@@ -89,7 +103,9 @@ def test_codec_quality_and_speed_follow_the_format_and_reach_the_video(
     fill(page, format="mp4", codec="av1")
     assert page.locator("#f-crf").get_attribute("max") == "63"
     assert options_of(page, "preset") == ["", *[str(p) for p in range(14)]]
+    assert cut_options(page, "codec", "preset") == []
     fill(page, codec="hevc", crf=30, preset="ultrafast")
+    assert cut_options(page, "codec", "preset") == []
     axe_check(page, "mp4 with hevc, a crf and a preset")
 
     choose_foreground(page, images["foreground"])
