@@ -43,6 +43,7 @@ JOB_KEYS = {
     "links",
     "foreground_name",
     "background_name",
+    "inputs",
     "expires_at",
     "signed_links",
 }

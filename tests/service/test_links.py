@@ -30,9 +30,17 @@ def finished(client_with):
 def test_signed_links_work_without_a_key(finished) -> None:
     client, job, headers = finished
     links = job["signed_links"]
-    assert set(links) == {"events", "video", "poster", "sprite", "vtt", "thumbnails"}
+    assert set(links) == {"events", "video", "poster", "sprite", "vtt", "thumbnails", "inputs"}
     for link in links.values():
         assert "expires=" in link and "signature=" in link
+    assert "{role}" in links["inputs"]
+    assert client.get(f"/v1/jobs/{job['id']}/inputs/foreground").status_code == 401
+    uploaded = client.get(links["inputs"].replace("{role}", "foreground"))
+    assert uploaded.status_code == 200
+    assert (
+        uploaded.content
+        == client.get(f"/v1/jobs/{job['id']}/inputs/foreground", headers=headers).content
+    )
     assert client.get(f"/v1/jobs/{job['id']}/video").status_code == 401  # the plain link
     video = client.get(links["video"])
     assert video.status_code == 200
