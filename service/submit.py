@@ -259,6 +259,10 @@ _CHECKED_TOGETHER: dict[str, tuple[str, ...]] = {
     "width": ("width", "height"),
     "height": ("width", "height"),
     "edge": ("axis", "edge"),
+    # The codecs are the format's, the crf range and presets the codec's.
+    "codec": ("format", "codec"),
+    "crf": ("format", "codec", "crf"),
+    "preset": ("format", "codec", "preset"),
 }
 
 
@@ -520,6 +524,8 @@ def store_job(
         for upload in (form.foreground, form.background):
             if upload is not None and upload.name is not None:
                 inputs[f"{upload.role}_name"] = upload.name
+        if len(form.foregrounds) > 1 and any(u.name for u in form.foregrounds[1:]):
+            inputs["sequence_names"] = [upload.name for upload in form.foregrounds[1:]]
         job, created = store.create(
             request.to_mapping(),
             inputs,
