@@ -103,22 +103,26 @@ def record(config: str, key: str, folder: Path) -> Run:
 
 
 def clock_of(run: Run, weights: tuple[float, ...] | None = None, finish: float | None = None):
-    """The service's clock for the run (its weights, or the ones given, for fitting)."""
+    """The service's clock for the run (or one with the weights and finish given, to fit)."""
     clock = eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
     if weights is None:
         return clock
-    repeats_from = clock.repeats_from
     return eta.RenderClock(
         run.total,
         0.0,
         weights=weights,
         finish=clock.finish if finish is None else finish,
-        repeats_from=repeats_from,
+        repeats_from=clock.repeats_from,
     )
 
 
 def ours_at(run: Run, index: int, clock: eta.RenderClock) -> float:
-    for at, done in run.marks[: index + 1]:
+    """The clock's seconds left at report ``index``: it is fed the reports that matter to it
+    (the first, the first of the hold's repeats, the last), as if fed all of them."""
+    marks = run.marks[: index + 1]
+    fed = [marks[0]]
+    fed += [m for m in marks[1:-1] if m[1] > clock.repeats_from][:1]
+    for at, done in [*fed, marks[-1]]:
         clock.report(done, at)
     return clock.seconds_left() or 0.0
 
@@ -183,7 +187,8 @@ def fit(runs: list[Run]) -> None:
                 for j, (at, done) in enumerate(run.marks)
                 if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
             ][::4]
-            shapes.append((run, reach, points, extra))
+            start = clock_of(run).repeats_from
+            shapes.append((run, reach, points, extra, start))
         best: tuple[float, ...] | None = None
         grid = itertools.product(
             [b / 20 for b in range(21)],
@@ -192,12 +197,15 @@ def fit(runs: list[Run]) -> None:
         )
         for base, repeat, finish in grid:
             main, wide = 0.0, 0.0
-            for run, reach, points, extra in shapes:
+            for run, reach, points, extra, start in shapes:
                 weights = tuple(repeat if w < 0 else base + (1 - base) * w for w in reach)
                 for js, is_main in ((points, True), (extra, False)):
                     for j in js:
                         at = run.marks[j][0]
-                        ours = ours_at(run, j, clock_of(run, weights, finish))
+                        clock = eta.RenderClock(
+                            run.total, 0.0, weights=weights, finish=finish, repeats_from=start
+                        )
+                        ours = ours_at(run, j, clock)
                         error = abs(ours - (run.end - at)) / (run.end - at)
                         if is_main:
                             main = max(main, error)
