@@ -40,7 +40,8 @@ FORMATS = (
 )  # fmt: skip
 #: The overtures measured: the first by default, all with ``--configs all``.
 CONFIGS: dict[str, dict[str, Any]] = {
-    "960x540, 160 + 80 hold": {"width": 960, "height": 540, "frames": 160, "hold": 80},
+    # a ten-second overture at 24 fps: a render long enough for its ETA to matter
+    "1280x720, 160 + 80 hold": {"width": 1280, "height": 720, "frames": 160, "hold": 80},
     "640x480, 48 + 24 hold": {"width": 640, "height": 480, "frames": 48, "hold": 24},
     "960x540 out, 120 + 60": {
         "width": 960,
@@ -142,7 +143,11 @@ def report_rows(runs: list[Run]) -> float:
         for share in SHARES:
             j = index_at(run, share)
             if j is None:
-                print(f"{run.config[:14]:14} {run.key:9} {share:4.0%}  no report in time")
+                last = max((done for _, done in run.marks if done < run.total), default=0)
+                print(
+                    f"{run.config[:14]:14} {run.key:9} {share:4.0%}  no report: the encoder's "
+                    f"count goes from {last} to {run.total} at the end"
+                )
                 continue
             at, done = run.marks[j]
             true = run.end - at

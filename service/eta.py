@@ -71,6 +71,9 @@ DEFAULT_ASPECT = 4 / 3
 #: Repeats measured on their own once they have run this long (seconds) and this many.
 MEASURED_REPEATS = (0.3, 8)
 
+#: Less weight than this done is none (a rate over it would be rounding error).
+_LEAST_WORK = 1e-6
+
 _SPEC_FIELDS = frozenset(f.name for f in fields(OvertureSpec) if not f.name.startswith("_"))
 
 
@@ -206,9 +209,9 @@ class RenderClock:
         at, done = self._last
         first_at, first_done = self._first
         work_done = self._done[done] - self._done[first_done]
-        if work_done > 0 and at > first_at:
+        if work_done > _LEAST_WORK and at > first_at:
             return (at - first_at) / work_done
-        if self._done[done] > 0:
+        if self._done[done] > _LEAST_WORK:
             return (at - self.started) / self._done[done]  # one report: the start counts
         return None
 

@@ -192,3 +192,14 @@ def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foregr
         assert any(6 < done < 36 for done in reports)
     else:  # the encoder's count, not one report per frame written
         assert len(reports) < 36
+
+
+def test_frames_that_weigh_nothing_give_no_rate_until_some_work_is_done():
+    """A defect: a format whose background-only frames weighed 0 divided by the rounding
+    error of their sum (an ETA of 10**16 seconds)."""
+    clock = RenderClock(4, 0.0, weights=(0.1 + 0.2 - 0.3, 0.0, 1.0, 1.0), finish=0.0)
+    clock.report(1, 1.0)
+    clock.report(2, 2.0)
+    assert clock.seconds_left() is None
+    clock.report(3, 3.0)
+    assert clock.seconds_left() == pytest.approx(2.0)  # 2 s a unit since the first report
