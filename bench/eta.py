@@ -29,8 +29,11 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # bench/engine.py must not stand for the engine package
 
+import numpy as np  # noqa: E402
+
 from engine.output_spec import OutputSpec  # noqa: E402
 from engine.pipeline import render_overture  # noqa: E402
+from engine.plan import frame_plan, repeated_ends  # noqa: E402
 from engine.spec import OvertureSpec  # noqa: E402
 from service import eta  # noqa: E402
 
@@ -169,61 +172,117 @@ def report_rows(runs: list[Run]) -> float:
     return worst
 
 
+def frame_kinds(run: Run) -> dict[str, Any]:
+    """The run's frames as the weights' parts: which are repeats, leads (the background
+    alone), whole pictures, and each skew frame's reach and cover (:mod:`service.eta`)."""
+    spec = OvertureSpec(**CONFIGS[run.config])
+    clock = clock_of(run)
+    repeat = np.zeros(run.total)
+    lead, whole, skew = np.zeros(run.total), np.zeros(run.total), np.zeros(run.total)
+    reach, cover = np.zeros(run.total), np.zeros(run.total)
+    first, last = repeated_ends(spec)
+    for k, frame in enumerate(frame_plan(spec)):
+        if 1 <= k <= first or k >= run.total - last:
+            repeat[k] = 1
+        elif frame.kind == "lead":
+            lead[k] = 1
+        elif frame.kind == "hold":
+            whole[k] = 1
+        else:
+            skew[k] = 1
+            reach[k] = eta.picture_reach(frame.angle or 0.0, spec.axis, run.aspect)
+            cover[k] = eta.picture_cover(frame.angle or 0.0, spec.axis, run.aspect)
+    parts = {"repeat": repeat, "lead": lead, "whole": whole, "skew": skew}
+    parts |= {"reach": reach * skew, "cover": cover * skew}
+    cumulative = {k: np.concatenate([[0.0], np.cumsum(v)]) for k, v in parts.items()}
+    return {"cum": cumulative, "repeats_from": clock.repeats_from}
+
+
 def fit(runs: list[Run]) -> None:
     """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the smallest
-    largest error at a quarter, half and three quarters (then at every report)."""
+    largest error at a quarter, half and three quarters, then at any report (a third as
+    much). Vectorised over the grid: the clock's arithmetic (:meth:`RenderClock.seconds_left`)
+    written with the weights' sums as functions of the costs."""
+    grid = np.array(
+        list(
+            itertools.product(
+                [b / 20 for b in range(1, 21)],
+                [0.0, 0.25, 0.5, 0.75, 1.0],
+                [r / 50 for r in range(76)],
+                [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
+            )
+        )
+    )
+    base, mix, repeat, finish = grid.T
     by_key: dict[str, list[Run]] = {}
     for run in runs:
         by_key.setdefault(run.key, []).append(run)
     for key, group in by_key.items():
-        shapes = []
+        main_error = np.zeros(len(grid))
+        wide_error = np.zeros(len(grid))
         for run in group:
-            # reach of each frame (base 0) and which frames are repeats (repeat weight -1)
-            saved = dict(eta.COSTS)
-            eta.COSTS[key] = eta.FrameCosts(base=0.0, repeat=-1.0)
-            try:
-                reach = eta.frame_weights(run.mapping, aspect=run.aspect)
-            finally:
-                eta.COSTS.clear()
-                eta.COSTS.update(saved)
+            kinds = frame_kinds(run)
+            cum = kinds["cum"]
+
+            def weight(n: int, cum: dict = cum) -> np.ndarray:  # frames 0..n-1, per grid row
+                shown = mix * cum["reach"][n] + (1 - mix) * cum["cover"][n]
+                return (
+                    repeat * cum["repeat"][n]
+                    + base * cum["lead"][n]
+                    + cum["whole"][n]
+                    + base * cum["skew"][n]
+                    + (1 - base) * shown
+                )
+
+            marks = run.marks
+            first_at, first_done = marks[0]
+            total_weight = weight(run.total)
             points = [j for j in (index_at(run, s) for s in SHARES) if j is not None]
             extra = [
                 j
-                for j, (at, done) in enumerate(run.marks)
+                for j, (at, done) in enumerate(marks)
                 if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
-            ][::4]
-            start = clock_of(run).repeats_from
-            shapes.append((run, reach, points, extra, start))
-        best: tuple[float, ...] | None = None
-        grid = itertools.product(
-            [b / 20 for b in range(21)],
-            [r / 50 for r in range(76)],
-            [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0],
-        )
-        for base, repeat, finish in grid:
-            main, wide = 0.0, 0.0
-            for run, reach, points, extra, start in shapes:
-                weights = tuple(repeat if w < 0 else base + (1 - base) * w for w in reach)
-                for js, is_main in ((points, True), (extra, False)):
-                    for j in js:
-                        at = run.marks[j][0]
-                        clock = eta.RenderClock(
-                            run.total, 0.0, weights=weights, finish=finish, repeats_from=start
-                        )
-                        ours = ours_at(run, j, clock)
-                        error = abs(ours - (run.end - at)) / (run.end - at)
-                        if is_main:
-                            main = max(main, error)
-                        else:
-                            wide = max(wide, error)
-            score = main + 0.3 * wide
-            if best is None or score < best[0]:
-                best = (score, base, repeat, finish, main, wide)
-        assert best is not None
-        _, base, repeat, finish, main, wide = best
+            ]
+            into_repeats = next(
+                (j for j, (_, done) in enumerate(marks) if done > kinds["repeats_from"]), None
+            )
+            # Where the clock measures the hold's repeats from, at each report (no weights).
+            windows = []
+            clock = eta.RenderClock(run.total, 0.0, repeats_from=kinds["repeats_from"])
+            for at, done in marks:
+                clock.report(done, at)
+                windows.append(clock.repeats_window())
+
+            def rate_at(
+                j: int, weight=weight, marks=marks, first_at=first_at, first_done=first_done
+            ) -> np.ndarray:
+                at, done = marks[j]
+                work = weight(done) - weight(first_done)
+                if at > first_at:
+                    with np.errstate(divide="ignore", invalid="ignore"):
+                        return np.where(work > 1e-6, (at - first_at) / work, np.inf)
+                return at / np.maximum(weight(done), 1e-6)
+
+            for j in sorted(set(points) | set(extra)):
+                at, done = marks[j]
+                left = rate_at(j) * (total_weight - weight(done) + finish)
+                window = windows[j]
+                if window is not None and into_repeats is not None:
+                    since, repeats_done = window
+                    per_frame = (at - since) / (done - repeats_done)
+                    entered = rate_at(into_repeats - 1) if into_repeats else 0.0
+                    left = per_frame * (run.total - done) + entered * finish
+                error = np.abs(left - (run.end - at)) / (run.end - at)
+                if j in points:
+                    main_error = np.maximum(main_error, error)
+                if j in extra:
+                    wide_error = np.maximum(wide_error, error)
+        score = main_error + 0.3 * wide_error
+        i = int(np.nanargmin(score))
         print(
-            f'    "{key}": FrameCosts(base={base:.2f}, repeat={repeat:.2f}, finish={finish:.1f}),'
-            f"  # {main:.0%} at 25/50/75%, {wide:.0%} at any report"
+            f'    "{key}": FrameCosts(base={base[i]:.2f}, reach={mix[i]:.2f}, '
+            f"repeat={repeat[i]:.2f}, finish={finish[i]:.1f}),"
+            f"  # {main_error[i]:.0%} at 25/50/75%, {wide_error[i]:.0%} at any report"
         )
 
 

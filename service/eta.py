@@ -9,7 +9,8 @@ Frames of an overture do not cost alike (measured with ``bench/eta.py``), so cou
 - over a flat background a skew frame near 90 degrees costs little: the picture reaches only
   the first columns (vertical skew: column ``n`` moves down by ``n tan(phi)``, eq. (2) of
   the paper, and leaves the frame once that is more than its height), and an encoder spends
-  its time where the picture is (:func:`picture_reach`, :attr:`FrameCosts.base`);
+  its time where the picture is (:func:`picture_reach`, :func:`picture_cover`,
+  :attr:`FrameCosts.base`);
 - the first frames also pay for the start (decoding the inputs, starting the encoder).
 
 So each frame of the plan (:func:`engine.plan.frame_plan`) gets a weight
@@ -24,6 +25,7 @@ and the muxer's last pass). The worker stores the end it expects (``eta_at``,
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
@@ -39,14 +41,22 @@ from engine.spec import OvertureSpec
 class FrameCosts:
     """What a format's frames cost, as shares of a new frame that shows the whole picture.
 
-    ``base``: a skew frame the picture does not reach at all (the background alone), the
-    rest growing with :func:`picture_reach`; ``repeat``: a frame the encoder repeats (the
-    lead's and hold's); ``finish``: the close after the last frame (flush, muxing), in frames.
+    ``base``: a skew frame the picture does not reach at all (the background alone); the
+    rest grows with the picture in the frame, ``reach`` of it with the columns the picture
+    reaches (:func:`picture_reach`) and the rest with the area it covers
+    (:func:`picture_cover`); ``repeat``: a frame the encoder repeats (the lead's and hold's);
+    ``finish``: the close after the last frame (flush, muxing), in frames.
     """
 
     base: float = 0.35
+    reach: float = 0.5
     repeat: float = 0.3
     finish: float = 1.0
+
+    def skew(self, reach: float, cover: float) -> float:
+        """A skew frame's weight, from the picture's reach and cover at its angle."""
+        shown = self.reach * reach + (1 - self.reach) * cover
+        return self.base + (1 - self.base) * shown
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
@@ -68,8 +78,10 @@ COSTS: dict[str, FrameCosts] = {
 DEFAULT_COSTS = FrameCosts()
 #: The frame's width over its height when the job does not say (a 4:3 photograph).
 DEFAULT_ASPECT = 4 / 3
-#: Repeats measured on their own once they have run this long (seconds) and this many.
-MEASURED_REPEATS = (0.3, 8)
+#: The hold's repeats are measured on their own over the reports of the last this many
+#: seconds, once those span at least half of that and this many frames (not earlier: the
+#: encoder first drains the frames it still had).
+MEASURED_REPEATS = (0.3, 4)
 
 #: Less weight than this done is none (a rate over it would be rounding error).
 _LEAST_WORK = 1e-6
@@ -95,6 +107,16 @@ def picture_reach(angle: float, axis: str, aspect: float) -> float:
     return 1 / (tan * along)
 
 
+def picture_cover(angle: float, axis: str, aspect: float) -> float:
+    """The share of the frame the skewed picture covers at ``angle`` degrees: the mean over
+    the columns ``x = n / N`` of ``max(0, 1 - x aspect tan(angle))`` (eq. (2), as in
+    :func:`picture_reach`)."""
+    tan = math.tan(math.radians(angle))
+    along = aspect if axis == "vertical" else 1 / aspect
+    slope = max(tan, 0.0) * along
+    return 1 - slope / 2 if slope <= 1 else 1 / (2 * slope)
+
+
 def frame_weights(
     spec: Mapping[str, Any],
     *,
@@ -112,15 +134,20 @@ def frame_weights(
     weights: list[float] = []
     for k, step in enumerate(steps):
         # Over an image (the background, or the sequence's last picture) no frame is flat.
-        base = 1.0 if background or k > 0 else costs.base
+        over_image = background or k > 0
         for frame in frame_plan(step):
-            if frame.kind == "lead":
-                reach = 0.0
-            elif frame.kind == "hold":
-                reach = 1.0
+            if over_image or frame.kind == "hold":
+                weights.append(1.0)
+            elif frame.kind == "lead":
+                weights.append(costs.base)
             else:
-                reach = picture_reach(frame.angle or 0.0, step.axis, aspect)
-            weights.append(base + (1 - base) * reach)
+                angle = frame.angle or 0.0
+                weights.append(
+                    costs.skew(
+                        picture_reach(angle, step.axis, aspect),
+                        picture_cover(angle, step.axis, aspect),
+                    )
+                )
     total = len(weights)
     for k in range(total):
         if 1 <= k <= first or k >= total - last:
@@ -154,7 +181,7 @@ class RenderClock:
         self.repeats_from = frames_total if repeats_from is None else repeats_from
         self._done = (0.0, *accumulate(weights))  # _done[n]: the weight of frames 0..n-1
         self._first: tuple[float, int] | None = None
-        self._in_repeats: tuple[float, int] | None = None
+        self._in_repeats: collections.deque[tuple[float, int]] | None = None
         self._last: tuple[float, int] | None = None
         self._frame_rate = 0.0
 
@@ -196,10 +223,15 @@ class RenderClock:
         point = (at, min(frames_done, self.frames_total))
         if self._first is None:
             self._first = point
-        if self._in_repeats is None and point[1] > self.repeats_from:
-            self._in_repeats = point
+        if point[1] > self.repeats_from and self._in_repeats is None:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
+            self._in_repeats = collections.deque()
         self._last = point
+        if self._in_repeats is not None:
+            self._in_repeats.append(point)
+            window = MEASURED_REPEATS[0]
+            while len(self._in_repeats) > 2 and self._in_repeats[1][0] <= at - window:
+                self._in_repeats.popleft()
 
     def _rate(self) -> float | None:
         """Seconds per unit of weight, from the first report to the last (from the start
@@ -222,13 +254,25 @@ class RenderClock:
             return None
         at, done = self._last
         left = rate * (self._done[-1] - self._done[done] + self.finish)
-        if self._in_repeats is not None:
-            since, repeats_done = self._in_repeats
-            seconds, count = MEASURED_REPEATS
-            if at - since >= seconds and done - repeats_done >= count:
-                per_frame = (at - since) / (done - repeats_done)
-                left = per_frame * (self.frames_total - done) + self._frame_rate * self.finish
+        window = self.repeats_window()
+        if window is not None:
+            since, repeats_done = window
+            per_frame = (at - since) / (done - repeats_done)
+            left = per_frame * (self.frames_total - done) + self._frame_rate * self.finish
         return max(left, 0.0)
+
+    def repeats_window(self) -> tuple[float, int] | None:
+        """``(time, frames done)`` of the oldest report of the hold's repeats in the last
+        :data:`MEASURED_REPEATS` seconds, once the reports since span enough to measure
+        the repeats by; else None."""
+        if not self._in_repeats or self._last is None:
+            return None
+        since, repeats_done = self._in_repeats[0]
+        at, done = self._last
+        seconds, count = MEASURED_REPEATS
+        if at - since >= seconds / 2 and done - repeats_done >= count:
+            return since, repeats_done
+        return None
 
     def ends_at(self) -> float | None:
         """When the render should end, on the reports' clock; None before the first report."""

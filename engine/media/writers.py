@@ -131,12 +131,16 @@ class ThreadedWriter(FrameWriter):
         self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
         self._stopping = False
+        self._written = 0  # frames the inner writer has finished
         self._thread = threading.Thread(target=self._run, name="overture-writer", daemon=True)
         self._thread.start()
 
     @property
     def encoded(self) -> int | None:
-        return self.inner.encoded
+        """The inner writer's own count (ffmpeg's), else the frames it has finished: not
+        the frames queued, so that a PNG's progress is the frames written (issue 14)."""
+        inner = self.inner.encoded
+        return self._written if inner is None else inner
 
     @property
     def on_encoded(self) -> Callable[[int], None] | None:
@@ -153,6 +157,8 @@ class ThreadedWriter(FrameWriter):
                     self.inner.write(frame)
                 except BaseException as exc:  # re-raised in the caller's thread
                     self._error = exc
+                else:
+                    self._written += 1
 
     def write(self, frame: np.ndarray) -> None:
         if self._error is not None:

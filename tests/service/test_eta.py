@@ -203,3 +203,26 @@ def test_frames_that_weigh_nothing_give_no_rate_until_some_work_is_done():
     assert clock.seconds_left() is None
     clock.report(3, 3.0)
     assert clock.seconds_left() == pytest.approx(2.0)  # 2 s a unit since the first report
+
+
+def test_the_progress_of_a_png_render_is_the_frames_written(tmp_path, make_image):
+    """A defect: the progress of PNG frames counted the frames queued for the writer's
+    thread, ahead of the files written (the hold's first frames then seemed to take the
+    time of the skew frames still being written)."""
+    folder = tmp_path / "frames"
+    behind: list[tuple[int, int]] = []
+
+    def on_progress(done: int, total: int) -> None:
+        written = len(list(folder.glob("frame_*.png"))) if folder.exists() else 0
+        if done > written:
+            behind.append((done, written))
+
+    render_overture(
+        make_image("big.png", width=640, height=480),
+        folder,
+        OvertureSpec(frames=12, hold=4),
+        OutputSpec(format="frames"),
+        on_progress=on_progress,
+    )
+    assert len(list(folder.glob("frame_*.png"))) == 16
+    assert behind == []
