@@ -169,12 +169,13 @@ def test_webp_thumbnails(tmp_path: Path, foreground: Path):
     assert result.sprite is None and not (tmp_path / "t" / "sprite.jpg").exists()
 
 
-def test_progress_is_reported_after_every_frame(tmp_path: Path, foreground: Path):
+def test_progress_rises_to_the_total_as_frames_are_written(tmp_path: Path, foreground: Path):
     calls: list[tuple[int, int]] = []
     render_overture(
         foreground, tmp_path / "out.zip", SPEC, on_progress=lambda d, t: calls.append((d, t))
     )
-    assert calls == [(k, 8) for k in range(1, 9)]
+    done = [d for d, _ in calls]
+    assert done == sorted(set(done)) and done[-1] == 8 and {t for _, t in calls} == {8}
 
 
 @pytest.mark.parametrize("name", ["out.mp4", "out.zip", "frames"])
@@ -191,8 +192,9 @@ def test_should_stop_cancels_and_cleans_up(tmp_path: Path, foreground: Path, nam
             on_progress=lambda d, t: done.append(d),
             should_stop=lambda: next(asked) > 3,  # asked before each frame: after 3 frames
         )
-    # Frames written, or for ffmpeg the frames it has encoded of those (its count lags).
-    assert done == [1, 2, 3] if name != "out.mp4" else done == sorted(set(done))
+    # The frames the writer has finished of the 3 sent (ffmpeg's count, the PNG writer's
+    # thread's), rising: none is reported done before it is.
+    assert done == sorted(set(done))
     assert all(d <= 3 for d in done)
     assert [p.name for p in tmp_path.iterdir()] == ["foreground.png"]
 
