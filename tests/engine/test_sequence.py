@@ -5,6 +5,7 @@ frames (lossless) and compared with single overtures rendered on their own."""
 from __future__ import annotations
 
 import io
+import itertools
 import zipfile
 from pathlib import Path
 
@@ -107,13 +108,15 @@ def test_each_image_is_read_only_when_its_step_starts(tmp_path: Path) -> None:
     first.write_bytes(png(noise(0)))
     second.write_bytes(png(noise(1)))
     spec = OvertureSpec(frames=2, hold=1)
+    asked = itertools.count()
 
-    def progress(done: int, total: int) -> None:
-        if done == 6:  # the end of step 2: image 3 is not needed before now
+    def before_each_frame() -> bool:  # should_stop is asked before each frame is computed
+        if next(asked) == 6:  # frame 6 starts step 3: image 3 is not needed before now
             third.write_bytes(png(noise(2)))
+        return False
 
     result = render_overture(
-        [first, second, third], tmp_path / "seq.zip", spec, on_progress=progress
+        [first, second, third], tmp_path / "seq.zip", spec, should_stop=before_each_frame
     )
     frames = read_zip(result.output)
     np.testing.assert_array_equal(frames[-1], noise(2))

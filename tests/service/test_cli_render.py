@@ -252,7 +252,10 @@ def test_progress_bar_only_on_a_terminal(tmp_path: Path, foreground: Path):
     render(foreground, tmp_path / "a.zip", spec, progress=terminal)
     render(foreground, tmp_path / "b.zip", spec, progress=pipe)
     drawn = terminal.getvalue()
-    assert drawn.count("\r[") == 4 and "4/4 frames" in drawn and drawn.endswith("\n")
+    # redrawn at each report (the frames written, rising), the last at the total
+    assert 1 <= drawn.count("\r[") <= 4
+    assert drawn.rsplit("\r", 1)[-1].startswith("[" + "#" * 30 + "] 4/4 frames")
+    assert drawn.endswith("\n")
     assert pipe.getvalue() == ""
 
 
