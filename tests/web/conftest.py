@@ -129,7 +129,10 @@ def make_page(browser, server_url: str, page_errors: PageErrors):
         page.on("pageerror", lambda exc: page_errors.append(f"uncaught: {exc}"))
         page.on("console", lambda msg: _console(msg, page_errors))
         page.goto("/")
-        page.wait_for_function("() => document.getElementById('preview-canvas').dataset.frames")
+        # Ready once the script has drawn the preview once (the old page, f622176, marks no frames).
+        page.wait_for_function(
+            "() => document.getElementById('preview-canvas')?.dataset.source !== undefined"
+        )
         return page
 
     yield open_page

@@ -11,6 +11,7 @@ One service and one browser serve every test but the outage's (which needs its o
 from __future__ import annotations
 
 import base64
+import io
 import json
 import os
 import re
@@ -22,6 +23,8 @@ import numpy as np
 import pytest
 from axe_playwright_python.sync_playwright import Axe
 from PIL import Image
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
+from playwright.sync_api import expect
 from service_process import FAST_RECOVERY, REPO, ServiceProcess
 
 from engine.frames import render_frame
@@ -79,10 +82,72 @@ def reference_frame(fg, phi, axis, edge, sign, *, color=None, background=None, c
     return np.minimum(r2 * xor + r1, 255).astype(np.uint8)
 
 
+# Helpers: they find what a person finds on the page (a file input, a field by its label, the
+# Render button by its role and name, the progress bar by its role), so that a page without a
+# control fails on an assertion naming it, not on a locator's timeout.
+
+SHORT = 5_000  # ms: how long an explicit check waits for what it looks for
+
+# Each field by the words of its label: the new page's first, then the old page's
+# (f622176: "Skew frames (N1)", "Hold frames (N2)", "Axis", "Interpolation"...), so the old page
+# can be driven to the check of its defect.
+FIELD_LABELS = {
+    "frames": r"^Skew frames",
+    "hold": r"^(Held|Hold) frames",
+    "lead": r"^(Background-only|Lead) frames",
+    "fps": r"^Frames per second",
+    "background_color": r"^Background colou?r",
+    "axis": r"^(Skew|Axis)$",
+    "direction": r"^(Motion|Direction)$",
+    "edge": r"^Fixed edge",
+    "sign": r"^(Lean|Sign)$",
+    "easing": r"^(Pace|Easing)$",
+    "interpolation": r"^(Edges|Interpolation)$",
+    "composite": r"^(Blend|Composite)",
+    "fit": r"^Fit$",
+    "format": r"^Format$",
+    "width": r"^Width\b",
+    "height": r"^Height\b",
+    "thumbnail_width": r"^Thumbnail width",
+    "angles": r"^Angles",
+    "transparent": r"^Transparent",
+}
+
+
+def check(page, script: str, message: str, *, timeout: float = SHORT, actual: str = "") -> None:
+    """Wait up to ``timeout`` ms for a condition of the page (a JS function); when it never
+    holds, fail with ``message`` (and what ``actual``, a JS expression, says the page shows)."""
+    try:
+        page.wait_for_function(script, timeout=timeout)
+    except PlaywrightTimeoutError:
+        shown = f" (the page shows: {page.evaluate(actual)!r})" if actual else ""
+        raise AssertionError(message + shown) from None
+
+
+def present(locator, what: str, *, timeout: float = SHORT):
+    """The first element of ``locator``, or an assertion that the page has no ``what``."""
+    expect(locator.first, f"the page has no {what}").to_be_attached(timeout=timeout)
+    return locator.first
+
+
+def field(page, name: str):
+    """The form control of the spec field ``name``, found by its label."""
+    label = FIELD_LABELS[name]
+    return present(page.get_by_label(re.compile(label)), f"field labelled {label!r} ({name})")
+
+
+def file_input(page, which: int = 0):
+    """The page's file inputs in their order: 0 the foreground (the picture), 1 the background."""
+    return present(page.locator("input[type=file]").nth(which), f"file input {which + 1}")
+
+
 def preview_settled(page) -> None:
-    """Wait until the preview shows the current inputs (no decode or redraw outstanding)."""
+    """Wait until the preview shows the current inputs (no decode or redraw outstanding). The
+    old page marks nothing (no data-pending): there, once it has drawn at all."""
     page.wait_for_function(
-        "() => document.getElementById('preview-canvas').dataset.pending === '0'"
+        """() => { const c = document.getElementById('preview-canvas');
+                   return c.dataset.pending === '0'
+                       || (c.dataset.pending === undefined && c.dataset.source !== undefined); }"""
     )
 
 
@@ -101,14 +166,16 @@ def canvas_pixels(page) -> np.ndarray:
 def show_frame(page, k: int) -> None:
     """Pause the preview on frame k (its scrubber, as a person drags it)."""
     preview_settled(page)
-    page.get_by_label("Preview frame").fill(str(k))
-    page.wait_for_function(
-        f"() => document.getElementById('preview-canvas').dataset.frame === '{k}'"
+    present(page.get_by_label("Preview frame"), "scrubber of the preview's frames").fill(str(k))
+    check(
+        page,
+        f"() => document.getElementById('preview-canvas').dataset.frame === '{k}'",
+        f"the preview does not show frame {k} from its scrubber",
     )
 
 
 def choose_foreground(page, path: Path) -> None:
-    page.locator("#f-foreground").set_input_files(path)
+    file_input(page, 0).set_input_files(path)
     page.wait_for_function(
         "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
     )
@@ -132,8 +199,9 @@ def drop_file(page, selector: str, path: Path) -> None:
 
 
 def fill(page, **values) -> None:
+    """Set fields by their labels: a menu's option by value, a box's text."""
     for name, value in values.items():
-        control = page.locator(f"#f-{name}")
+        control = field(page, name)
         if control.evaluate("(el) => el.tagName") == "SELECT":
             control.select_option(str(value))
         else:
@@ -141,11 +209,19 @@ def fill(page, **values) -> None:
 
 
 def open_advanced(page) -> None:
-    page.evaluate("document.getElementById('advanced').open = true")
+    """Open the "Advanced" fold where the page has one (the old page shows every option)."""
+    summary = page.locator("details > summary", has_text=re.compile(r"^\s*Advanced"))
+    if summary.count():
+        summary.first.evaluate("(s) => { s.parentElement.open = true; }")
 
 
 def render_button(page):
     return page.get_by_role("button", name=re.compile(r"^Render"))
+
+
+def progress_bar(page):
+    """The progress bar by its role (hidden or not: the new page hides it once done)."""
+    return page.get_by_role("progressbar", include_hidden=True)
 
 
 def wait_final(page, timeout: float = 60_000) -> str:
@@ -155,6 +231,16 @@ def wait_final(page, timeout: float = 60_000) -> str:
         timeout=timeout,
     )
     return page.locator("#progress-panel").get_attribute("data-status")
+
+
+def library_item(page, job_id: str):
+    """The library's entry of a job (both pages mark it with its id)."""
+    return page.locator(f"#job-list [data-job-id='{job_id}']")
+
+
+def item_button(item, name: str):
+    """An entry's button by the start of its name (Open, Cancel, Delete)."""
+    return present(item.get_by_role("button", name=re.compile(f"^{name}")), f"{name} button")
 
 
 def current_job_id(page) -> str:
@@ -205,6 +291,10 @@ def errors_of(page_errors):
     return page_errors
 
 
+# The page is ready once its script has drawn the preview once (both pages mark the source).
+READY = "() => document.getElementById('preview-canvas')?.dataset.source !== undefined"
+
+
 def new_page(browser, server_url, page_errors, *, width=1440, height=900, **options):
     context = browser.new_context(
         base_url=server_url, viewport={"width": width, "height": height}, **options
@@ -221,7 +311,7 @@ def new_page(browser, server_url, page_errors, *, width=1440, height=900, **opti
         ),
     )
     page.goto("/")
-    page.wait_for_function("() => document.getElementById('preview-canvas').dataset.frames")
+    page.wait_for_function(READY)
     return page
 
 
@@ -245,20 +335,19 @@ def finished(browser, server_url, images):
     fill(page, thumbnail_width=80)
     button = render_button(page)
     assert (button.text_content() or "").startswith("Render")
+    # Where focus goes: does it land on (or in) what holds the progress bar?
     page.evaluate(
-        "() => { window.focused = []; document.addEventListener('focusin',"
-        " (e) => window.focused.push(e.target.id)); }"
+        """() => { window.focused = []; document.addEventListener('focusin', (e) =>
+              window.focused.push(e.target.matches('[role=progressbar], progress')
+                  || !!e.target.querySelector('[role=progressbar], progress'))); }"""
     )
     # Three submits as fast as they come: two clicks and the form's own submit (Enter).
-    page.evaluate(
-        """() => { const b = document.getElementById('submit'); b.click(); b.click();
-                   document.getElementById('job-form').requestSubmit(); }"""
-    )
-    page.get_by_role("progressbar").wait_for(state="attached")
+    button.evaluate("(b) => { b.click(); b.click(); b.form.requestSubmit(); }")
+    progress_bar(page).first.wait_for(state="attached")
     status = wait_final(page)
-    focus_after_submit = page.evaluate("window.focused.includes('progress-panel')")
+    focus_after_submit = page.evaluate("window.focused.some(Boolean)")
     job_id = current_job_id(page)
-    page.get_by_role("option", name="Frame 6 of 6").wait_for()
+    page.get_by_label("Frame 6 of 6").wait_for()  # the strip's last frame, by its name
     yield {
         "page": page,
         "requests": requests,
@@ -277,7 +366,7 @@ def finished(browser, server_url, images):
 
 def test_fast_clicks_make_one_job_with_an_idempotency_key(finished, server_url):
     assert finished["status"] == "succeeded"
-    assert len(finished["posts"]) == 1, finished["posts"]
+    assert len(finished["posts"]) == 1, f"{len(finished['posts'])} jobs sent for one render"
     assert finished["posts"][0].get("idempotency-key")
     page = finished["page"]
     listed = page.request.get(f"{server_url}/v1/jobs?limit=100").json()["items"]
@@ -292,14 +381,17 @@ def test_fast_clicks_make_one_job_with_an_idempotency_key(finished, server_url):
 
 def test_focus_follows_the_render_and_the_strip_is_one_tab_stop(finished):
     page = finished["page"]
-    assert finished["focus_after_submit"]
-    assert page.evaluate("document.activeElement.id") == "result-panel"
+    assert finished["focus_after_submit"], "focus did not move to the progress on Render"
+    assert page.evaluate("document.activeElement.id") == "result-panel", (
+        "focus is not on the result at the end: "
+        + page.evaluate("document.activeElement.tagName + '#' + document.activeElement.id")
+    )
     strip = page.locator("#thumb-strip")
     tabbable = page.evaluate(
         """() => [...document.querySelectorAll('#thumb-strip, #thumb-strip *')]
               .filter((el) => el.tabIndex >= 0).length"""
     )
-    assert tabbable == 1
+    assert tabbable == 1, f"the frame strip has {tabbable} Tab stops"
     strip.focus()
     strip.press("Home")
     strip.press("ArrowRight")
@@ -317,29 +409,39 @@ def test_focus_follows_the_render_and_the_strip_is_one_tab_stop(finished):
 
 def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, server_url):
     page = finished["page"]
-    page.locator(f"#job-list [data-job-id='{finished['job_id']}'] [data-action='open']").click()
+    item_button(library_item(page, finished["job_id"]), "Open").click()
     page.wait_for_function("() => document.getElementById('result-video').readyState >= 2")
     # frames 4, hold 2, in: frame 3 (the skew at 0 degrees) shows the whole picture.
-    page.wait_for_function(
-        "() => Math.abs(document.getElementById('result-video').currentTime - 3.5 / 12) < 0.01"
+    check(
+        page,
+        "() => Math.abs(document.getElementById('result-video').currentTime - 3.5 / 12) < 0.01",
+        "the video at rest is not on the poster frame (frame 4 of 6, t = 3.5 / 12 s)",
+        actual="'currentTime ' + document.getElementById('result-video').currentTime",
     )
     video = page.locator("#result-video")
     assert video.evaluate("(v) => v.paused && v.loop")
     # The job's poster (links.poster): the whole picture, never the background alone.
     # (its signed link: the page uses the job's signed_links for every medium)
     poster = video.get_attribute("poster")
+    assert poster, "the video has no poster"
     assert poster.split("?")[0].endswith(f"/v1/jobs/{finished['job_id']}/poster")
-    page.get_by_role("button", name="Previous frame").click()
+    picture = np.asarray(
+        Image.open(io.BytesIO(page.request.get(poster).body())).convert("RGB")
+    ).astype(int)
+    background = np.abs(picture - np.array([0x20, 0x28, 0x30])).sum(axis=-1) < 24
+    assert background.mean() < 0.5, f"the poster is {background.mean():.0%} background"
+    present(page.get_by_role("button", name="Previous frame"), "Previous frame button").click()
     page.wait_for_function(
         "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
     )
-    page.get_by_role("button", name="Next frame").click()
-    page.get_by_label("Playback speed").select_option("0.5")
+    present(page.get_by_role("button", name="Next frame"), "Next frame button").click()
+    present(page.get_by_label("Playback speed"), "playback speed").select_option("0.5")
     assert video.evaluate("(v) => v.playbackRate") == 0.5
-    page.get_by_role("button", name="Loop").click()
+    loop = present(page.get_by_role("button", name="Loop"), "Loop button")
+    loop.click()
     assert not video.evaluate("(v) => v.loop")
-    page.get_by_role("button", name="Loop").click()
-    assert page.get_by_role("button", name="Full screen").is_enabled()
+    loop.click()
+    assert present(page.get_by_role("button", name="Full screen"), "Full screen").is_enabled()
     with page.expect_download() as download:
         page.get_by_role("link", name=re.compile("^Download")).click()
     assert download.value.suggested_filename == "chelsea-overture.mp4"
@@ -352,7 +454,8 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
 def test_the_strip_comes_from_the_sprite_sheet(finished):
     page = finished["page"]
     thumbs = [u for u in finished["requests"] if re.search(r"/thumbnails/\d+$", u)]
-    assert thumbs == [], thumbs  # the poster has its own link
+    # (the poster has its own link)
+    assert thumbs == [], f"{len(thumbs)} thumbnails requested one by one"
     page.wait_for_function(
         "() => performance.getEntriesByType('resource').some((e) => e.name.includes('/sprite.jpg'))"
     )
@@ -361,16 +464,21 @@ def test_the_strip_comes_from_the_sprite_sheet(finished):
     assert "sprite.jpg" in tile.evaluate("(t) => t.style.backgroundImage")
 
 
-# Defect 5: the percentage (progressbar, title) and no "about less than a second".
+# Defect 5: the percentage (progressbar, title) at the end.
 
 
 def test_progress_has_a_percentage_in_the_bar_and_the_title(finished):
     page = finished["page"]
-    page.wait_for_function("() => document.title.startsWith('Done')")
-    bar = page.locator("#progress-bar[role=progressbar]")
-    assert bar.get_attribute("aria-valuenow") == "100"
+    bar = progress_bar(page)
+    assert bar.count() == 1, "the page has no progress bar"
+    assert bar.get_attribute("aria-valuenow") == "100", "the progress bar gives no percentage"
+    check(
+        page,
+        "() => document.title.startsWith('Done')",
+        "the tab title does not say the render is done",
+        actual="document.title",
+    )
     assert page.locator("#progress-percent").text_content() == "100%"
-    assert "less than a second" not in page.content()
 
 
 # Defect 10: the library shows a picture, the file name, a status of its own colour; "Edit
@@ -379,10 +487,13 @@ def test_progress_has_a_percentage_in_the_bar_and_the_title(finished):
 
 def test_library_items_and_edit_these_settings(finished):
     page = finished["page"]
-    item = page.locator(f"#job-list [data-job-id='{finished['job_id']}']")
+    item = library_item(page, finished["job_id"])
     item.wait_for()
+    expect(item, "the library's entry does not name the file").to_contain_text(
+        "chelsea.png", timeout=SHORT
+    )
     assert item.locator(".job-name").text_content() == "chelsea.png"
-    picture = item.locator(".job-picture img")
+    picture = present(item.locator("img"), "picture in the library's entry")
     picture.scroll_into_view_if_needed()  # loaded lazily, when in view
     picture.evaluate(
         "(i) => i.complete && i.naturalWidth ? true"
@@ -396,13 +507,15 @@ def test_library_items_and_edit_these_settings(finished):
                   e.className = `status status-${s}`; document.body.append(e);
                   const c = getComputedStyle(e).color; e.remove(); return [s, c]; }))"""
     )
-    assert len(set(colours.values())) == 5, colours
+    assert len(set(colours.values())) == 5, f"statuses that look alike: {colours}"
     fill(page, frames=9)
-    page.get_by_role("button", name="Edit these settings").click()
-    assert page.locator("#f-frames").input_value() == "4"
-    assert page.locator("#f-hold").input_value() == "2"
-    assert page.locator("#f-fps").input_value() == "12"
-    assert page.locator("#f-background_color").input_value() == "#202830"
+    present(
+        page.get_by_role("button", name="Edit these settings"), "Edit these settings button"
+    ).click()
+    assert field(page, "frames").input_value() == "4"
+    assert field(page, "hold").input_value() == "2"
+    assert field(page, "fps").input_value() == "12"
+    assert field(page, "background_color").input_value() == "#202830"
     assert page.locator("#foreground-name").text_content() == "chelsea.png"
 
 
@@ -413,25 +526,42 @@ def test_axe_finished(finished):
 # Defect 6: every invalid field at once, in the browser before any upload; a sane summary.
 
 
+def test_the_frame_summary_never_adds_up_invalid_numbers(page, images):
+    choose_foreground(page, images["foreground"])
+    fill(page, frames=1, hold=-1, fps=0)
+    summary = page.locator("#frame-summary")
+    check(
+        page,
+        "() => !document.getElementById('frame-summary').textContent.includes('-1')",
+        "the frame summary adds up the invalid numbers",
+        actual="document.getElementById('frame-summary').textContent",
+    )
+    assert "need" in summary.text_content()
+
+
 def test_every_invalid_field_is_reported_at_once_without_an_upload(make_page, images):
     page = make_page(1440, 900)
     posts = []
     page.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
     choose_foreground(page, images["foreground"])
     fill(page, frames=1, hold=-1, fps=0)
-    assert "-1" not in page.locator("#frame-summary").text_content()
     render_button(page).click()
-    summary = page.locator("#error-summary")
+    check(
+        page,
+        "() => document.querySelectorAll('[aria-invalid=true]').length > 0",
+        "no field is marked invalid",
+    )
+    assert posts == [], "the page uploaded before checking the fields"
+    summary = present(page.locator("#error-summary"), "summary of the errors")
     summary.wait_for()
     assert page.evaluate("document.activeElement.id") == "error-summary"
     texts = {f: page.locator(f"#error-{f}").text_content() for f in ("frames", "hold", "fps")}
     assert "Skew frames must be a whole number from 2 to 2000" in texts["frames"]
     assert "Held frames must be a whole number from 0" in texts["hold"]
     assert "Frames per second must be a number from 0.01 to 240" in texts["fps"]
-    for field in ("frames", "hold", "fps"):
-        assert page.locator(f"#f-{field}").get_attribute("aria-invalid") == "true"
+    for name in ("frames", "hold", "fps"):
+        assert field(page, name).get_attribute("aria-invalid") == "true"
     assert summary.locator("li").count() == 3
-    assert posts == []
     axe_check(page, "error")
 
 
@@ -454,21 +584,43 @@ def test_the_service_reports_every_invalid_field_at_once(page, images, server_ur
 # Defect 7: the service's refusals in plain words, at the field.
 
 
+def test_a_field_out_of_range_is_refused_in_plain_words(make_page, images):
+    page = make_page(1440, 900)
+    choose_foreground(page, images["foreground"])
+    open_advanced(page)
+    fill(page, thumbnail_width=8)
+    render_button(page).click()
+    check(
+        page,
+        "() => document.getElementById('error-thumbnail_width').textContent.trim() !== ''",
+        "the thumbnail width of 8 is not refused at its field",
+    )
+    text = page.locator("#error-thumbnail_width").text_content()
+    assert "Thumbnail width must be a whole number of pixels from 16 to 1024" in text, text
+    assert "thumbnail_width" not in text and "integer" not in text, text
+
+
 def test_service_refusals_are_shown_in_plain_words(make_page, images):
     page = make_page(1440, 900)
-    page.locator("#f-foreground").set_input_files(images["bad"])
+    file_input(page, 0).set_input_files(images["bad"])
     render_button(page).click()
-    page.wait_for_function(
-        "() => document.getElementById('error-foreground').textContent.includes('not a picture')"
+    words = "() => document.getElementById('error-foreground').textContent"
+    check(
+        page,
+        "() => document.getElementById('error-foreground').textContent.includes('not a picture')",
+        "a file that is not a picture is not refused in plain words",
+        actual=f"({words})()",
     )
     error = page.locator("#error-foreground")
     assert "is not a picture the service can read" in error.text_content()
-    page.locator("#f-foreground").set_input_files(images["huge"])
-    choose_wait = "() => document.getElementById('foreground-name').textContent === 'huge.png'"
-    page.wait_for_function(choose_wait)
+    choose_foreground(page, images["huge"])
     render_button(page).click()
-    page.wait_for_function(
-        "() => document.getElementById('error-foreground').textContent.includes('megapixels')"
+    check(
+        page,
+        "() => document.getElementById('error-foreground').textContent.includes('megapixels')",
+        "a picture over the size limit is not refused in plain words",
+        timeout=30_000,  # the upload of 4000 x 2100 pixels
+        actual=f"({words})()",
     )
     text = page.locator("#error-foreground").text_content()
     assert "The video would be 4000 × 2100 pixels" in text and "pixels is over" not in text
@@ -476,49 +628,79 @@ def test_service_refusals_are_shown_in_plain_words(make_page, images):
 
 
 # Defect 11: labels that fit, a visible focus ring, a skip link that goes somewhere, quiet
-# announcements, and a file dropped anywhere is taken.
+# announcements (also the watched render's), and a file dropped anywhere is taken.
 
 
-def test_labels_fit_focus_ring_contrast_skip_link_and_drop_anywhere(make_page, images):
+def test_menu_labels_fit(make_page):
     page = make_page(1440, 900)
     open_advanced(page)
     cut = page.evaluate(
         """() => { const c = document.createElement('canvas').getContext('2d');
-            return [...document.querySelectorAll('#job-form select')].flatMap((s) => {
+            return [...document.querySelectorAll('form select')].flatMap((s) => {
               c.font = getComputedStyle(s).font;
               const room = s.clientWidth - 34;  // padding and the arrow
               return [...s.options].filter((o) => c.measureText(o.text).width > room)
-                                   .map((o) => `${s.id}: ${o.text}`); }); }"""
+                                   .map((o) => `${s.name}: ${o.text}`); }); }"""
     )
-    assert cut == []
+    assert cut == [], f"menu labels cut off: {cut}"
+
+
+def test_the_skip_link_moves_focus_to_the_preview(make_page):
+    page = make_page(1440, 900)
     page.keyboard.press("Tab")
-    assert page.evaluate("document.activeElement.className") == "skip-link"
+    link = page.evaluate(
+        "() => { const el = document.activeElement;"
+        " return el.tagName === 'A' ? el.textContent.trim() : el.tagName; }"
+    )
+    assert link.startswith("Skip"), f"the first Tab stop is not a skip link: {link}"
     page.keyboard.press("Enter")
-    assert page.evaluate("document.activeElement.id") == "stage"
+    landed = page.evaluate(
+        "() => { const el = document.activeElement; return el.tagName + '#' + el.id; }"
+    )
+    assert not landed.startswith("A#") and landed != "BODY#", (
+        f"the skip link goes nowhere ({landed})"
+    )
+    assert landed == "SECTION#stage", landed
+
+
+def test_the_focus_ring_has_3_to_1_contrast(make_page):
+    page = make_page(1440, 900)
+    page.keyboard.press("Tab")  # the skip link
     page.keyboard.press("Tab")
     ring = page.evaluate(
         "() => { const s = getComputedStyle(document.activeElement);"
         " return [s.outlineStyle, s.outlineWidth, s.outlineColor]; }"
     )
-    assert ring[0] == "solid" and float(ring[1].rstrip("px")) >= 2
+    assert ring[0] == "solid" and float(ring[1].rstrip("px")) >= 2, ring
     # The ring is drawn 2 px outside the control: over the page or a panel.
     for background in ("--bg", "--panel"):
         colour = page.evaluate(
             f"getComputedStyle(document.documentElement).getPropertyValue('{background}')"
         )
-        assert contrast(css_rgb(ring[2]), hex_rgb(colour)) >= 3, background
+        ratio = contrast(css_rgb(ring[2]), hex_rgb(colour))
+        assert ratio >= 3, f"the focus ring is {ratio:.2f}:1 against {background} {colour}"
+
+
+def test_live_regions_are_the_announcer_and_the_banner(make_page):
+    page = make_page(1440, 900)
     live = page.evaluate(
         "[...document.querySelectorAll('[aria-live], [role=status], [role=alert]')]"
         ".map((e) => e.id)"
     )
-    assert set(live) <= {"announcer", "connection-banner"}, live
-    drop_file(page, ".site-header", images["foreground"])
-    page.wait_for_function(
-        "() => document.getElementById('preview-canvas').dataset.source === 'foreground'"
+    assert set(live) <= {"announcer", "connection-banner"}, f"live regions: {live}"
+
+
+def test_a_file_dropped_or_pasted_anywhere_is_taken(make_page, images):
+    page = make_page(1440, 900)
+    drop_file(page, "header", images["foreground"])
+    check(
+        page,
+        "() => document.getElementById('preview-canvas').dataset.source === 'foreground'",
+        "a file dropped on the page's header (outside the drop zones) is not taken",
     )
     assert page.url.split("#")[0].endswith("/")  # still the page, not the dropped file
     assert page.locator("#foreground-name").text_content() == "foreground.png"
-    drop_file(page, "#background-source", images["background"])
+    drop_file(page, "div:has(> input[type=file][name=background])", images["background"])
     page.wait_for_function(
         "() => document.getElementById('background-name').textContent === 'background.png'"
     )
@@ -591,7 +773,8 @@ def test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops(page, imag
     choose_foreground(page, images["foreground"])
     fill(page, frames=3, hold=2, lead=2, fps=20)
     preview_settled(page)
-    assert page.locator("#preview-canvas").get_attribute("data-frames") == "7"
+    frames = page.locator("#preview-canvas").get_attribute("data-frames")
+    assert frames == "7", f"the preview plays {frames} frames, not lead 2 + skew 3 + hold 2"
     seen = page.evaluate(
         """() => new Promise((done) => {
             const c = document.getElementById('preview-canvas'); const seen = [];
@@ -611,7 +794,7 @@ def test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops(page, imag
 
 def test_presets_are_cards_with_a_selected_state(page):
     cards = page.locator("#preset-cards .card")
-    assert cards.count() >= 4
+    assert cards.count() >= 4, f"{cards.count()} preset cards"
     assert (
         page.get_by_role("button", name=re.compile("^Skew in")).get_attribute("aria-pressed")
         == "true"
@@ -625,10 +808,10 @@ def test_presets_are_cards_with_a_selected_state(page):
         page.get_by_role("button", name=re.compile("^Skew in")).get_attribute("aria-pressed")
         == "false"
     )
-    assert page.locator("#f-frames").input_value() == "7"
+    assert field(page, "frames").input_value() == "7"
     assert "10 frames in all" in page.locator("#frame-summary").text_content()
     assert not page.locator("#advanced").evaluate("(d) => d.open")
-    assert page.locator("#f-sign").is_hidden()
+    assert field(page, "sign").is_hidden()
     # Render is in reach wherever the page is scrolled to, the Advanced fold open or not.
     page.locator("#advanced summary").click()
     for y in (0, 10_000):
@@ -640,23 +823,33 @@ def test_presets_are_cards_with_a_selected_state(page):
 # Defect 2 and the phone: the preview first, Render in reach, the progress in view after it.
 
 
-def test_phone_preview_first_and_progress_in_view_after_render(
-    browser, server_url, images, page_errors
-):
+def test_phone_shows_the_preview_first_and_render_in_reach(browser, server_url, page_errors):
     page = new_page(browser, server_url, page_errors, width=375, height=812)
-    stage, form = (page.locator(s).bounding_box() for s in ("#stage", "#job-form"))
-    assert stage["y"] < form["y"]
+    preview = page.locator("#preview-canvas").bounding_box()
+    form = page.locator("form").first.bounding_box()
+    assert preview["y"] < form["y"], f"the preview (y {preview['y']}) is under the form ({form})"
+    page.mouse.wheel(0, 2000)
+    box = render_button(page).bounding_box()
+    assert box["y"] >= 0 and box["y"] + box["height"] <= 812, box
+    page.context.close()
+
+
+def test_phone_progress_in_view_after_render(browser, server_url, images, page_errors):
+    page = new_page(browser, server_url, page_errors, width=375, height=812)
     choose_foreground(page, images["foreground"])
     fill(page, frames=2, hold=0)
-    page.mouse.wheel(0, 2000)
-    box = page.locator("#submit").bounding_box()
-    assert box["y"] >= 0 and box["y"] + box["height"] <= 812
     render_button(page).click()
-    page.get_by_role("progressbar").wait_for()
-    page.wait_for_function(
-        """() => { const r = document.getElementById('progress-bar').getBoundingClientRect();
-                   const bar = document.getElementById('render-bar').getBoundingClientRect();
-                   return r.top >= 0 && r.bottom <= bar.top; }"""
+    expect(progress_bar(page).first, "no progress bar after Render").to_be_visible()
+    check(
+        page,
+        """() => { const bar = document.querySelector('[role=progressbar], progress')
+                       .getBoundingClientRect();
+                   const render = [...document.querySelectorAll('button')]
+                       .find((b) => b.textContent.startsWith('Render')).getBoundingClientRect();
+                   return bar.top >= 0 && bar.bottom <= Math.min(innerHeight, render.top); }""",
+        "the progress bar is not in view (above the Render button) after Render",
+        actual="JSON.stringify(document.querySelector('[role=progressbar], progress')"
+        ".getBoundingClientRect())",
     )
     assert wait_final(page) == "succeeded"
     widths = page.evaluate("({s: document.documentElement.scrollWidth, v: innerWidth})")
@@ -681,13 +874,16 @@ def test_no_layout_shift_at_820_px(browser, server_url, images, page_errors):
 def test_dark_theme_and_reduced_motion(browser, server_url, page_errors):
     page = new_page(browser, server_url, page_errors, color_scheme="dark", reduced_motion="reduce")
     bg = css_rgb(page.evaluate("getComputedStyle(document.body).backgroundColor"))
-    assert relative_luminance(bg) < 0.05, bg
+    assert relative_luminance(bg) < 0.05, f"no dark theme: the page's background is {bg}"
     assert page.locator("#preview-canvas").get_attribute("data-playing") == "false"
     axe_check(page, "empty (dark)")
     page.context.close()
 
 
-def test_axe_empty_and_rendering_states(page, images):
+# Defect 8: cancelling the current job from the library leaves no stale "queued" words.
+
+
+def test_axe_empty_and_rendering_states_and_a_cancel_from_the_library(page, images, server_url):
     axe_check(page, "empty")
     choose_foreground(page, images["foreground"])
     open_advanced(page)
@@ -698,13 +894,86 @@ def test_axe_empty_and_rendering_states(page, images):
         timeout=60_000,
     )
     axe_check(page, "rendering")
-    assert "%" in page.title()
-    # Defect 8: cancelling the current job from the library leaves no stale "queued" words.
     job_id = current_job_id(page)
-    page.locator(f"#job-list [data-job-id='{job_id}'] [data-action='cancel']").click()
-    assert wait_final(page) == "canceled"
-    assert "canceled" in page.locator("#progress-note").text_content()
-    assert "queued" not in page.locator("#progress-panel").text_content().lower()
+    item_button(library_item(page, job_id), "Cancel").click()
+    assert wait_job(page, server_url, job_id, timeout=30)["status"] == "canceled"
+    # The library shows it canceled: the page has taken the cancel in.
+    library_item(page, job_id).locator(".status-canceled").wait_for()
+    shown = page.locator("body").inner_text()
+    stale = re.findall(r"[^\n]*\bqueued\b[^\n]*", shown, flags=re.IGNORECASE)
+    assert stale == [], f"words of a queued job after its cancel: {stale}"
+    check(
+        page,
+        "() => document.getElementById('progress-note')?.textContent.includes('canceled')",
+        "the progress does not say the render was canceled",
+    )
+
+
+# Defects 5 and 11: a render of a few seconds, watched from the submit to the end: what the
+# progress said, what the live regions announced, what the tab title was.
+
+WATCH = """() => {
+    const seen = {texts: [], live: [], titles: [document.title]};
+    window.seen = seen;
+    const last = new Map();
+    const record = () => {
+        if (document.title !== seen.titles.at(-1)) seen.titles.push(document.title);
+        const bar = document.querySelector('[role=progressbar], progress');
+        const panel = bar?.closest('section');
+        const text = panel && !panel.hidden ? panel.innerText.replace(/\\s+/g, ' ').trim() : '';
+        if (text && text !== seen.texts.at(-1)) seen.texts.push(text);
+        const live = '[aria-live]:not([aria-live=off]), [role=status], [role=alert]';
+        for (const region of document.querySelectorAll(live)) {
+            const words = region.hidden ? '' : region.textContent.replace(/\\s+/g, ' ').trim();
+            if (words && words !== last.get(region)) seen.live.push([region.id, words]);
+            last.set(region, words);
+        }
+    };
+    new MutationObserver(record).observe(document.documentElement,
+        {subtree: true, childList: true, characterData: true, attributes: true});
+}"""
+
+
+@pytest.fixture(scope="module")
+def watched(browser, server_url, images):
+    errors: list[str] = []
+    page = new_page(browser, server_url, errors)
+    choose_foreground(page, images["picture"])
+    open_advanced(page)
+    fill(page, frames=WATCHED_FRAMES, hold=0, width=640, height=426, format="mp4")
+    page.evaluate(WATCH)
+    started = time.monotonic()
+    render_button(page).click()
+    status = wait_final(page, 120_000)
+    seconds = time.monotonic() - started
+    seen = page.evaluate("window.seen")
+    yield {"page": page, "status": status, "seconds": seconds, **seen}
+    page.context.close()
+    assert not errors, errors
+
+
+WATCHED_FRAMES = 240  # a few seconds of rendering: several progress updates (one each 0.5 s)
+
+
+def test_the_progress_shows_a_percentage_and_an_eta_in_words(watched):
+    assert watched["status"] == "succeeded"
+    assert watched["seconds"] >= 2, f"the render took {watched['seconds']:.1f} s: too short"
+    texts = watched["texts"]
+    assert [t for t in texts if "less than a second" in t] == [], texts
+    assert any(re.search(r"\b\d{1,3}%", t) for t in texts), f"no percentage shown: {texts}"
+    assert any(" left" in t for t in texts), f"no time left shown: {texts}"
+
+
+def test_the_tab_title_shows_the_progress(watched):
+    titles = watched["titles"]
+    assert any(re.match(r"\d{1,3}% ", t) for t in titles), f"tab titles: {titles}"
+
+
+def test_announcements_at_milestones_only(watched):
+    live = watched["live"]
+    rate = len(live) / watched["seconds"]
+    said = f"{len(live)} announcements in {watched['seconds']:.1f} s ({rate:.1f} a second)"
+    assert len(live) <= 5, f"{said}: {live}"
 
 
 def test_delete_can_be_undone_then_happens(page, images, server_url):
@@ -722,13 +991,13 @@ def test_delete_can_be_undone_then_happens(page, images, server_url):
     job_id = answer.json()["id"]
     assert wait_job(page, server_url, job_id)["status"] == "succeeded"
     page.reload()
-    item = page.locator(f"#job-list [data-job-id='{job_id}']")
-    item.locator("[data-action='delete']").click()
+    item = library_item(page, job_id)
+    item_button(item, "Delete").click()
     item.wait_for(state="detached")
-    page.get_by_role("button", name="Undo").click()
+    present(page.get_by_role("button", name="Undo"), "Undo after Delete").click()
     item.wait_for()
     assert page.request.get(f"{server_url}/v1/jobs/{job_id}").status == 200
-    item.locator("[data-action='delete']").click()
+    item_button(item, "Delete").click()
     page.wait_for_function("() => !document.getElementById('toast').hidden")
     deadline = time.monotonic() + 15
     while page.request.get(f"{server_url}/v1/jobs/{job_id}").status != 404:
@@ -738,7 +1007,7 @@ def test_delete_can_be_undone_then_happens(page, images, server_url):
 
 def test_keyboard_only_flow(page, images):
     """Tab and Enter alone: choose a preset, set the frames, render, reach the result."""
-    page.locator("#f-foreground").set_input_files(images["foreground"])  # the OS picker's part
+    file_input(page, 0).set_input_files(images["foreground"])  # the OS picker's part
     page.locator("body").focus()
 
     def tab_to(predicate: str, limit: int = 80) -> None:
@@ -752,13 +1021,14 @@ def test_keyboard_only_flow(page, images):
 
     tab_to("el.dataset.preset === 'paper1'")
     page.keyboard.press("Enter")
-    tab_to("el.id === 'f-frames'")
+    tab_to("el.name === 'frames'")
     page.keyboard.press("Control+A")
     page.keyboard.type("3")
-    tab_to("el.id === 'submit'")
+    tab_to("el.type === 'submit'")
     page.keyboard.press("Enter")
     assert wait_final(page) == "succeeded"
-    assert page.evaluate("document.activeElement.id") == "result-panel"
+    focused = page.evaluate("document.activeElement.tagName + '#' + document.activeElement.id")
+    assert focused == "SECTION#result-panel", f"focus at the end of the render: {focused}"
     tab_to("el.id === 'play-toggle'")
     tab_to("el.id === 'thumb-strip'")
     page.keyboard.press("Home")
@@ -769,63 +1039,84 @@ def test_keyboard_only_flow(page, images):
     )
 
 
-# Defect 1: an outage is said, a cancel in it is kept and sent, the library comes back.
+# Defect 1: an outage is said, the reconnection says what happened, the library comes back by
+# itself; a cancel pressed in it is kept and sent. (The service process is really stopped.)
 
 
-def test_outage_banner_cancel_kept_and_reconnection(browser, images, tmp_path, page_errors):
+def start_long_render(page) -> str:
+    """Render 1900 frames of 1280 x 720 (minutes of work) and wait for it to run; its id."""
+    open_advanced(page)
+    fill(page, frames=1900, hold=0, width=1280, height=720)
+    render_button(page).click()
+    page.wait_for_function(
+        "() => document.getElementById('progress-panel').dataset.status === 'running'",
+        timeout=60_000,
+    )
+    return current_job_id(page)
+
+
+def test_an_outage_is_said_and_the_reconnection_says_what_happened(
+    browser, images, tmp_path, page_errors
+):
     service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
     service.start()
     try:
         page = new_page(browser, service.url, page_errors)
         choose_foreground(page, images["foreground"])
-        open_advanced(page)
-        fill(page, frames=1900, hold=0, width=1280, height=720)
-        render_button(page).click()
-        page.wait_for_function(
-            "() => document.getElementById('progress-panel').dataset.status === 'running'",
-            timeout=60_000,
-        )
-        job_id = current_job_id(page)
-        # A first outage: the service stops (its worker gives the job back) and comes back;
-        # the page says the render went back to the queue or started again.
+        job_id = start_long_render(page)
+        # The service stops (its worker gives the job back) and comes back; the page says the
+        # render went back to the queue or started again.
         service.stop()
         stopped = time.monotonic()
         banner = page.get_by_role("alert")
-        banner.wait_for(timeout=5_000)
+        expect(banner, "no alert within 5 s of the outage").to_be_visible(timeout=5_000)
         assert time.monotonic() - stopped < 5
         assert "Connection lost, retrying" in banner.text_content()
         service.start()
-        page.wait_for_function(
+        check(
+            page,
             "() => document.getElementById('connection-text').textContent"
             ".startsWith('Connection back')",
+            "the page does not say the connection is back",
             timeout=30_000,
         )
         back = page.locator("#connection-text").text_content()
         assert "queued again" in back or "started again from frame 0" in back, back
-        page.wait_for_function(
-            "() => document.getElementById('progress-panel').dataset.status === 'running'",
-            timeout=60_000,
-        )
-        # A second one, with a cancel pressed while the service is away.
-        service.stop()
-        page.get_by_text("Connection lost, retrying").wait_for(timeout=5_000)
-        axe_check(page, "outage")
-        page.get_by_role("button", name="Cancel this render").click()
-        page.wait_for_function(
-            "() => document.getElementById('progress-note').textContent"
-            ".includes('Cancel requested')"
-        )
-        service.start()
-        page.wait_for_function(
-            "() => document.getElementById('connection-text').textContent"
-            ".startsWith('Connection back')",
-            timeout=30_000,
-        )
-        assert "cancel was sent" in page.locator("#connection-text").text_content()
+        # The library lists the job again by itself (no Refresh pressed).
+        library_item(page, job_id).wait_for()
+        jobs_message = page.locator("#jobs-message").text_content()
+        assert "cannot be reached" not in jobs_message and "Could not" not in jobs_message
+        item_button(library_item(page, job_id), "Cancel").click()
         assert wait_final(page, 30_000) == "canceled"
-        assert service.job(job_id)["status"] == "canceled"
-        page.locator(f"#job-list [data-job-id='{job_id}']").wait_for()
-        assert "cannot be reached" not in page.locator("#jobs-message").text_content()
+        page.context.close()
+    finally:
+        service.stop()
+
+
+def test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back(
+    browser, images, tmp_path, page_errors
+):
+    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
+    service.start()
+    try:
+        page = new_page(browser, service.url, page_errors)
+        choose_foreground(page, images["foreground"])
+        job_id = start_long_render(page)
+        service.stop()
+        # The progress's own Cancel button, pressed while the service is away.
+        cancel = page.get_by_role("button", name=re.compile(r"^Cancel this"))
+        present(cancel, "Cancel button in the progress").click()
+        service.start()
+        # Sent when the service answers again: the job ends canceled, not rendered again.
+        deadline = time.monotonic() + 30
+        while (job := service.job(job_id))["status"] not in FINAL:
+            if time.monotonic() > deadline:
+                break
+            time.sleep(0.25)  # polling interval of the status condition
+        assert job["status"] == "canceled", f"the cancel was dropped: the job is {job['status']}"
+        assert wait_final(page, 30_000) == "canceled"
+        assert "cancel was sent" in page.locator("#connection-text").text_content()
+        axe_check(page, "after the outage")
         page.context.close()
     finally:
         service.stop()
@@ -836,13 +1127,13 @@ def test_screenshots_of_a_finished_render(browser, server_url, images, page_erro
     (test-output/web/; with OVERTURE_UPDATE_SCREENSHOT=1 also docs/screenshots/)."""
     page = new_page(browser, server_url, page_errors)
     choose_foreground(page, REPO / "examples" / "garden.jpg")
-    page.get_by_role("button", name=re.compile("^Smooth slide")).click()
+    present(page.get_by_role("button", name=re.compile("^Smooth slide")), "Smooth slide").click()
     fill(page, frames=12, hold=6, fps=12, background_color="#1d2733")
     render_button(page).click()
     assert wait_final(page) == "succeeded"
     page.wait_for_function("() => document.getElementById('result-video').readyState >= 2")
     job_id = current_job_id(page)
-    page.get_by_role("option", name="Frame 18 of 18").wait_for()
+    page.get_by_label("Frame 18 of 18").wait_for()
     page.evaluate("() => document.activeElement.blur()")
     shots = {"desktop.png": page}
     phone = new_page(browser, server_url, page_errors, width=375, height=812)
@@ -865,6 +1156,9 @@ def test_screenshots_of_a_finished_render(browser, server_url, images, page_erro
     page.context.close()
 
 
+# Defect 10: the library pages (six at a time), with the file names.
+
+
 def test_the_library_pages(page, images, server_url):
     for k in range(7):
         answer = page.request.post(
@@ -880,9 +1174,14 @@ def test_the_library_pages(page, images, server_url):
         )
         assert answer.status == 202, answer.text()
     page.reload()
-    page.wait_for_function("() => document.querySelectorAll('#job-list .job-name').length === 6")
+    check(
+        page,
+        "() => document.querySelectorAll('#job-list > li').length === 6",
+        "the library does not show a page of six",
+        actual="document.querySelectorAll('#job-list > li').length + ' entries'",
+    )
     first = page.locator("#job-list .job-name").all_text_contents()
-    assert first[:6] == [f"page-{k}.png" for k in range(6, 0, -1)]
+    assert first[:6] == [f"page-{k}.png" for k in range(6, 0, -1)], first
     assert page.get_by_role("button", name="Newer").is_hidden()
     page.get_by_role("button", name="Older").click()
     page.wait_for_function("() => document.getElementById('library').dataset.page === '2'")
