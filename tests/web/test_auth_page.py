@@ -5,7 +5,6 @@ follows the event stream through the job's signed links (an element sends no hea
 from __future__ import annotations
 
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -14,7 +13,10 @@ from pathlib import Path
 
 import httpx
 import pytest
+from playwright.sync_api import expect
 from waiting import free_port, wait_for
+
+from .test_browser import SHORT, choose_foreground, fill, open_advanced, render_button, wait_final
 
 pytestmark = pytest.mark.browser
 REPO = Path(__file__).resolve().parents[2]
@@ -74,23 +76,18 @@ def test_the_page_asks_for_a_key_once_and_plays_through_signed_links(
         )
         page.goto("/")
         dialog = page.get_by_role("dialog", name="API key")
-        dialog.wait_for()
+        expect(dialog, "the page does not ask for an API key").to_be_visible(timeout=SHORT)
         dialog.get_by_label("Key").fill(key)
         dialog.get_by_label("Remember on this device").check()
         dialog.get_by_role("button", name="Use this key").click()
         dialog.wait_for(state="detached")
         assert page.evaluate("() => localStorage.getItem('overture-api-key')") == key
-        page.locator("#f-foreground").set_input_files(images["picture"])
-        form = page.locator("#job-form")
-        form.get_by_label("Skew frames").fill("3")
-        form.get_by_label("Held frames").fill("1")
-        page.evaluate("document.getElementById('advanced').open = true")
-        form.get_by_label("Thumbnail width").fill("48")
-        page.get_by_role("button", name=re.compile("^Render")).click()
-        page.wait_for_function(
-            "() => document.getElementById('progress-panel').dataset.status === 'succeeded'",
-            timeout=60_000,
-        )
+        choose_foreground(page, images["picture"])
+        fill(page, frames=3, hold=1)
+        open_advanced(page)
+        fill(page, thumbnail_width=48)
+        render_button(page).click()
+        assert wait_final(page) == "succeeded"
         page.wait_for_function("() => document.getElementById('result-video').readyState >= 1")
         src = page.locator("#result-video").evaluate("(v) => v.currentSrc")
         assert "signature=" in src and src.endswith("&inline=1")

@@ -873,8 +873,10 @@ def test_no_layout_shift_at_820_px(browser, server_url, images, page_errors):
 
 def test_dark_theme_and_reduced_motion(browser, server_url, page_errors):
     page = new_page(browser, server_url, page_errors, color_scheme="dark", reduced_motion="reduce")
-    bg = css_rgb(page.evaluate("getComputedStyle(document.body).backgroundColor"))
-    assert relative_luminance(bg) < 0.05, f"no dark theme: the page's background is {bg}"
+    # What the eye sees: most of the screen is dark (a transparent body is not black).
+    shot = np.asarray(Image.open(io.BytesIO(page.screenshot())).convert("RGB"))
+    median = tuple(int(v) for v in np.median(shot.reshape(-1, 3), axis=0))
+    assert relative_luminance(median) < 0.05, f"no dark theme: the screen is mostly {median}"
     assert page.locator("#preview-canvas").get_attribute("data-playing") == "false"
     axe_check(page, "empty (dark)")
     page.context.close()
@@ -902,9 +904,13 @@ def test_axe_empty_and_rendering_states_and_a_cancel_from_the_library(page, imag
     shown = page.locator("body").inner_text()
     stale = re.findall(r"[^\n]*\bqueued\b[^\n]*", shown, flags=re.IGNORECASE)
     assert stale == [], f"words of a queued job after its cancel: {stale}"
+    # One consistent cancel: the progress (where the bar is) stays and says it, as its own
+    # Cancel button does.
     check(
         page,
-        "() => document.getElementById('progress-note')?.textContent.includes('canceled')",
+        """() => { const panel = document.querySelector('[role=progressbar], progress')
+                       ?.closest('section');
+                   return !!panel && !panel.hidden && /canceled/i.test(panel.innerText); }""",
         "the progress does not say the render was canceled",
     )
 
