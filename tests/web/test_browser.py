@@ -1128,6 +1128,40 @@ def test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back(
         service.stop()
 
 
+def test_the_library_lists_its_jobs_again_by_itself_after_an_outage(
+    browser, images, tmp_path, page_errors
+):
+    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
+    service.start()
+    try:
+        page = new_page(browser, service.url, page_errors)
+        choose_foreground(page, images["foreground"])
+        job_id = start_long_render(page)
+        service.stop()
+        # The library's Cancel, pressed while the service is away, has the list asked for.
+        item_button(library_item(page, job_id), "Cancel").click()
+        message = "() => document.getElementById('jobs-message').textContent"
+        check(
+            page,
+            f"() => /could not|cannot be reached/i.test(({message})())",
+            "the library does not say it cannot list the jobs while the service is away",
+            timeout=10_000,
+            actual=f"({message})()",
+        )
+        service.start()
+        check(
+            page,
+            f"""() => !/could not|cannot be reached/i.test(({message})())
+                      && !!document.querySelector("#job-list [data-job-id='{job_id}']")""",
+            "the library still cannot list the jobs with the service back (no Refresh pressed)",
+            timeout=30_000,
+            actual=f"({message})()",
+        )
+        page.context.close()
+    finally:
+        service.stop()
+
+
 def test_screenshots_of_a_finished_render(browser, server_url, images, page_errors):
     """The README's pictures: a finished render at 1440 x 900 and on a 375 x 812 phone
     (test-output/web/; with OVERTURE_UPDATE_SCREENSHOT=1 also docs/screenshots/)."""
