@@ -379,13 +379,17 @@ def test_fast_clicks_make_one_job_with_an_idempotency_key(finished, server_url):
 # one Tab stop with the arrow keys inside.
 
 
-def test_focus_follows_the_render_and_the_strip_is_one_tab_stop(finished):
+def test_focus_follows_the_render(finished):
     page = finished["page"]
     assert finished["focus_after_submit"], "focus did not move to the progress on Render"
     assert page.evaluate("document.activeElement.id") == "result-panel", (
         "focus is not on the result at the end: "
         + page.evaluate("document.activeElement.tagName + '#' + document.activeElement.id")
     )
+
+
+def test_the_frame_strip_is_one_tab_stop_with_arrow_keys(finished):
+    page = finished["page"]
     strip = page.locator("#thumb-strip")
     tabbable = page.evaluate(
         """() => [...document.querySelectorAll('#thumb-strip, #thumb-strip *')]
@@ -420,16 +424,6 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
     )
     video = page.locator("#result-video")
     assert video.evaluate("(v) => v.paused && v.loop")
-    # The job's poster (links.poster): the whole picture, never the background alone.
-    # (its signed link: the page uses the job's signed_links for every medium)
-    poster = video.get_attribute("poster")
-    assert poster, "the video has no poster"
-    assert poster.split("?")[0].endswith(f"/v1/jobs/{finished['job_id']}/poster")
-    picture = np.asarray(
-        Image.open(io.BytesIO(page.request.get(poster).body())).convert("RGB")
-    ).astype(int)
-    background = np.abs(picture - np.array([0x20, 0x28, 0x30])).sum(axis=-1) < 24
-    assert background.mean() < 0.5, f"the poster is {background.mean():.0%} background"
     present(page.get_by_role("button", name="Previous frame"), "Previous frame button").click()
     page.wait_for_function(
         "() => Math.abs(document.getElementById('result-video').currentTime - 2.5 / 12) < 0.01"
@@ -446,6 +440,20 @@ def test_the_result_rests_on_the_poster_frame_and_has_its_controls(finished, ser
         page.get_by_role("link", name=re.compile("^Download")).click()
     assert download.value.suggested_filename == "chelsea-overture.mp4"
     assert Path(download.value.path()).stat().st_size > 0
+
+
+def test_the_video_poster_is_the_whole_picture(finished):
+    """The job's poster (links.poster, by its signed link: the page uses the job's
+    signed_links for every medium): the whole picture, never the background alone."""
+    page = finished["page"]
+    poster = page.locator("#result-video").get_attribute("poster")
+    assert poster, "the video has no poster"
+    assert poster.split("?")[0].endswith(f"/v1/jobs/{finished['job_id']}/poster")
+    picture = np.asarray(
+        Image.open(io.BytesIO(page.request.get(poster).body())).convert("RGB")
+    ).astype(int)
+    background = np.abs(picture - np.array([0x20, 0x28, 0x30])).sum(axis=-1) < 24
+    assert background.mean() < 0.5, f"the poster is {background.mean():.0%} background"
 
 
 # Defect 9: the strip is drawn from the sprite sheet, not one request per frame.
@@ -485,7 +493,7 @@ def test_progress_has_a_percentage_in_the_bar_and_the_title(finished):
 # these settings" restores the spec and the images.
 
 
-def test_library_items_and_edit_these_settings(finished):
+def test_library_items_show_a_picture_and_the_file_name(finished):
     page = finished["page"]
     item = library_item(page, finished["job_id"])
     item.wait_for()
@@ -501,6 +509,9 @@ def test_library_items_and_edit_these_settings(finished):
     )
     assert picture.evaluate("(i) => i.naturalWidth > 0")
     assert item.locator(".status").text_content() == "Done"
+
+
+def test_each_status_has_its_own_colour(page):
     colours = page.evaluate(
         """() => Object.fromEntries(['queued', 'running', 'succeeded', 'failed', 'canceled']
               .map((s) => { const e = document.createElement('span');
@@ -508,6 +519,10 @@ def test_library_items_and_edit_these_settings(finished):
                   const c = getComputedStyle(e).color; e.remove(); return [s, c]; }))"""
     )
     assert len(set(colours.values())) == 5, f"statuses that look alike: {colours}"
+
+
+def test_edit_these_settings_restores_the_job(finished):
+    page = finished["page"]
     fill(page, frames=9)
     present(
         page.get_by_role("button", name="Edit these settings"), "Edit these settings button"
@@ -600,7 +615,7 @@ def test_a_field_out_of_range_is_refused_in_plain_words(make_page, images):
     assert "thumbnail_width" not in text and "integer" not in text, text
 
 
-def test_service_refusals_are_shown_in_plain_words(make_page, images):
+def test_a_file_that_is_not_a_picture_is_refused_in_plain_words(make_page, images):
     page = make_page(1440, 900)
     file_input(page, 0).set_input_files(images["bad"])
     render_button(page).click()
@@ -613,8 +628,13 @@ def test_service_refusals_are_shown_in_plain_words(make_page, images):
     )
     error = page.locator("#error-foreground")
     assert "is not a picture the service can read" in error.text_content()
+
+
+def test_a_picture_too_large_is_refused_in_plain_words(make_page, images):
+    page = make_page(1440, 900)
     choose_foreground(page, images["huge"])
     render_button(page).click()
+    words = "() => document.getElementById('error-foreground').textContent"
     check(
         page,
         "() => document.getElementById('error-foreground').textContent.includes('megapixels')",
@@ -961,11 +981,15 @@ def watched(browser, server_url, images):
 WATCHED_FRAMES = 240  # a few seconds of rendering: several progress updates (one each 0.5 s)
 
 
-def test_the_progress_shows_a_percentage_and_an_eta_in_words(watched):
+def test_the_eta_never_says_about_less_than_a_second(watched):
     assert watched["status"] == "succeeded"
     assert watched["seconds"] >= 2, f"the render took {watched['seconds']:.1f} s: too short"
     texts = watched["texts"]
     assert [t for t in texts if "less than a second" in t] == [], texts
+
+
+def test_the_progress_shows_a_percentage_and_the_time_left(watched):
+    texts = watched["texts"]
     assert any(re.search(r"\b\d{1,3}%", t) for t in texts), f"no percentage shown: {texts}"
     assert any(" left" in t for t in texts), f"no time left shown: {texts}"
 
