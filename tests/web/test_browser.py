@@ -5,7 +5,152 @@ preview of the whole overture, pick a preset card, render, trust the progress (t
 outage: the service process is really stopped and started again), play the result, browse its
 frames, download it, edit its settings again, and keep a library; with the keyboard alone, on
 a phone, in the dark theme; axe-core finds no serious or critical violation in each state.
-One service and one browser serve every test but the outage's (which needs its own process).
+One service and one browser serve every test but the outages' (each needs its own process).
+
+The helpers find what a person finds: the file inputs (``input[type=file]``), the fields by
+their labels (FIELD_LABELS: the new words, then the old page's), the Render button by its role
+and a name starting with "Render", the progress bar by its role; a control a page lacks fails
+an explicit check naming it (``present``, ``check``), not a locator's timeout.
+
+Each defect of issue 14 and its test. "Old" is the page before the fix (service/static of
+f622176, copied over service/static and served by today's service: the page's routes, / and
+/static/{name}, are the same, and so is the JSON API it uses; the old page has no auth.js).
+Every test passes on the new page (2ba59c0 and later). Run:
+``.venv/bin/python -m pytest tests/web/test_browser.py -q -p no:cacheprovider``.
+
+=====  ====================================================================================
+Part   Test: what it checks; old page: FAILED on
+=====  ====================================================================================
+1      A server outage is invisible ("Queued: 0 of 1510 frames", its Cancel kept, never
+       "connection lost")
+       test_an_outage_is_said_and_the_reconnection_says_what_happened: role=alert "Connection
+       lost, retrying" within 5 s of the stop; old: "no alert within 5 s of the outage"
+1      The job re-renders from frame 0 after the restart with no notice
+       the same test, once the service is back: "Connection back: ... queued again" or
+       "... started again from frame 0"; old: not reached (the alert fails first)
+1      A cancel pressed during the outage is silently dropped
+       test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back: the job is
+       canceled at the service after the restart; old: "the cancel was dropped: the job is
+       running"
+1      The recent-jobs list shows "Could not list the jobs" until Refresh is clicked
+       test_the_library_lists_its_jobs_again_by_itself_after_an_outage: no failure words and
+       the job listed, within 30 s of the restart, no Refresh; old: "the library still cannot
+       list the jobs with the service back" (shows "Could not list the jobs: ...")
+2      On a phone the progress panel is below the screen after Render
+       test_phone_progress_in_view_after_render (375 x 812): the progressbar in the viewport,
+       above the Render button; old: "the progress bar is not in view" (top 1033 px)
+2      On a phone the preview sits under the whole form
+       test_phone_shows_the_preview_first_and_render_in_reach: the preview above the form;
+       old: "the preview (y 2426) is under the form"
+3      Focus falls to <body> when Render is pressed
+       test_focus_follows_the_render: focus lands on what holds the progressbar; old: "focus
+       did not move to the progress on Render"
+3      Nothing takes focus when the job ends
+       test_keyboard_only_flow (and test_focus_follows_the_render after its first check):
+       focus on the result panel; old: "focus at the end of the render: BODY#"
+3      The frame strip has one Tab stop per frame
+       test_the_frame_strip_is_one_tab_stop_with_arrow_keys: one tabbable element, Home /
+       ArrowRight / End select frames; old: "the frame strip has 6 Tab stops"
+4      The finished video shows the background alone at rest (frame 0 of an in overture)
+       test_the_result_rests_on_the_poster_frame_and_has_its_controls: currentTime in frame
+       4 of 6 (0 degrees); old: "the video at rest is not on the poster frame" (currentTime 0)
+4      The first thumbnails look blank
+       test_the_video_poster_is_the_whole_picture: a poster, the job's, under half of it the
+       background colour; test_library_items_show_a_picture_and_the_file_name: the entry's
+       picture (the poster); old: "the video has no poster"
+5      The ETA underestimates by about two times and stalls
+       the service's: tests/service/test_eta.py (weights per format, the exact ETA of a
+       render costing what the weights say); no page test
+5      No percentage anywhere
+       test_progress_has_a_percentage_in_the_bar_and_the_title: aria-valuenow 100 and
+       "100%" at the end; old: "the progress bar gives no percentage" (aria-valuenow None);
+       test_the_progress_shows_a_percentage_and_the_time_left (a watched 240-frame render);
+       old: "no percentage shown"
+5      "about less than a second left"
+       test_the_eta_never_says_about_less_than_a_second: no progress text of the watched
+       render says it; old: the list held "Rendering: 217 of 240 frames, about less than a
+       second left." (it depends on an update coming in the last second: it did each run)
+5      The tab title never shows progress
+       test_the_tab_title_shows_the_progress: a title "NN% · ..." while rendering (and
+       "Done" at the end, test_progress_has_a_percentage_in_the_bar_and_the_title); old:
+       "tab titles: ['Overture: skew transition videos']"
+6      Only the first invalid field is reported (frames=1, hold=-1, fps=0)
+       test_the_service_reports_every_invalid_field_at_once (the service's part: a 422 with
+       three errors; page-independent, passes with either page) and
+       test_every_invalid_field_is_reported_at_once_without_an_upload (three errors, each at
+       its field, a summary of three); old: fails first on "no check in the browser" below
+6      There is no check in the browser
+       test_every_invalid_field_is_reported_at_once_without_an_upload: no POST before the
+       fields are marked; old: "the page uploaded before checking the fields"
+6      The summary reads "0 lead + 1 skew + -1 hold = 0 frames"
+       test_the_frame_summary_never_adds_up_invalid_numbers; old: "the frame summary adds
+       up the invalid numbers" (it shows "0 lead + 1 skew + -1 hold = 0 frames.")
+7      "thumbnail_width must be an integer 16..1024"
+       test_a_field_out_of_range_is_refused_in_plain_words: "Thumbnail width must be a whole
+       number of pixels from 16 to 1024"; old: shows "thumbnail_width 8 is outside the limits
+       16..1024"
+7      "10000000000 pixels is over the limit of 8294400"
+       test_a_picture_too_large_is_refused_in_plain_words: "The video would be 4000 x 2100
+       pixels ... megapixels"; old: "a picture over the size limit is not refused in plain
+       words" (the service's "... pixels is over the limit ...")
+7      (the same for a file that is not a picture)
+       test_a_file_that_is_not_a_picture_is_refused_in_plain_words; old: shows "the
+       foreground is not a usable image: not a supported image (JPEG, ...): cannot identify
+       image file"
+8      Two quick clicks made two identical jobs
+       test_fast_clicks_make_one_job_with_an_idempotency_key (two clicks and a submit); old:
+       "2 jobs sent for one render"
+8      Delete has no confirmation or undo
+       test_delete_can_be_undone_then_happens; old: "the page has no Undo after Delete"
+8      Cancelling the current job from the recent list leaves "Job ... queued." on screen
+       test_axe_empty_and_rendering_states_and_a_cancel_from_the_library: no "queued" words
+       on the page, the progress stays and says canceled; old: "words of a queued job after
+       its cancel: ['Job ... queued.']"; in a run where the job's stream brings the
+       cancel before the DELETE's answer: "the progress does not say the render was
+       canceled" (the old page hides the progress)
+9      Every thumbnail is requested at once although a sprite sheet exists
+       test_the_strip_comes_from_the_sprite_sheet: no /thumbnails/{k} request, the tiles
+       from sprite.jpg; old: "6 thumbnails requested one by one"
+10     Reopening a job doesn't restore its settings
+       test_edit_these_settings_restores_the_job: frames, hold, fps, colour and the image
+       back; old: "the page has no Edit these settings button"
+10     Recent jobs are hard to tell apart (no picture, no file name)
+       test_library_items_show_a_picture_and_the_file_name; old: "the library's entry does
+       not name the file" (it reads "succeeded mp4 · vertical · in · 6 frames (...)")
+10     Canceled and queued look alike
+       test_each_status_has_its_own_colour: five statuses, five colours; old: "statuses that
+       look alike" (queued and canceled the same)
+10     (paging: "A library, not a log")
+       test_the_library_pages: six a page, Older / Newer; old: "the library does not show a
+       page of six" (13 entries)
+11     Menu labels are cut off ("vertical (m' = m ·")
+       test_menu_labels_fit; old: "menu labels cut off: axis: vertical (m' = m + n tan φ),
+       ..."
+11     The focus ring is about 2:1 against white
+       test_the_focus_ring_has_3_to_1_contrast; old: "the focus ring is 1.88:1 against --bg"
+11     The skip link goes nowhere
+       test_the_skip_link_moves_focus_to_the_preview: Enter on it focuses the preview's
+       section; old: "the skip link goes nowhere: focus stays on BODY#"
+11     aria-live announces twice a second
+       test_live_regions_are_the_announcer_and_the_banner; old: "live regions:
+       [preset-note, frame-summary, general-message, progress-text, jobs-message]";
+       test_announcements_at_milestones_only (the watched render, at most 5); old: "19
+       announcements in 7.6 s (2.5 a second)"
+11     A file dropped outside the two drop zones makes the browser leave the page
+       test_a_file_dropped_or_pasted_anywhere_is_taken (dropped on the header; then on the
+       background's place; then pasted); old: "a file dropped on the page's header (outside
+       the drop zones) is not taken"
+=====  ====================================================================================
+
+The tests of "What it should be" (no numbered defect) fail on the old page too, each on its
+first check: test_preview_frame_equals_the_engines (3 cases: "the page has no scrubber of the
+preview's frames"), test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops ("the
+preview plays None frames"), test_presets_are_cards_with_a_selected_state ("0 preset cards"),
+test_no_layout_shift_at_820_px (0.078, over 0.05), test_dark_theme_and_reduced_motion ("the
+screen is mostly (244, 245, 247)"), test_screenshots_of_a_finished_render ("the page has no
+Smooth slide"), tests/web/test_auth_page.py ("the page does not ask for an API key"). Two pass
+on the old page: test_axe_finished (the issue: axe found nothing on it) and
+test_the_service_reports_every_invalid_field_at_once (the service's, not the page's).
 """
 
 from __future__ import annotations
