@@ -609,10 +609,13 @@ def test_the_strip_comes_from_the_sprite_sheet(finished):
     thumbs = [u for u in finished["requests"] if re.search(r"/thumbnails/\d+$", u)]
     # (the poster has its own link)
     assert thumbs == [], f"{len(thumbs)} thumbnails requested one by one"
-    page.wait_for_function(
-        "() => performance.getEntriesByType('resource').some((e) => e.name.includes('/sprite.jpg'))"
-    )
     assert page.locator("#thumb-strip").get_attribute("data-source") == "sprite"
+    # The sheet itself was fetched (the page's requests, seen by the browser's network; the
+    # resource timing buffer of a long-lived page may be full).
+    deadline = time.monotonic() + 15
+    while not any("/sprite.jpg" in u for u in finished["requests"]):
+        assert time.monotonic() < deadline, "the sprite sheet was never fetched"
+        time.sleep(0.2)  # polling interval of the request condition
     tile = page.get_by_role("option", name="Frame 2 of 6")
     assert "sprite.jpg" in tile.evaluate("(t) => t.style.backgroundImage")
 
