@@ -68,8 +68,9 @@ Part   Test: what it checks; old page: FAILED on
        old: "no percentage shown"
 5      "about less than a second left"
        test_the_eta_never_says_about_less_than_a_second: no progress text of the watched
-       render says it; old: the list held "Rendering: 217 of 240 frames, about less than a
-       second left." (it depends on an update coming in the last second: it did each run)
+       render says it; old: the list held "Rendering: 204 of 240 frames, about less than a
+       second left." (it needs an update in the last second of the render: one came in each
+       of the three runs on the old page)
 5      The tab title never shows progress
        test_the_tab_title_shows_the_progress: a title "NN% · ..." while rendering (and
        "Done" at the end, test_progress_has_a_percentage_in_the_bar_and_the_title); old:
@@ -105,9 +106,9 @@ Part   Test: what it checks; old page: FAILED on
 8      Cancelling the current job from the recent list leaves "Job ... queued." on screen
        test_axe_empty_and_rendering_states_and_a_cancel_from_the_library: no "queued" words
        on the page, the progress stays and says canceled; old: "words of a queued job after
-       its cancel: ['Job ... queued.']"; in a run where the job's stream brings the
-       cancel before the DELETE's answer: "the progress does not say the render was
-       canceled" (the old page hides the progress)
+       its cancel: ['Job ... queued.']" when the DELETE's answer comes before the stream's
+       canceled update, else (a race of the old page; each happened once in three runs) "the
+       progress does not say the render was canceled" (the old page hides the progress)
 9      Every thumbnail is requested at once although a sprite sheet exists
        test_the_strip_comes_from_the_sprite_sheet: no /thumbnails/{k} request, the tiles
        from sprite.jpg; old: "6 thumbnails requested one by one"
@@ -130,12 +131,12 @@ Part   Test: what it checks; old page: FAILED on
        test_the_focus_ring_has_3_to_1_contrast; old: "the focus ring is 1.88:1 against --bg"
 11     The skip link goes nowhere
        test_the_skip_link_moves_focus_to_the_preview: Enter on it focuses the preview's
-       section; old: "the skip link goes nowhere: focus stays on BODY#"
+       section; old: "the skip link goes nowhere (BODY#)"
 11     aria-live announces twice a second
        test_live_regions_are_the_announcer_and_the_banner; old: "live regions:
        [preset-note, frame-summary, general-message, progress-text, jobs-message]";
-       test_announcements_at_milestones_only (the watched render, at most 5); old: "19
-       announcements in 7.6 s (2.5 a second)"
+       test_announcements_at_milestones_only (the watched render, at most 5); old: "13
+       announcements in 4.5 s (2.9 a second)" (19 in 7.6 s in another run)
 11     A file dropped outside the two drop zones makes the browser leave the page
        test_a_file_dropped_or_pasted_anywhere_is_taken (dropped on the header; then on the
        background's place; then pasted); old: "a file dropped on the page's header (outside
@@ -146,10 +147,10 @@ The tests of "What it should be" (no numbered defect) fail on the old page too, 
 first check: test_preview_frame_equals_the_engines (3 cases: "the page has no scrubber of the
 preview's frames"), test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops ("the
 preview plays None frames"), test_presets_are_cards_with_a_selected_state ("0 preset cards"),
-test_no_layout_shift_at_820_px (0.078, over 0.05), test_dark_theme_and_reduced_motion ("the
-screen is mostly (244, 245, 247)"), test_screenshots_of_a_finished_render ("the page has no
-Smooth slide"), tests/web/test_auth_page.py ("the page does not ask for an API key"). Two pass
-on the old page: test_axe_finished (the issue: axe found nothing on it) and
+test_no_layout_shift_at_820_px (0.078, over 0.05), test_dark_theme_and_reduced_motion ("no
+dark theme: the screen is mostly (245, 246, 255)"), test_screenshots_of_a_finished_render
+("the page has no Smooth slide"), tests/web/test_auth_page.py ("the page does not ask for an
+API key"). Two pass on the old page: test_axe_finished (the issue: axe found nothing on it) and
 test_the_service_reports_every_invalid_field_at_once (the service's, not the page's).
 """
 
