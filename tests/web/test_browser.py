@@ -23,11 +23,12 @@ Part   Test: what it checks; old page: FAILED on
 =====  ====================================================================================
 1      A server outage is invisible ("Queued: 0 of 1510 frames", its Cancel kept, never
        "connection lost")
-       test_an_outage_is_said_and_the_reconnection_says_what_happened: role=alert "Connection
-       lost, retrying" within 5 s of the stop; old: "no alert within 5 s of the outage"
+       test_an_outage_is_said_within_5_s: role=alert "Connection lost, retrying" within 5 s
+       of the stop, "Connection back" after; old: "no alert within 5 s of the outage"
 1      The job re-renders from frame 0 after the restart with no notice
-       the same test, once the service is back: "Connection back: ... queued again" or
-       "... started again from frame 0"; old: not reached (the alert fails first)
+       test_the_reconnection_says_what_happened_to_the_render: once the service is back the
+       page says "queued again" or "started again from frame 0"; old: "the page does not say
+       what happened to the render in the outage"
 1      A cancel pressed during the outage is silently dropped
        test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back: the job is
        canceled at the service after the restart; old: "the cancel was dropped: the job is
@@ -1234,17 +1235,13 @@ def start_long_render(page) -> str:
     return current_job_id(page)
 
 
-def test_an_outage_is_said_and_the_reconnection_says_what_happened(
-    browser, images, tmp_path, page_errors
-):
+def test_an_outage_is_said_within_5_s(browser, images, tmp_path, page_errors):
     service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
     service.start()
     try:
         page = new_page(browser, service.url, page_errors)
         choose_foreground(page, images["foreground"])
         job_id = start_long_render(page)
-        # The service stops (its worker gives the job back) and comes back; the page says the
-        # render went back to the queue or started again.
         service.stop()
         stopped = time.monotonic()
         banner = page.get_by_role("alert")
@@ -1259,14 +1256,47 @@ def test_an_outage_is_said_and_the_reconnection_says_what_happened(
             "the page does not say the connection is back",
             timeout=30_000,
         )
-        back = page.locator("#connection-text").text_content()
-        assert "queued again" in back or "started again from frame 0" in back, back
         # The library lists the job again by itself (no Refresh pressed).
-        library_item(page, job_id).wait_for()
-        jobs_message = page.locator("#jobs-message").text_content()
-        assert "cannot be reached" not in jobs_message and "Could not" not in jobs_message
+        check(
+            page,
+            f"""() => !/could not|cannot be reached/i.test(
+                          document.getElementById('jobs-message').textContent)
+                      && !!document.querySelector("#job-list [data-job-id='{job_id}']")""",
+            "the library does not list the jobs again by itself",
+            timeout=15_000,
+        )
         item_button(library_item(page, job_id), "Cancel").click()
         assert wait_final(page, 30_000) == "canceled"
+        page.context.close()
+    finally:
+        service.stop()
+
+
+def test_the_reconnection_says_what_happened_to_the_render(browser, images, tmp_path, page_errors):
+    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
+    service.start()
+    try:
+        page = new_page(browser, service.url, page_errors)
+        choose_foreground(page, images["foreground"])
+        job_id = start_long_render(page)
+        failed: list[str] = []
+        page.on("requestfailed", lambda r: failed.append(r.url))
+        # The service stops (its worker gives the job back) and, once the page has met the
+        # outage (a request of its failed), comes back.
+        service.stop()
+        deadline = time.monotonic() + 15
+        while not failed:
+            assert time.monotonic() < deadline, "the page asked nothing of the stopped service"
+            page.wait_for_timeout(200)  # polling interval of the failed-request condition
+        service.start()
+        check(
+            page,
+            "() => /queued again|started again from frame 0/.test(document.body.innerText)",
+            "the page does not say what happened to the render in the outage (queued again, "
+            "started again from frame 0)",
+            timeout=30_000,
+        )
+        service.client.delete(f"/v1/jobs/{job_id}")  # the worker is free for the next test
         page.context.close()
     finally:
         service.stop()
