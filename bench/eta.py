@@ -62,6 +62,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "axis": "horizontal",
     },  # fmt: skip
 }
+DEFAULT = next(iter(CONFIGS))
 SHARES = (0.25, 0.5, 0.75)
 #: Reports from a quarter on with less than this left are not in the "largest error" column.
 MIN_LEFT = 1.0
@@ -121,12 +122,8 @@ def clock_of(run: Run, weights: tuple[float, ...] | None = None, finish: float |
 
 
 def ours_at(run: Run, index: int, clock: eta.RenderClock) -> float:
-    """The clock's seconds left at report ``index``: it is fed the reports that matter to it
-    (the first, the first of the hold's repeats, the last), as if fed all of them."""
-    marks = run.marks[: index + 1]
-    fed = [marks[0]]
-    fed += [m for m in marks[1:-1] if m[1] > clock.repeats_from][:1]
-    for at, done in [*fed, marks[-1]]:
+    """The clock's seconds left at report ``index``, fed every report up to it."""
+    for at, done in run.marks[: index + 1]:
         clock.report(done, at)
     return clock.seconds_left() or 0.0
 
@@ -209,7 +206,7 @@ def fit(runs: list[Run]) -> None:
                 [b / 20 for b in range(1, 21)],
                 [0.0, 0.25, 0.5, 0.75, 1.0],
                 [r / 50 for r in range(76)],
-                [0.0, 0.5, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
+                [0.0, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
             )
         )
     )
@@ -237,7 +234,13 @@ def fit(runs: list[Run]) -> None:
             marks = run.marks
             first_at, first_done = marks[0]
             total_weight = weight(run.total)
-            points = [j for j in (index_at(run, s) for s in SHARES) if j is not None]
+            # The quarter, half and three quarters of the benchmark's overture, and of the
+            # others where at least MIN_LEFT is left; every report from a quarter on too.
+            points = [
+                j
+                for j in (index_at(run, s) for s in SHARES)
+                if j is not None and (run.config == DEFAULT or run.end - marks[j][0] >= MIN_LEFT)
+            ]
             extra = [
                 j
                 for j, (at, done) in enumerate(marks)
@@ -295,7 +298,7 @@ def main() -> None:
     parser.add_argument("--fit", action="store_true", help="fit service.eta.COSTS to the runs")
     args = parser.parse_args()
     keys = args.formats.split(",")
-    configs = list(CONFIGS) if args.configs == "all" else list(CONFIGS)[:1]
+    configs = list(CONFIGS) if args.configs == "all" else [DEFAULT]
     if args.load:
         runs = [Run(**row) for row in json.loads(args.load.read_text())]
         runs = [r for r in runs if r.key in keys and r.config in configs]

@@ -62,17 +62,17 @@ class FrameCosts:
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
 #: first), fitted by ``bench/eta.py --fit`` to renders of ``examples/garden.jpg``.
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.45, repeat=0.14, finish=1.0),
-    "mp4/hevc": FrameCosts(base=0.35, repeat=0.3, finish=1.0),
-    "mp4/av1": FrameCosts(base=0.35, repeat=0.05, finish=1.0),
-    "webm": FrameCosts(base=0.0, repeat=1.0, finish=1.0),
-    "gif": FrameCosts(base=0.25, repeat=0.04, finish=1.0),
-    "avi": FrameCosts(base=0.3, repeat=0.26, finish=1.0),
-    "zip": FrameCosts(base=0.25, repeat=0.02, finish=1.0),
-    "frames": FrameCosts(base=0.25, repeat=0.02, finish=1.0),
-    "mov": FrameCosts(base=0.75, repeat=0.84, finish=1.0),
-    "apng": FrameCosts(base=0.1, repeat=0.1, finish=1.0),
-    "webp": FrameCosts(base=0.35, repeat=1.0, finish=1.0),
+    "mp4": FrameCosts(base=0.35, reach=0.25, repeat=0.02, finish=0.1),
+    "mp4/hevc": FrameCosts(base=0.70, reach=1.00, repeat=0.32, finish=2.0),
+    "mp4/av1": FrameCosts(base=1.00, reach=0.00, repeat=0.16, finish=3.0),
+    "webm": FrameCosts(base=0.15, reach=0.25, repeat=0.40, finish=0.0),
+    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.06, finish=0.2),
+    "avi": FrameCosts(base=0.25, reach=0.25, repeat=0.02, finish=4.0),
+    "zip": FrameCosts(base=0.20, reach=1.00, repeat=0.00, finish=1.0),
+    "frames": FrameCosts(base=0.35, reach=1.00, repeat=0.00, finish=0.8),
+    "mov": FrameCosts(base=0.70, reach=1.00, repeat=0.76, finish=0.5),
+    "apng": FrameCosts(base=0.05, reach=0.75, repeat=0.10, finish=2.0),
+    "webp": FrameCosts(base=0.05, reach=1.00, repeat=0.08, finish=0.3),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()

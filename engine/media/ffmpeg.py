@@ -313,11 +313,12 @@ class FfmpegWriter(FrameWriter):
     ) -> None:
         self.path, self.format, self._size = path, fmt, (width, height)
         encoding = encoding or Encoding()
-        # The frames ffmpeg has been given (the lead's clones with the first) are the progress
-        # of an encoder whose own count stays 0 to the end (Codec.counts_frames); it is given
-        # the hold's frames too, so that its progress goes on through the hold.
-        self._given = 0
+        # An encoder whose own count stays 0 to the end (Codec.counts_frames: libwebp_anim)
+        # has its progress from the frames that entered it: ffmpeg writes a line of two bytes
+        # to a stats file for each (-stats_enc_pre). It is sent the hold's frames too (not
+        # tpad's clones, which libwebp_anim encodes far slower).
         self._counts_frames = OUTPUT_FORMATS[fmt].codec(encoding.codec).counts_frames
+        self._entered: Path | None = None
         if repeats is not None and not self._counts_frames:
             repeats = repeats._replace(last=0)
         self._channels = 4 if encoding.alpha else 3
@@ -343,6 +344,12 @@ class FfmpegWriter(FrameWriter):
         # ffmpeg reports the frames it has encoded ("frame=N" lines on stdout, 10 times a
         # second): how far the output really is, which the frames sent are not.
         command[1:1] = ["-nostats", "-progress", "pipe:1", "-stats_period", "0.1"]
+        if not self._counts_frames:
+            handle, name = tempfile.mkstemp(prefix="overture-encoder-", suffix=".stats")
+            os.close(handle)
+            self._entered = Path(name)
+            at = command.index(str(self._partial))
+            command[at:at] = ["-stats_enc_pre", name, "-stats_enc_pre_fmt", "."]
         self._process = subprocess.Popen(
             command,
             stdin=subprocess.PIPE,
@@ -362,7 +369,12 @@ class FfmpegWriter(FrameWriter):
 
     @property
     def encoded(self) -> int | None:
-        return self._encoded if self._counts_frames else self._given
+        if self._entered is None:
+            return self._encoded
+        try:
+            return self._entered.stat().st_size // 2  # ".\n" a frame
+        except OSError:
+            return 0
 
     def _read_progress(self) -> None:
         """ffmpeg's ``-progress`` lines, read by a thread: ``frame=N`` is its count."""
@@ -387,7 +399,6 @@ class FfmpegWriter(FrameWriter):
         except (BrokenPipeError, ValueError):
             raise self._failure() from None
         self._sent = frame if self._repeats is not None else None
-        self._given = k + 1 if self._repeats is None or k else 1 + self._repeats.first
 
     def close(self, should_stop: Callable[[], bool] | None = None) -> Path:
         assert self._process.stdin is not None
@@ -403,8 +414,13 @@ class FfmpegWriter(FrameWriter):
             self.abort()
             raise error
         self._stderr.close()
+        self._forget_stats()
         os.replace(self._partial, self.path)
         return self.path
+
+    def _forget_stats(self) -> None:
+        if self._entered is not None:
+            self._entered.unlink(missing_ok=True)
 
     def _wait(self, should_stop: Callable[[], bool] | None) -> int:
         """ffmpeg's exit status; while it runs, ``should_stop`` is asked every
@@ -414,8 +430,9 @@ class FfmpegWriter(FrameWriter):
             try:
                 return self._process.wait(timeout=_STOP_POLL_SECONDS)
             except subprocess.TimeoutExpired:
-                if self.on_encoded is not None and self._encoded > told and self._counts_frames:
-                    told = self._encoded
+                encoded = self.encoded or 0
+                if self.on_encoded is not None and encoded > told:
+                    told = encoded
                     self.on_encoded(told)
                 if should_stop is not None and should_stop():
                     self.abort()
@@ -434,6 +451,7 @@ class FfmpegWriter(FrameWriter):
             with contextlib.suppress(BrokenPipeError):
                 self._process.stdin.close()
         self._stderr.close()
+        self._forget_stats()
         self._partial.unlink(missing_ok=True)
 
     def _failure(self) -> RuntimeError | MemoryError | OSError:

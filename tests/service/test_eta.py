@@ -175,9 +175,12 @@ def test_the_workers_heartbeat_writes_the_end_its_clock_expects(store, settings)
 def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foreground, fmt):
     """ffmpeg repeats the hold after the last frame is sent: progress counts what it encoded,
     so it does not reach the total while the hold is still being encoded. libwebp_anim hands
-    over its packets only at the end: WebP's progress is the frames given (the hold's too)."""
+    over its packets only at the end: WebP's progress is the frames that entered the encoder
+    (ffmpeg's -stats_enc_pre), the hold's too."""
     reports: list[int] = []
     spec = OvertureSpec(frames=6, hold=30, width=64, height=48, fps=24)
+    if fmt == "webp":  # frames big enough to take the encoder a while
+        spec = spec.replace(hold=60, width=480, height=360)
     result = render_overture(
         foreground,
         tmp_path / f"out.{fmt}",
@@ -185,11 +188,12 @@ def test_the_progress_of_an_ffmpeg_render_is_the_encoders_count(tmp_path, foregr
         OutputSpec(format=fmt),
         on_progress=lambda done, total: reports.append(done),
     )
-    assert result.frames == 36
-    assert reports[-1] == 36
+    total = spec.total_frames
+    assert result.frames == total
+    assert reports[-1] == total
     assert reports == sorted(reports)
-    if fmt == "webp":  # the frames given, the hold's among them: it goes on through the hold
-        assert any(6 < done < 36 for done in reports)
+    if fmt == "webp":  # the frames that entered it, the hold's among them: on through the hold
+        assert any(6 < done < total for done in reports)
     else:  # the encoder's count, not one report per frame written
         assert len(reports) < 36
 
