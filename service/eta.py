@@ -60,28 +60,30 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --fit`` to renders of ``examples/garden.jpg``.
+#: first), fitted by ``bench/eta.py --fit`` to two quiet runs of its 1280x720 overture of
+#: ``examples/garden.jpg``.
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.35, reach=0.25, repeat=0.02, finish=0.1),
-    "mp4/hevc": FrameCosts(base=0.70, reach=1.00, repeat=0.32, finish=2.0),
-    "mp4/av1": FrameCosts(base=1.00, reach=0.00, repeat=0.16, finish=3.0),
-    "webm": FrameCosts(base=0.15, reach=0.25, repeat=0.40, finish=0.0),
-    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.06, finish=0.2),
+    "mp4": FrameCosts(base=0.40, reach=1.00, repeat=0.08, finish=0.2),
+    "mp4/hevc": FrameCosts(base=0.80, reach=1.00, repeat=0.36, finish=0.0),
+    "mp4/av1": FrameCosts(base=1.00, reach=0.00, repeat=0.22, finish=0.0),
+    "webm": FrameCosts(base=0.15, reach=0.00, repeat=0.36, finish=0.0),
+    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.06, finish=0.0),
     "avi": FrameCosts(base=0.25, reach=0.25, repeat=0.02, finish=4.0),
-    "zip": FrameCosts(base=0.20, reach=1.00, repeat=0.00, finish=1.0),
+    "zip": FrameCosts(base=0.20, reach=0.50, repeat=0.00, finish=0.8),
     "frames": FrameCosts(base=0.35, reach=1.00, repeat=0.00, finish=0.8),
-    "mov": FrameCosts(base=0.70, reach=1.00, repeat=0.76, finish=0.5),
-    "apng": FrameCosts(base=0.05, reach=0.75, repeat=0.10, finish=2.0),
-    "webp": FrameCosts(base=0.05, reach=1.00, repeat=0.08, finish=0.3),
+    "mov": FrameCosts(base=0.55, reach=0.00, repeat=0.56, finish=1.0),
+    "apng": FrameCosts(base=0.05, reach=0.00, repeat=0.06, finish=0.0),
+    "webp": FrameCosts(base=0.05, reach=1.00, repeat=0.08, finish=0.8),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
 #: The frame's width over its height when the job does not say (a 4:3 photograph).
 DEFAULT_ASPECT = 4 / 3
-#: The hold's repeats are measured on their own over the reports of the last this many
-#: seconds, once those span at least half of that and this many frames (not earlier: the
-#: encoder first drains the frames it still had).
-MEASURED_REPEATS = (0.3, 4)
+#: The hold's repeats are measured on their own, over their latest reports that span at
+#: least this many seconds and frames, or while none do yet, over all of them once those
+#: span :data:`FIRST_MEASURE` (one report of ffmpeg's, a few frames).
+MEASURED_REPEATS = (0.3, 8)
+FIRST_MEASURE = (0.09, 4)
 
 #: Less weight than this done is none (a rate over it would be rounding error).
 _LEAST_WORK = 1e-6
@@ -225,13 +227,10 @@ class RenderClock:
             self._first = point
         if point[1] > self.repeats_from and self._in_repeats is None:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
-            self._in_repeats = collections.deque()
+            self._in_repeats = collections.deque(maxlen=256)
         self._last = point
         if self._in_repeats is not None:
             self._in_repeats.append(point)
-            window = MEASURED_REPEATS[0]
-            while len(self._in_repeats) > 2 and self._in_repeats[1][0] <= at - window:
-                self._in_repeats.popleft()
 
     def _rate(self) -> float | None:
         """Seconds per unit of weight, from the first report to the last (from the start
@@ -262,15 +261,19 @@ class RenderClock:
         return max(left, 0.0)
 
     def repeats_window(self) -> tuple[float, int] | None:
-        """``(time, frames done)`` of the oldest report of the hold's repeats in the last
-        :data:`MEASURED_REPEATS` seconds, once the reports since span enough to measure
-        the repeats by; else None."""
+        """``(time, frames done)`` of the report of the hold's repeats that the time left is
+        measured from (:data:`MEASURED_REPEATS`, :data:`FIRST_MEASURE`); None while they do
+        not span enough to measure by."""
         if not self._in_repeats or self._last is None:
             return None
-        since, repeats_done = self._in_repeats[0]
         at, done = self._last
-        seconds, count = MEASURED_REPEATS
-        if at - since >= seconds / 2 and done - repeats_done >= count:
+        seconds, frames = MEASURED_REPEATS
+        for since, repeats_done in reversed(self._in_repeats):
+            if at - since >= seconds and done - repeats_done >= frames:
+                return since, repeats_done
+        since, repeats_done = self._in_repeats[0]
+        seconds, frames = FIRST_MEASURE
+        if at - since >= seconds and done - repeats_done >= frames:
             return since, repeats_done
         return None
 
