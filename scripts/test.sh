@@ -10,4 +10,5 @@ bash scripts/services.sh
 # The architecture contracts and the type check, both configured in pyproject.toml.
 "$VENV/bin/lint-imports"
 "$VENV/bin/mypy" engine service overture_client
-exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider "$@"
+# The slowest tests are listed at the end, to keep the run under 15 minutes.
+exec "$VENV/bin/python" -m pytest -q -p no:cacheprovider --durations=40 "$@"

@@ -258,6 +258,9 @@ FIELD_LABELS = {
     "thumbnail_width": r"^Thumbnail width",
     "angles": r"^Angles",
     "transparent": r"^Transparent",
+    "codec": r"^Codec$",
+    "crf": r"^Quality",
+    "preset": r"^Encoding speed",
 }
 
 
