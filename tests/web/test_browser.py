@@ -158,6 +158,7 @@ test_the_service_reports_every_invalid_field_at_once (the service's, not the pag
 from __future__ import annotations
 
 import base64
+import contextlib
 import io
 import json
 import os
@@ -1238,13 +1239,27 @@ def start_long_render(page) -> str:
     return current_job_id(page)
 
 
-def test_an_outage_is_said_within_5_s(browser, images, tmp_path, page_errors):
+@contextlib.contextmanager
+def long_render_on_its_own_service(browser, images, tmp_path, page_errors):
+    """A service of this test's own (it is really stopped and started again) and a page
+    rendering :func:`start_long_render` on it: ``(service, page, job_id)``."""
     service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
     service.start()
     try:
         page = new_page(browser, service.url, page_errors)
         choose_foreground(page, images["foreground"])
-        job_id = start_long_render(page)
+        yield service, page, start_long_render(page)
+        page.context.close()
+    finally:
+        service.stop()
+
+
+def test_an_outage_is_said_within_5_s(browser, images, tmp_path, page_errors):
+    with long_render_on_its_own_service(browser, images, tmp_path, page_errors) as (
+        service,
+        page,
+        job_id,
+    ):
         service.stop()
         stopped = time.monotonic()
         banner = page.get_by_role("alert")
@@ -1270,18 +1285,14 @@ def test_an_outage_is_said_within_5_s(browser, images, tmp_path, page_errors):
         )
         item_button(library_item(page, job_id), "Cancel").click()
         assert wait_final(page, 30_000) == "canceled"
-        page.context.close()
-    finally:
-        service.stop()
 
 
 def test_the_reconnection_says_what_happened_to_the_render(browser, images, tmp_path, page_errors):
-    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
-    service.start()
-    try:
-        page = new_page(browser, service.url, page_errors)
-        choose_foreground(page, images["foreground"])
-        job_id = start_long_render(page)
+    with long_render_on_its_own_service(browser, images, tmp_path, page_errors) as (
+        service,
+        page,
+        job_id,
+    ):
         failed: list[str] = []
         page.on("requestfailed", lambda r: failed.append(r.url))
         # The service stops (its worker gives the job back) and, once the page has met the
@@ -1300,20 +1311,16 @@ def test_the_reconnection_says_what_happened_to_the_render(browser, images, tmp_
             timeout=30_000,
         )
         service.client.delete(f"/v1/jobs/{job_id}")  # the worker is free for the next test
-        page.context.close()
-    finally:
-        service.stop()
 
 
 def test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back(
     browser, images, tmp_path, page_errors
 ):
-    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
-    service.start()
-    try:
-        page = new_page(browser, service.url, page_errors)
-        choose_foreground(page, images["foreground"])
-        job_id = start_long_render(page)
+    with long_render_on_its_own_service(browser, images, tmp_path, page_errors) as (
+        service,
+        page,
+        job_id,
+    ):
         service.stop()
         # The progress's own Cancel button, pressed while the service is away.
         cancel = page.get_by_role("button", name=re.compile(r"^Cancel this"))
@@ -1329,20 +1336,16 @@ def test_a_cancel_pressed_in_an_outage_is_sent_when_the_service_is_back(
         assert wait_final(page, 30_000) == "canceled"
         assert "cancel was sent" in page.locator("#connection-text").text_content()
         axe_check(page, "after the outage")
-        page.context.close()
-    finally:
-        service.stop()
 
 
 def test_the_library_lists_its_jobs_again_by_itself_after_an_outage(
     browser, images, tmp_path, page_errors
 ):
-    service = ServiceProcess(tmp_path / "data", dict(FAST_RECOVERY), tmp_path)
-    service.start()
-    try:
-        page = new_page(browser, service.url, page_errors)
-        choose_foreground(page, images["foreground"])
-        job_id = start_long_render(page)
+    with long_render_on_its_own_service(browser, images, tmp_path, page_errors) as (
+        service,
+        page,
+        job_id,
+    ):
         service.stop()
         # The library's Cancel, pressed while the service is away, has the list asked for.
         item_button(library_item(page, job_id), "Cancel").click()
@@ -1363,9 +1366,6 @@ def test_the_library_lists_its_jobs_again_by_itself_after_an_outage(
             timeout=30_000,
             actual=f"({message})()",
         )
-        page.context.close()
-    finally:
-        service.stop()
 
 
 def test_screenshots_of_a_finished_render(browser, server_url, images, page_errors):
