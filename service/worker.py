@@ -140,16 +140,20 @@ def warm_up() -> None:
 
 def frame_aspect(spec: OvertureSpec, foreground: Path, background: Path | None) -> float:
     """The frames' width over their height (:func:`engine.fit.output_size`), from the
-    images' headers; :data:`service.eta.DEFAULT_ASPECT` when one can't be read (the render
-    then says why)."""
+    images' headers (read alone: the render reads the files whole itself);
+    :data:`service.eta.DEFAULT_ASPECT` when one can't be read (the render then says why)."""
     from engine.fit import output_size
     from engine.media import peek_image
 
+    def header(path: Path) -> tuple[int, int]:
+        with path.open("rb") as file:
+            info = peek_image(file)
+        return info.width, info.height
+
     try:
-        fg = peek_image(foreground.read_bytes())
-        bg = None if background is None else peek_image(background.read_bytes())
-        bg_size = None if bg is None else (bg.width, bg.height)
-        width, height = output_size((fg.width, fg.height), bg_size, spec)
+        fg = header(foreground)
+        bg_size = None if background is None else header(background)
+        width, height = output_size(fg, bg_size, spec)
     except (EngineError, OSError, ValueError):
         return DEFAULT_ASPECT
     return width / height if height > 0 else DEFAULT_ASPECT

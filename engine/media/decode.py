@@ -81,8 +81,9 @@ def load_image(source: str | os.PathLike[str] | bytes, max_pixels: int | None = 
     return decode_image(read_source(source), max_pixels)[0]
 
 
-def peek_image(data: bytes, max_pixels: int | None = None) -> ImageInfo:
-    """Identify ``data`` and check its size from the header alone, decoding no pixel.
+def peek_image(data: bytes | BinaryIO, max_pixels: int | None = None) -> ImageInfo:
+    """Identify ``data`` (its bytes, or an open file, of which only the header is read) and
+    check its size from the header alone, decoding no pixel.
 
     Cheap, but a truncated or corrupt file passes: :func:`probe_image` is the full check.
     Raises :class:`ImageDecodeError` (not an image) or :class:`ImageTooLargeError`.
