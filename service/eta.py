@@ -119,6 +119,12 @@ def picture_cover(angle: float, axis: str, aspect: float) -> float:
     return 1 - slope / 2 if slope <= 1 else 1 / (2 * slope)
 
 
+def _steps(spec: Mapping[str, Any], images: int) -> list[OvertureSpec]:
+    """The overtures of a job's steps (its stored spec mapping, of ``images`` images)."""
+    overture = OvertureSpec.from_mapping({k: v for k, v in spec.items() if k in _SPEC_FIELDS})
+    return overture.step_specs(images)
+
+
 def frame_weights(
     spec: Mapping[str, Any],
     *,
@@ -129,9 +135,8 @@ def frame_weights(
     """The cost of each frame of a job (its stored spec mapping), in showing order: a
     sequence of ``images`` is its steps' plans one after the other. ``background``: the
     frames are made over a background image, whose every pixel costs like the picture's."""
-    overture = OvertureSpec.from_mapping({k: v for k, v in spec.items() if k in _SPEC_FIELDS})
     costs = costs_of(spec)
-    steps = overture.step_specs(images)
+    steps = _steps(spec, images)
     first, last = repeated_ends(steps[0])[0], repeated_ends(steps[-1])[1]
     weights: list[float] = []
     for k, step in enumerate(steps):
@@ -202,14 +207,12 @@ class RenderClock:
         the spec's plan is not the one rendered (another shape: no weights)."""
         try:
             weights = frame_weights(spec, images=images, aspect=aspect, background=background)
+            # the last step's hold, which the encoder repeats after the last frame sent
+            repeats_from = frames_total - repeated_ends(_steps(spec, images)[-1])[1]
         except (EngineError, ValueError, TypeError):
-            weights = None
-        repeats_from = None
-        if weights is not None and len(weights) == frames_total:
-            repeat = costs_of(spec).repeat
-            repeats_from = frames_total
-            while repeats_from > 1 and weights[repeats_from - 1] == repeat:
-                repeats_from -= 1
+            weights, repeats_from = None, None
+        if weights is None or len(weights) != frames_total:
+            repeats_from = None
         return cls(
             frames_total,
             started,
