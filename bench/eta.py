@@ -107,18 +107,9 @@ def record(config: str, key: str, folder: Path) -> Run:
     return Run(config, key, marks, time.monotonic() - start, spec.total_frames)
 
 
-def clock_of(run: Run, weights: tuple[float, ...] | None = None, finish: float | None = None):
-    """The service's clock for the run (or one with the weights and finish given, to fit)."""
-    clock = eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
-    if weights is None:
-        return clock
-    return eta.RenderClock(
-        run.total,
-        0.0,
-        weights=weights,
-        finish=clock.finish if finish is None else finish,
-        repeats_from=clock.repeats_from,
-    )
+def clock_of(run: Run) -> eta.RenderClock:
+    """The service's clock for the run, as the worker makes it."""
+    return eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
 
 
 def ours_at(run: Run, index: int, clock: eta.RenderClock) -> float:
