@@ -734,17 +734,25 @@ def test_every_invalid_field_is_reported_at_once_without_an_upload(make_page, im
     axe_check(page, "error")
 
 
-def test_the_service_reports_every_invalid_field_at_once(page, images, server_url):
-    answer = page.request.post(
+def post_job(page, server_url: str, foreground: Path, name: str, spec: dict):
+    """POST /v1/jobs from the page's context (its cookies and origin): ``foreground``'s
+    bytes under the file name ``name``, and the spec; the answer."""
+    return page.request.post(
         f"{server_url}/v1/jobs",
         multipart={
             "foreground": {
-                "name": "f.png",
+                "name": name,
                 "mimeType": "image/png",
-                "buffer": images["foreground"].read_bytes(),
+                "buffer": foreground.read_bytes(),
             },
-            "spec": json.dumps({"frames": 1, "hold": -1, "fps": 0}),
+            "spec": json.dumps(spec),
         },
+    )
+
+
+def test_the_service_reports_every_invalid_field_at_once(page, images, server_url):
+    answer = post_job(
+        page, server_url, images["foreground"], "f.png", {"frames": 1, "hold": -1, "fps": 0}
     )
     assert answer.status == 422
     assert {e["field"] for e in answer.json()["errors"]} == {"frames", "hold", "fps"}
@@ -1161,16 +1169,12 @@ def test_announcements_at_milestones_only(watched):
 
 
 def test_delete_can_be_undone_then_happens(page, images, server_url):
-    answer = page.request.post(
-        f"{server_url}/v1/jobs",
-        multipart={
-            "foreground": {
-                "name": "undo-me.png",
-                "mimeType": "image/png",
-                "buffer": images["foreground"].read_bytes(),
-            },
-            "spec": json.dumps({"frames": 2, "hold": 0, "thumbnail_width": 32}),
-        },
+    answer = post_job(
+        page,
+        server_url,
+        images["foreground"],
+        "undo-me.png",
+        {"frames": 2, "hold": 0, "thumbnail_width": 32},
     )
     job_id = answer.json()["id"]
     assert wait_job(page, server_url, job_id)["status"] == "succeeded"
@@ -1407,16 +1411,12 @@ def test_screenshots_of_a_finished_render(browser, server_url, images, page_erro
 
 def test_the_library_pages(page, images, server_url):
     for k in range(7):
-        answer = page.request.post(
-            f"{server_url}/v1/jobs",
-            multipart={
-                "foreground": {
-                    "name": f"page-{k}.png",
-                    "mimeType": "image/png",
-                    "buffer": images["foreground"].read_bytes(),
-                },
-                "spec": json.dumps({"frames": 2, "hold": 0, "thumbnail_width": 16}),
-            },
+        answer = post_job(
+            page,
+            server_url,
+            images["foreground"],
+            f"page-{k}.png",
+            {"frames": 2, "hold": 0, "thumbnail_width": 16},
         )
         assert answer.status == 202, answer.text()
     page.reload()
