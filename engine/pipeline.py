@@ -131,6 +131,7 @@ def poster_frame(spec: OvertureSpec) -> int:
 
 
 ProgressCallback = Callable[[int, int], None]  # (frames_done, frames_total)
+SentCallback = Callable[[int], None]  # (frames handed to the encoder)
 StopCallback = Callable[[], bool]
 Source = str | os.PathLike[str] | bytes | PrefetchedImage
 
@@ -145,6 +146,7 @@ def render_overture(
     thumbnails: str | os.PathLike[str] | None = None,
     poster: str | os.PathLike[str] | None = None,
     on_progress: ProgressCallback | None = None,
+    on_sent: SentCallback | None = None,
     should_stop: StopCallback | None = None,
     max_image_pixels: int | None = None,
 ) -> RenderResult:
@@ -178,7 +180,14 @@ def render_overture(
         (:func:`engine.media.poster_format`); None writes none. Removed with the rest on a
         failure.
     on_progress : callable(frames_done, frames_total), optional
-        Called after each frame is handed to the encoder.
+        Called as the output grows: with the encoder's own count where it keeps one, which
+        lags behind the frames handed to it by its queue (and its lookahead), else the frames
+        written; rising, in the caller's thread.
+    on_sent : callable(frames_sent), optional
+        Called after each frame is handed to the encoder, with the frames handed so far
+        (those the encoder repeats itself count as handed when their turn comes); with
+        ``on_progress`` it tells how much of the encoder's work is under way (the
+        service's ETA, issue 14).
     should_stop : callable() -> bool, optional
         Polled before each frame, and while the encoder finishes after the last one; true
         raises :class:`RenderCanceled`.
@@ -312,6 +321,8 @@ def render_overture(
             if poster_path is not None and done == poster_index:
                 wrote_poster = media.write_poster(poster_path, frame, bgr=bgr)
             done += 1
+            if on_sent is not None:
+                on_sent(done)
             encoded = writer.encoded
             report(done if encoded is None else min(encoded, done))
         path = writer.close(should_stop)

@@ -15,11 +15,16 @@ Frames of an overture do not cost alike (measured with ``bench/eta.py``), so cou
 
 So each frame of the plan (:func:`engine.plan.frame_plan`) gets a weight
 (:func:`frame_weights`), and :class:`RenderClock` takes the render's progress reports (the
-encoder's own count: :attr:`engine.media.FrameWriter.on_encoded`) as they come. The time per
-unit of weight is measured from the first report on, so the start is not taken for frame
-work; once the hold's repeats run it is measured on them alone. The time left is that rate
-times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush
-and the muxer's last pass). The worker stores the end it expects (``eta_at``,
+encoder's own count: :attr:`engine.media.FrameWriter.on_encoded`) as they come, with the frames
+handed to the encoder so far (``on_sent`` of :func:`engine.pipeline.render_overture`): the
+encoder's count lags those by its queue and lookahead (from a few frames for ProRes to some
+seventy for AV1), and a frame in that queue is already partly done
+(:attr:`FrameCosts.ahead`). The time per unit of weight is measured from the first report on,
+so the start is not taken for frame work (and while there is one report, from the first frame
+handed over: decoding the inputs and starting the encoder are not frame work either); once
+the hold's repeats run it is measured on them alone. The time left is that rate times the
+weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the
+muxer's last pass). The worker stores the end it expects (``eta_at``,
 :meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
 """
 
@@ -45,13 +50,16 @@ class FrameCosts:
     rest grows with the picture in the frame, ``reach`` of it with the columns the picture
     reaches (:func:`picture_reach`) and the rest with the area it covers
     (:func:`picture_cover`); ``repeat``: a frame the encoder repeats (the lead's and hold's);
-    ``finish``: the close after the last frame (flush, muxing), in frames.
+    ``finish``: the close after the last frame (flush, muxing), in frames; ``ahead``: the
+    share of a frame's cost spent before the encoder counts it (converting it, looking ahead
+    at it), so that a frame handed over and not yet counted is that far done.
     """
 
     base: float = 0.35
     reach: float = 0.5
     repeat: float = 0.3
     finish: float = 1.0
+    ahead: float = 0.0
 
     def skew(self, reach: float, cover: float) -> float:
         """A skew frame's weight, from the picture's reach and cover at its angle."""
@@ -168,7 +176,8 @@ class RenderClock:
     ``weights``: :func:`frame_weights` (None: every frame alike); ``started``: when the
     attempt began, on the clock the reports use (``time.monotonic``); ``finish``: the close,
     in frames (:attr:`FrameCosts.finish`); ``repeats_from``: the first frame of the end's
-    repeats (the hold the encoder makes after the last frame is sent).
+    repeats (the hold the encoder makes after the last frame is sent); ``ahead``: how far
+    done a frame handed to the encoder and not yet counted is (:attr:`FrameCosts.ahead`).
     """
 
     def __init__(
@@ -179,18 +188,23 @@ class RenderClock:
         weights: tuple[float, ...] | None = None,
         finish: float = DEFAULT_COSTS.finish,
         repeats_from: int | None = None,
+        ahead: float = DEFAULT_COSTS.ahead,
     ) -> None:
         if weights is None or len(weights) != frames_total:
             weights = (1.0,) * frames_total
         self.frames_total = frames_total
         self.started = started
         self.finish = finish
+        self.ahead = ahead
         self.repeats_from = frames_total if repeats_from is None else repeats_from
         self._done = (0.0, *accumulate(weights))  # _done[n]: the weight of frames 0..n-1
-        self._first: tuple[float, int] | None = None
+        # Each report: (time, frames the encoder counts, frames handed to it by then).
+        self._first: tuple[float, int, int] | None = None
+        self._last: tuple[float, int, int] | None = None
         self._in_repeats: collections.deque[tuple[float, int]] | None = None
-        self._last: tuple[float, int] | None = None
         self._frame_rate = 0.0
+        self._sent = 0
+        self._first_sent_at: float | None = None
 
     @classmethod
     def for_job(
@@ -213,40 +227,55 @@ class RenderClock:
             weights, repeats_from = None, None
         if weights is None or len(weights) != frames_total:
             repeats_from = None
+        costs = costs_of(spec)
         return cls(
             frames_total,
             started,
             weights=weights,
-            finish=costs_of(spec).finish,
+            finish=costs.finish,
             repeats_from=repeats_from,
+            ahead=costs.ahead,
         )
+
+    def sent(self, frames_sent: int, at: float) -> None:
+        """``frames_sent`` of the frames are handed to the encoder at time ``at``."""
+        if self._first_sent_at is None and frames_sent > 0:
+            self._first_sent_at = at
+        self._sent = max(self._sent, min(frames_sent, self.frames_total))
 
     def report(self, frames_done: int, at: float) -> None:
         """``frames_done`` of the frames are finished at time ``at`` (reports come in order)."""
         if frames_done <= 0 or (self._last is not None and frames_done <= self._last[1]):
             return
-        point = (at, min(frames_done, self.frames_total))
+        done = min(frames_done, self.frames_total)
+        point = (at, done, max(self._sent, done))
         if self._first is None:
             self._first = point
-        if point[1] > self.repeats_from and self._in_repeats is None:
+        if done > self.repeats_from and self._in_repeats is None:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
             self._in_repeats = collections.deque(maxlen=256)
         self._last = point
         if self._in_repeats is not None:
-            self._in_repeats.append(point)
+            self._in_repeats.append((at, done))
+
+    def _work(self, point: tuple[float, int, int]) -> float:
+        """The weight done at a report: the frames counted, and :attr:`ahead` of those
+        handed over and not counted yet."""
+        _, done, sent = point
+        return self._done[done] + self.ahead * (self._done[sent] - self._done[done])
 
     def _rate(self) -> float | None:
-        """Seconds per unit of weight, from the first report to the last (from the start
-        while there is one report)."""
+        """Seconds per unit of weight, from the first report to the last (from the first
+        frame handed over while there is one report: the start is not frame work)."""
         if self._last is None or self._first is None:
             return None
-        at, done = self._last
-        first_at, first_done = self._first
-        work_done = self._done[done] - self._done[first_done]
+        at, first_at = self._last[0], self._first[0]
+        work_done = self._work(self._last) - self._work(self._first)
         if work_done > _LEAST_WORK and at > first_at:
             return (at - first_at) / work_done
-        if self._done[done] > _LEAST_WORK:
-            return (at - self.started) / self._done[done]  # one report: the start counts
+        since = self.started if self._first_sent_at is None else self._first_sent_at
+        if self._work(self._last) > _LEAST_WORK and at > since:
+            return (at - since) / self._work(self._last)
         return None
 
     def seconds_left(self) -> float | None:
@@ -254,8 +283,8 @@ class RenderClock:
         rate = self._rate()
         if rate is None or self._last is None:
             return None
-        at, done = self._last
-        left = rate * (self._done[-1] - self._done[done] + self.finish)
+        at, done, _ = self._last
+        left = rate * (self._done[-1] - self._work(self._last) + self.finish)
         window = self.repeats_window()
         if window is not None:
             since, repeats_done = window
@@ -269,7 +298,7 @@ class RenderClock:
         not span enough to measure by."""
         if not self._in_repeats or self._last is None:
             return None
-        at, done = self._last
+        at, done, _ = self._last
         seconds, frames = MEASURED_REPEATS
         for since, repeats_done in reversed(self._in_repeats):
             if at - since >= seconds and done - repeats_done >= frames:

@@ -195,6 +195,11 @@ class Heartbeat(threading.Thread):
         if self.clock is not None:
             self.clock.report(frames_done, time.monotonic())
 
+    def sent(self, frames_sent: int) -> None:
+        """The render handed ``frames_sent`` frames to the encoder (its count lags those)."""
+        if self.clock is not None:
+            self.clock.sent(frames_sent, time.monotonic())
+
     def eta_at(self) -> float | None:
         """When the render should end, by :attr:`clock`, on the store's clock (wall time)."""
         ends = self.clock.ends_at() if self.clock is not None else None
@@ -358,6 +363,7 @@ class JobRunner:
                 thumbnails=attempt / files.thumbnails_dir.name,
                 poster=attempt / files.poster_path(poster_format(request.spec.transparent)).name,
                 on_progress=heartbeat.progress,
+                on_sent=heartbeat.sent,
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )

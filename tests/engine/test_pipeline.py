@@ -178,6 +178,23 @@ def test_progress_rises_to_the_total_as_frames_are_written(tmp_path: Path, foreg
     assert done == sorted(set(done)) and done[-1] == 8 and {t for _, t in calls} == {8}
 
 
+@pytest.mark.parametrize("name", ["out.mp4", "out.webm", "out.zip"])
+def test_the_frames_handed_to_the_encoder_are_told_one_by_one_ahead_of_its_count(
+    tmp_path: Path, foreground: Path, name: str
+):
+    spec = OvertureSpec(frames=24, hold=8, lead=2)  # 34 frames, the lead's and hold's repeated
+    sent: list[int] = []
+    behind: list[tuple[int, int]] = []
+
+    def on_progress(done: int, total: int) -> None:
+        if done > (sent[-1] if sent else 0):
+            behind.append((done, sent[-1] if sent else 0))
+
+    render_overture(foreground, tmp_path / name, spec, on_progress=on_progress, on_sent=sent.append)
+    assert sent == list(range(1, 35))  # repeats included, each in its turn
+    assert behind == []  # the encoder never counts a frame it was not handed
+
+
 @pytest.mark.parametrize("name", ["out.mp4", "out.zip", "frames"])
 def test_should_stop_cancels_and_cleans_up(tmp_path: Path, foreground: Path, name: str):
     done: list[int] = []

@@ -209,6 +209,30 @@ def test_frames_that_weigh_nothing_give_no_rate_until_some_work_is_done():
     assert clock.seconds_left() == pytest.approx(2.0)  # 2 s a unit since the first report
 
 
+def test_one_report_measures_from_the_first_frame_handed_over_not_from_the_start():
+    """Decoding the inputs and starting the encoder (2 s here) are not frame work: a defect
+    took them for it while there was one report (an ETA three times too long)."""
+    clock = RenderClock(10, 0.0, finish=0.0)
+    clock.sent(1, 2.0)
+    clock.report(2, 3.0)
+    assert clock.seconds_left() == pytest.approx(8 * (3.0 - 2.0) / 2)
+    without = RenderClock(10, 0.0, finish=0.0)  # nothing handed over told: from the start
+    without.report(2, 3.0)
+    assert without.seconds_left() == pytest.approx(8 * 3.0 / 2)
+
+
+def test_frames_handed_over_and_not_counted_yet_are_partly_done():
+    """The encoder's count lags the frames it has (AV1's by some seventy): those are
+    ``ahead`` done, so the rate is of the work really done between two reports."""
+    clock = RenderClock(10, 0.0, finish=0.0, ahead=0.5)
+    clock.sent(1, 0.0)
+    clock.report(1, 1.0)
+    clock.sent(5, 2.0)
+    clock.report(3, 3.0)  # 3 counted and 2 more handed over: 3 + 0.5 * 2 = 4 units done
+    assert clock.seconds_left() == pytest.approx((10 - 4) * (3.0 - 1.0) / (4 - 1))
+    assert RenderClock.for_job(spec_of("mp4"), 36, 0.0).ahead == COSTS["mp4"].ahead
+
+
 def test_the_progress_of_a_png_render_is_the_frames_written(tmp_path, make_image):
     """A defect: the progress of PNG frames counted the frames queued for the writer's
     thread, ahead of the files written (the hold's first frames then seemed to take the
