@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import mimetypes
 from pathlib import PurePosixPath
+from urllib.parse import quote
 
 from engine.media import FILE_FORMATS, OUTPUT_FORMATS
 
@@ -47,10 +48,13 @@ def media_type_of(name: str, format: str | None = None) -> str:
 
 
 def content_disposition(kind: str, filename: str | None = None) -> str:
-    """``attachment`` / ``inline`` with an ASCII file name (ours always are: a job id and a
-    suffix), quoted as RFC 6266 asks."""
-    if filename is None:
+    """``attachment`` / ``inline`` with a file name, as Starlette's FileResponse writes it
+    (so that a download is named alike from the files folder and from a bucket):
+    ``filename="..."`` when it is plain ASCII, else RFC 5987 ``filename*`` (the uploaded
+    foreground's name can be in any script: ``café-overture.mp4``)."""
+    if not filename:
         return kind
-    if not filename.isascii() or any(c in filename for c in '"\\\r\n'):
-        raise ValueError(f"not a plain download name: {filename!r}")
+    quoted = quote(filename)
+    if quoted != filename:
+        return f"{kind}; filename*=utf-8''{quoted}"
     return f'{kind}; filename="{filename}"'

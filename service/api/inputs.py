@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import time
 from typing import Annotated
-from urllib.parse import quote
 
 from fastapi import APIRouter, Request, Response
 from fastapi import Path as PathParam
@@ -25,24 +24,13 @@ from service.api.objects import proxied_response
 from service.api.outputs import _file_responses, file_response
 from service.errors import NotFound
 from service.files import job_key
-from service.media_types import media_type_of
+from service.media_types import content_disposition, media_type_of
 from service.schemas import input_roles, inputs_kept
 
 router = APIRouter(prefix="/v1/jobs", tags=["inputs"])
 
 #: An input's role: foreground, background, or sequence-N (N from 1, no leading zero).
 ROLE_PATTERN = r"^(foreground|background|sequence-[1-9][0-9]{0,3})$"
-
-
-def named_disposition(kind: str, filename: str | None) -> str:
-    """``inline`` / ``attachment`` with a client's file name, as Starlette's FileResponse
-    writes it: ``filename="..."`` when it is plain ASCII, else RFC 5987 ``filename*``."""
-    if not filename:
-        return kind
-    quoted = quote(filename)
-    if quoted != filename:
-        return f"{kind}; filename*=utf-8''{quoted}"
-    return f'{kind}; filename="{filename}"'
 
 
 @router.get(
@@ -86,10 +74,10 @@ async def job_input(
     local = storage.local_path(key)
     if local is not None:
         response = await file_response(request, local, media_type, disposition="inline")
-        response.headers["Content-Disposition"] = named_disposition("inline", display)
+        response.headers["Content-Disposition"] = content_disposition("inline", display)
         return response
     return await proxied_response(
-        request, storage, key, media_type, named_disposition("inline", display)
+        request, storage, key, media_type, content_disposition("inline", display)
     )
 
 

@@ -363,3 +363,26 @@ def test_the_inputs_are_streamed_from_the_bucket_with_their_type_and_name(
         assert answer.headers["content-disposition"] == f'inline; filename="{name}"'
     assert client.delete(f"/v1/jobs/{job['id']}").status_code == 202
     assert_problem(client.get(f"/v1/jobs/{job['id']}/inputs/foreground"), 404, "not-found")
+
+
+@pytest.mark.parametrize("proxy", [False, True])
+def test_a_foreground_named_in_any_script_names_the_download_in_the_bucket_too(
+    s3_app: Callable[..., TestClient], s3_server: Any, s3_bucket: str, proxy: bool
+) -> None:
+    """A defect: the worker stored the video with a Content-Disposition that had to be
+    ASCII, so a foreground called ``café.png`` failed its job at publishing (local files
+    were named by Starlette's RFC 5987 ``filename*`` all along)."""
+    client = s3_app(s3_proxy=proxy)
+    job_id = submit(client, SPEC, foreground=image_bytes(*FG_SIZE), filename="café.png").json()[
+        "id"
+    ]
+    assert run_worker(client, job_id) == "succeeded"
+    named = "attachment; filename*=utf-8''caf%C3%A9-overture.gif"
+    stored = objects(s3_server, s3_bucket)[f"jobs/{job_id[:2]}/{job_id}/overture.gif"]
+    assert stored["ContentDisposition"] == named
+    answer = client.get(f"/v1/jobs/{job_id}/video", follow_redirects=False)
+    if not proxy:  # the bucket answers the presigned link with the name stored
+        assert answer.status_code == 307
+        answer = httpx.get(answer.headers["location"])
+    assert answer.status_code == 200 and gif_frames(answer.content) == [FG_SIZE] * 5
+    assert answer.headers["content-disposition"] == named
