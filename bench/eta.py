@@ -9,10 +9,13 @@ frame count, as the worker gets it) with its time. At the reports where a quarte
 three quarters of the frames are done, the ETA the service would answer (a
 :class:`service.eta.RenderClock` fed those reports, as the worker feeds it) is compared with
 the time the render really still took; the baseline is the estimate by frame count alone (the
-rate so far times the frames left), from the same reports. Printed: the error of each in per
-cent of the true time left (the target: within 15% from a quarter of the frames on, or within
-the 0.1 s between two of ffmpeg's reports where that is more: :func:`tolerance`), and the
-largest error of ours at any report from a quarter on while at least a second is left.
+rate so far times the frames left), from the same reports. Each is rendered ``--repeat`` times
+(3), one round of every format after the other, and the median taken: on a shared machine a
+burst of load slows one render after its ETA was given, which no estimate can foresee.
+Printed: the error of each in per cent of the true time left (the target: within 15% from a
+quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports where that is
+more: :func:`tolerance`), and the largest error of ours at any report from a quarter on while
+at least a second is left.
 """
 
 from __future__ import annotations
@@ -151,41 +154,58 @@ def index_at(run: Run, share: float) -> int | None:
     )
 
 
+def errors_at(run: Run, share: float) -> tuple[float, float, float] | None:
+    """At the report where ``share`` of the run's frames are done: the true time left, and
+    the errors of ours and of the frame count, as shares of it (None: no report there)."""
+    j = index_at(run, share)
+    if j is None:
+        return None
+    at, done, _ = run.marks[j]
+    true = run.end - at
+    ours = ours_at(run, j, clock_of(run))
+    by_count = (run.total - done) * at / done
+    return true, (ours - true) / true, (by_count - true) / true
+
+
 def report_rows(runs: list[Run]) -> tuple[float, int, int]:
-    """Print each run's errors; return the largest at a quarter, half or three quarters,
-    and how many of those points are on target (:func:`tolerance`), of how many."""
+    """Print the errors of each overture and format, the median over its renders (when it
+    was rendered more than once: a noisy neighbour slows one render, not all); return the
+    largest at a quarter, half or three quarters, and how many of those points are on
+    target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
-    print("overture / format       done  true left  ETA (error)         frame count (error)")
+    print("overture / format       done  true left  ETA error          frame count  renders")
+    groups: dict[tuple[str, str], list[Run]] = {}
     for run in runs:
+        groups.setdefault((run.config, run.key), []).append(run)
+    for (config, key), group in groups.items():
         for share in SHARES:
-            j = index_at(run, share)
-            if j is None:
-                last = max((done for _, done, _ in run.marks if done < run.total), default=0)
+            found = [e for e in (errors_at(run, share) for run in group) if e is not None]
+            if not found:
+                last = max(d for run in group for _, d, _ in run.marks if d < run.total)
                 print(
-                    f"{run.config[:14]:14} {run.key:9} {share:4.0%}  no report: the encoder's "
-                    f"count goes from {last} to {run.total} at the end"
+                    f"{config[:14]:14} {key:9} {share:4.0%}  no report: the encoder's count "
+                    f"goes from {last} to {group[0].total} at the end"
                 )
                 continue
-            at, done, _ = run.marks[j]
-            true = run.end - at
-            ours = ours_at(run, j, clock_of(run))
-            by_count = (run.total - done) * at / done
-            error, count_error = (ours - true) / true, (by_count - true) / true
+            true, error, count_error = (
+                float(np.median(column)) for column in zip(*found, strict=True)
+            )
+            spread = max(abs(e - error) for _, e, _ in found)
             worst = max(worst, abs(error))
-            hit = abs(ours - true) <= tolerance(true)
+            hit = abs(error) * true <= tolerance(true)
             on_target, points = on_target + hit, points + 1
             print(
-                f"{run.config[:14]:14} {run.key:9} {share:4.0%}  {true:7.2f} s  "
-                f"{ours:6.2f} s ({error:+5.0%}) {' ' if hit else '!'}  "
-                f"{by_count:6.2f} s ({count_error:+5.0%})"
+                f"{config[:14]:14} {key:9} {share:4.0%}  {true:7.2f} s  {error:+5.0%} "
+                f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
         largest = [
             abs((ours_at(run, j, clock_of(run)) - (run.end - at)) / (run.end - at))
+            for run in group
             for j, (at, done, _) in enumerate(run.marks)
             if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
         ]
         if largest:
-            print(f"{'':14} {run.key:9} largest error at any report from 25%: {max(largest):.0%}")
+            print(f"{'':14} {key:9} largest error at any report from 25%: {max(largest):.0%}")
     return worst, on_target, points
 
 
@@ -309,6 +329,7 @@ def main() -> None:
     parser.add_argument("--save", type=Path, help="write the recorded reports to this file")
     parser.add_argument("--load", type=Path, help="read recorded reports instead of rendering")
     parser.add_argument("--fit", action="store_true", help="fit service.eta.COSTS to the runs")
+    parser.add_argument("--repeat", type=int, default=3, help="renders of each (median)")
     args = parser.parse_args()
     keys = args.formats.split(",")
     configs = list(CONFIGS) if args.configs == "all" else [DEFAULT]
@@ -320,10 +341,12 @@ def main() -> None:
     else:
         runs = []
         with tempfile.TemporaryDirectory() as folder:
-            for config in configs:
-                for key in keys:
-                    runs.append(record(config, key, Path(folder)))
-                    print(f"rendered {config}, {key}: {runs[-1].end:.1f} s", file=sys.stderr)
+            # the repeats outermost, so that a burst of load falls on one render of each
+            for _ in range(args.repeat):
+                for config in configs:
+                    for key in keys:
+                        runs.append(record(config, key, Path(folder)))
+                        print(f"rendered {config}, {key}: {runs[-1].end:.1f} s", file=sys.stderr)
     if args.save:
         args.save.write_text(json.dumps([run.__dict__ for run in runs]))
     if args.fit:
