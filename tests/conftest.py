@@ -11,7 +11,7 @@ from PIL import Image
 
 # Fixtures that tests of several folders ask for by name (the plugin modules are on
 # ``pythonpath``, see pyproject.toml).
-pytest_plugins = ["postgres", "s3server"]
+pytest_plugins = ["postgres", "s3server", "exclusive"]
 
 
 def gradient(width: int = 64, height: int = 48, seed: int = 0) -> np.ndarray:

@@ -234,11 +234,13 @@ def test_redis_restarted_while_jobs_are_queued_loses_nothing(
     )
     cluster.migrate()
     api = cluster.api(migrate=False)
-    worker = cluster.worker(migrate=False)
-    # One worker process busy with a long job, so the others wait in Redis.
+    # One worker process busy with a long job, so the others wait in Redis. All are queued
+    # before the worker starts: it takes the first one, and the long job's render time is not
+    # a race against four submits on a busy machine.
     blocker = submit(api.url, image=picture(*LONG_IMAGE), spec=LONG_SPEC)
-    wait_for(lambda: running_row(pg_schema, blocker["id"]), timeout=60, what="the long job")
     queued = [submit(api.url, image=png_bytes(40, 30, seed=n))["id"] for n in range(4)]
+    worker = cluster.worker(migrate=False)
+    wait_for(lambda: running_row(pg_schema, blocker["id"]), timeout=60, what="the long job")
     queue_key = f"huey.redis.{queue_name}"
     before = own_redis.client()
     assert before.llen(queue_key) >= len(queued), "the jobs wait in Redis"

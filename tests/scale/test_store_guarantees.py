@@ -309,6 +309,7 @@ def _seconds(iso: str) -> float:
     return datetime.fromisoformat(iso.replace("Z", "+00:00")).timestamp()
 
 
+@pytest.mark.exclusive  # the 5 s bound is the worker's, with no other test running beside it
 def test_after_a_redis_flush_an_idle_worker_starts_the_queued_jobs_within_seconds(
     pg_schema: PgSchema,
     queue_name: str,

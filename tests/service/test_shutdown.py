@@ -45,6 +45,8 @@ SHUTDOWN_SECONDS = 3.0
 MARGIN_SECONDS = 2.0
 # Long enough to keep an honest render going while the test stops part of it; never finished.
 STUCK_SPEC = {"frames": 1800, "hold": 0, "width": 1280, "height": 720}
+# The bounds are the product's, measured with no other test running beside these.
+pytestmark = pytest.mark.exclusive
 ENV = {
     "OVERTURE_SHUTDOWN_SECONDS": str(SHUTDOWN_SECONDS),
     "OVERTURE_LEASE_SECONDS": "60",

@@ -951,6 +951,7 @@ def test_preview_frame_equals_the_engines(page, images, axis, edge, sign, interp
     assert np.abs(shown - expected).max() <= (0 if interpolation == "nearest" else 2)
 
 
+@pytest.mark.exclusive  # the frame rate is the page's, with no other test running beside it
 def test_preview_plays_lead_skew_and_hold_at_the_frame_rate_and_loops(page, images):
     choose_foreground(page, images["foreground"])
     fill(page, frames=3, hold=2, lead=2, fps=20)
@@ -1258,6 +1259,7 @@ def long_render_on_its_own_service(browser, images, tmp_path, page_errors):
         service.stop()
 
 
+@pytest.mark.exclusive  # the 5 s are the page's, not those of a machine running other tests
 def test_an_outage_is_said_within_5_s(browser, images, tmp_path, page_errors):
     with long_render_on_its_own_service(browser, images, tmp_path, page_errors) as (
         service,
