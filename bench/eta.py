@@ -237,10 +237,11 @@ def frame_kinds(run: Run) -> dict[str, Any]:
 
 def fit(runs: list[Run]) -> None:
     """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the fewest points
-    off target (:func:`on_target`) at a quarter, half and three quarters, then the smallest
-    mean error there (each capped at 100%, so that no one noisy run decides). Vectorised
-    over the grid: the clock's arithmetic (:meth:`RenderClock.seconds_left`) written with the
-    weights' sums as functions of the costs."""
+    off target (:func:`tolerance`) at a quarter, half and three quarters (those of the
+    benchmark's overture counted thrice), then the smallest mean error there (each capped at
+    100%, so that no one noisy run decides). Vectorised over the grid: the clock's arithmetic
+    (:meth:`RenderClock.seconds_left`) written with the weights' sums as functions of the
+    costs."""
     grid = np.array(
         list(
             itertools.product(
@@ -257,9 +258,10 @@ def fit(runs: list[Run]) -> None:
     for run in runs:
         by_key.setdefault(run.key, []).append(run)
     for key, group in by_key.items():
-        missed = np.zeros(len(grid))
+        # points off target on the benchmark's overture and on the others, and how many
+        missed = {True: np.zeros(len(grid)), False: np.zeros(len(grid))}
+        counts = {True: 0, False: 0}
         error_sum = np.zeros(len(grid))
-        count = 0
         for run in group:
             kinds = frame_kinds(run)
             cum = kinds["cum"]
@@ -311,14 +313,17 @@ def fit(runs: list[Run]) -> None:
                     left = per_frame * (run.total - done) + entered * finish
                 true = run.end - at
                 error = np.abs(left - true)
-                missed += error > tolerance(true)
+                missed[run.config == DEFAULT] += error > tolerance(true)
+                counts[run.config == DEFAULT] += 1
                 error_sum += np.minimum(error / true, 1.0)
-                count += 1
-        i = int(np.lexsort((error_sum, missed))[0])
+        # The benchmark's overture counts thrice: it is the one the target is stated for.
+        i = int(np.lexsort((error_sum, 3 * missed[True] + missed[False]))[0])
+        count = counts[True] + counts[False]
         print(
             f'    "{key}": FrameCosts(base={base[i]:.2f}, reach={mix[i]:.2f}, '
             f"repeat={repeat[i]:.2f}, finish={finish[i]:.1f}, ahead={ahead[i]:.2f}),"
-            f"  # {int(missed[i])} of {count} off target, mean error {error_sum[i] / count:.0%}"
+            f"  # off target: {missed[True][i]:.0f} of {counts[True]}, others "
+            f"{missed[False][i]:.0f} of {counts[False]}; mean error {error_sum[i] / count:.0%}"
         )
 
 
