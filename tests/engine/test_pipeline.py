@@ -218,7 +218,7 @@ def test_should_stop_cancels_and_cleans_up(tmp_path: Path, foreground: Path, nam
 
 def test_a_failing_callback_leaves_no_partial_output(tmp_path: Path, foreground: Path):
     def explode(done: int, total: int) -> None:
-        if done == 2:
+        if done >= 2:  # the writer's thread may have written two frames by the next report
             raise RuntimeError("disk full")
 
     with pytest.raises(RuntimeError, match="disk full"):
