@@ -111,11 +111,14 @@ def record(config: str, key: str, folder: Path) -> Run:
     fmt, _, codec = key.partition("/")
     spec = OvertureSpec(**CONFIGS[config])
     marks: list[tuple[float, int, int]] = []
-    sent: list[tuple[float, int]] = [(0.0, 0)]  # the first frame handed over, and the latest
+    sent = 0  # the frames handed to the encoder so far
+    first_sent: float | None = None  # when the first was
 
     def on_sent(frames: int) -> None:
-        now = (time.monotonic() - start, frames)
-        sent[:] = [sent[0] if sent[0][1] else now, now]
+        nonlocal sent, first_sent
+        sent = frames
+        if first_sent is None:
+            first_sent = time.monotonic() - start
 
     start = time.monotonic()
     output = folder / (f"out-{fmt}{codec}" + ("" if fmt == "frames" else f".{fmt}"))
@@ -125,11 +128,10 @@ def record(config: str, key: str, folder: Path) -> Run:
         spec,
         OutputSpec(format=fmt, codec=codec or None),
         thumbnails=folder / f"thumbs-{fmt}{codec}",
-        on_progress=lambda done, total: marks.append((time.monotonic() - start, done, sent[-1][1])),
+        on_progress=lambda done, total: marks.append((time.monotonic() - start, done, sent)),
         on_sent=on_sent,
     )
-    end = time.monotonic() - start
-    return Run(config, key, marks, end, spec.total_frames, sent[0][0] if sent[0][1] else None)
+    return Run(config, key, marks, time.monotonic() - start, spec.total_frames, first_sent)
 
 
 def clock_of(run: Run) -> eta.RenderClock:
