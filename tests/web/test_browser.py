@@ -65,7 +65,7 @@ Part   Test: what it checks; old page: FAILED on
 5      No percentage anywhere
        test_progress_has_a_percentage_in_the_bar_and_the_title: aria-valuenow 100 and
        "100%" at the end; old: "the progress bar gives no percentage" (aria-valuenow None);
-       test_the_progress_shows_a_percentage_and_the_time_left (a watched 240-frame render);
+       test_the_progress_shows_a_percentage_and_the_time_left (a watched 480-frame render);
        old: "no percentage shown"
 5      "about less than a second left"
        test_the_eta_never_says_about_less_than_a_second: no progress text of the watched
@@ -1141,7 +1141,7 @@ def watched(browser, server_url, images):
     assert not errors, errors
 
 
-WATCHED_FRAMES = 240  # a few seconds of rendering: several progress updates (one each 0.5 s)
+WATCHED_FRAMES = 480  # a few seconds of rendering: several progress updates (one each 0.5 s)
 
 
 def test_the_eta_never_says_about_less_than_a_second(watched):
