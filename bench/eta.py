@@ -1,6 +1,6 @@
 """Benchmark: how right a running job's ETA is, for every format, against the frame count.
 
-Run: ``.venv/bin/python bench/eta.py`` (``--configs all`` for four overtures instead of one;
+Run: ``.venv/bin/python bench/eta.py`` (``--configs all`` for five overtures instead of one;
 ``--save F`` / ``--load F`` keep the recorded renders; ``--fit`` fits :data:`service.eta.COSTS`)
 
 Each format's overture of ``examples/garden.jpg`` is rendered in this process by
@@ -47,6 +47,14 @@ FORMATS = (
 )  # fmt: skip
 #: The overtures measured: the first by default, all with ``--configs all``.
 CONFIGS: dict[str, dict[str, Any]] = {
+    # the issue's job (1510 frames): a render long enough for its ETA to matter
+    "1280x720, 10 + 1000 + 500": {
+        "width": 1280,
+        "height": 720,
+        "frames": 1000,
+        "hold": 500,
+        "lead": 10,
+    },  # fmt: skip
     # a ten-second overture at 24 fps: a render long enough for its ETA to matter
     "1280x720, 160 + 80 hold": {"width": 1280, "height": 720, "frames": 160, "hold": 80},
     "640x480, 48 + 24 hold": {"width": 640, "height": 480, "frames": 48, "hold": 24},
@@ -68,6 +76,9 @@ CONFIGS: dict[str, dict[str, Any]] = {
 }
 DEFAULT = next(iter(CONFIGS))
 SHARES = (0.25, 0.5, 0.75)
+#: The points ``--fit`` weighs: every 5% of the frames from a quarter to nine tenths, so that
+#: the costs fit the whole render from a quarter on, not three moments of it.
+FIT_SHARES = tuple(k / 20 for k in range(5, 19))
 #: Reports from a quarter on with less than this left are not in the "largest error" column.
 MIN_LEFT = 1.0
 #: The target: within 15% of the true time left, or within the period of ffmpeg's progress
@@ -108,6 +119,14 @@ class Run:
 
 
 def record(config: str, key: str, folder: Path) -> Run:
+    """Render one format's overture into a folder of its own (as a job renders into its own:
+    replacing the last render's output, gigabytes of AVI still being written back, would
+    stall the close), recording its reports; the folder is removed after it is timed."""
+    with tempfile.TemporaryDirectory(dir=folder) as own:
+        return _record(config, key, Path(own))
+
+
+def _record(config: str, key: str, folder: Path) -> Run:
     fmt, _, codec = key.partition("/")
     spec = OvertureSpec(**CONFIGS[config])
     marks: list[tuple[float, int, int]] = []
@@ -239,7 +258,7 @@ def frame_kinds(run: Run) -> dict[str, Any]:
 
 def fit(runs: list[Run]) -> None:
     """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the fewest points
-    off target (:func:`tolerance`) at a quarter, half and three quarters (those of the
+    off target (:func:`tolerance`) at :data:`FIT_SHARES` of the frames (those of the
     benchmark's overture counted thrice), then the smallest mean error there (each capped at
     100%, so that no one noisy run decides). Vectorised over the grid: the clock's arithmetic
     (:meth:`RenderClock.seconds_left`) written with the weights' sums as functions of the
@@ -249,7 +268,7 @@ def fit(runs: list[Run]) -> None:
             itertools.product(
                 [b / 20 for b in range(1, 21)],
                 [0.0, 0.25, 0.5, 0.75, 1.0],
-                [r / 25 for r in range(38)],
+                [0.0, 0.01, 0.02, 0.03, *(r / 25 for r in range(1, 38))],
                 [0.0, 0.2, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
                 [0.0, 0.25, 0.5, 0.75, 1.0],
             )
@@ -284,7 +303,7 @@ def fit(runs: list[Run]) -> None:
 
             marks = run.marks
             total_weight = weight(run.total)
-            points = [j for j in (index_at(run, s) for s in SHARES) if j is not None]
+            points = [j for j in (index_at(run, s) for s in FIT_SHARES) if j is not None]
             into_repeats = next(
                 (j for j, (_, done, _) in enumerate(marks) if done > kinds["repeats_from"]), None
             )

@@ -22,8 +22,9 @@ seventy for AV1), and a frame in that queue is already partly done
 (:attr:`FrameCosts.ahead`). The time per unit of weight is measured from the first report on,
 so the start is not taken for frame work (and while there is one report, from the first frame
 handed over: decoding the inputs and starting the encoder are not frame work either); once
-the hold's repeats run it is measured on them alone. The time left is that rate times the
-weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the
+the hold's repeats run it is measured on them alone, over the latest half of them (an
+encoder's keyframe in a long hold costs as much as many repeats). The time left is that rate
+times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the
 muxer's last pass). The worker stores the end it expects (``eta_at``,
 :meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
 """
@@ -88,10 +89,18 @@ DEFAULT_COSTS = FrameCosts()
 #: The frame's width over its height when the job does not say (a 4:3 photograph).
 DEFAULT_ASPECT = 4 / 3
 #: The hold's repeats are measured on their own, over their latest reports that span at
-#: least this many seconds and frames, or while none do yet, over all of them once those
-#: span :data:`FIRST_MEASURE` (one report of ffmpeg's, a few frames).
+#: least this many seconds and frames and :data:`REPEATS_SHARE` of the time since the first,
+#: or while none do yet, over all of them once those span :data:`FIRST_MEASURE` (one report
+#: of ffmpeg's, a few frames).
 MEASURED_REPEATS = (0.3, 8)
 FIRST_MEASURE = (0.09, 4)
+#: ... or once they are this many frames, however short their time: a writer that reports
+#: each frame (PNG, AVI) makes a hold's repeats faster than ffmpeg's period.
+FIRST_MEASURE_FRAMES = 24
+#: The share of the repeats' time so far that their rate is measured over: the latest half,
+#: long enough to average out the encoder's unevenness over a long hold, and leaving out the
+#: first repeats, made while the encoder still held new frames.
+REPEATS_SHARE = 0.5
 
 #: Less weight than this done is none (a rate over it would be rounding error).
 _LEAST_WORK = 1e-6
@@ -253,7 +262,7 @@ class RenderClock:
             self._first = point
         if done > self.repeats_from and self._in_repeats is None:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
-            self._in_repeats = collections.deque(maxlen=256)
+            self._in_repeats = collections.deque(maxlen=4096)
         self._last = point
         if self._in_repeats is not None:
             self._in_repeats.append((at, done))
@@ -294,18 +303,20 @@ class RenderClock:
 
     def repeats_window(self) -> tuple[float, int] | None:
         """``(time, frames done)`` of the report of the hold's repeats that the time left is
-        measured from (:data:`MEASURED_REPEATS`, :data:`FIRST_MEASURE`); None while they do
-        not span enough to measure by."""
+        measured from (:data:`MEASURED_REPEATS`, :data:`REPEATS_SHARE`, :data:`FIRST_MEASURE`,
+        :data:`FIRST_MEASURE_FRAMES`); None while they do not span enough to measure by."""
         if not self._in_repeats or self._last is None:
             return None
         at, done, _ = self._last
         seconds, frames = MEASURED_REPEATS
+        seconds = max(seconds, REPEATS_SHARE * (at - self._in_repeats[0][0]))
         for since, repeats_done in reversed(self._in_repeats):
             if at - since >= seconds and done - repeats_done >= frames:
                 return since, repeats_done
         since, repeats_done = self._in_repeats[0]
         seconds, frames = FIRST_MEASURE
-        if at - since >= seconds and done - repeats_done >= frames:
+        spans = at - since >= seconds or done - repeats_done >= FIRST_MEASURE_FRAMES
+        if spans and at > since and done - repeats_done >= frames:
             return since, repeats_done
         return None
 

@@ -129,6 +129,42 @@ def test_repeats_that_cost_otherwise_than_assumed_are_measured_once_they_run():
     assert clock.repeats_from == 40
 
 
+def test_a_keyframe_in_a_long_hold_does_not_throw_the_eta():
+    """An encoder makes a keyframe every so many frames (x264 every 250, VP9 every 128), which
+    in a hold of repeats costs as much as several of them: measured over a short window just
+    after one, the repeats looked several times dearer (hevc: +48% at frame 1250 of the
+    issue's 1510). Over the latest half of the repeats the ETA stays within 15%."""
+    spec = spec_of("mp4", frames=200, hold=1000)
+    weights = list(frame_weights(spec))
+    clock = RenderClock.for_job(spec, len(weights), 0.0)
+    held = clock.repeats_from
+    true = [w + (3.0 if k > held and (k - held) % 250 == 0 else 0) for k, w in enumerate(weights)]
+    times, end = simulate(true, start=1.0, rate=0.02, finish=COSTS["mp4"].finish * 0.02)
+    worst = 0.0
+    for done in range(1, len(weights)):
+        clock.report(done, times[done - 1])
+        left = end - times[done - 1]
+        if done > held + 250 and left >= 1.0:
+            worst = max(worst, abs(clock.seconds_left() / left - 1))
+    assert worst <= 0.15
+
+
+def test_a_hold_repeated_faster_than_ffmpegs_period_is_measured_by_its_frames():
+    """A writer that reports each frame (PNG, AVI) may make 500 repeats in 0.25 s: they are
+    measured once 24 of them are done, not after ffmpeg's 0.1 s period (at three quarters of
+    the issue's 1510 frames, 0.3 s before the end, the ETA said 0.05 s)."""
+    spec = spec_of("zip", frames=1000, hold=500)
+    weights = list(frame_weights(spec))
+    clock = RenderClock.for_job(spec, len(weights), 0.0)
+    held = clock.repeats_from
+    true = [w if k < held else 0.015 for k, w in enumerate(weights)]  # repeats: 0.5 ms
+    times, end = simulate(true, start=0.1, rate=0.033, finish=COSTS["zip"].finish * 0.033)
+    for done in range(1, len(weights)):
+        clock.report(done, times[done - 1])
+        if done > held + 24:
+            assert clock.seconds_left() == pytest.approx(end - times[done - 1], rel=0.02)
+
+
 def test_nothing_reported_has_no_eta_and_a_plan_that_does_not_fit_counts_frames():
     clock = RenderClock.for_job(spec_of(), 36, 0.0)
     assert clock.seconds_left() is None and clock.ends_at() is None
