@@ -185,7 +185,8 @@ def render_overture(
         written; rising, in the caller's thread.
     on_sent : callable(frames_sent), optional
         Called after each frame is handed to the encoder, with the frames handed so far
-        (those the encoder repeats itself count as handed when their turn comes); with
+        (a lead the encoder repeats itself counts as handed with the frame after it; a hold
+        it repeats after the last frame is not handed: it is not in its queue); with
         ``on_progress`` it tells how much of the encoder's work is under way (the
         service's ETA, issue 14).
     should_stop : callable() -> bool, optional
@@ -321,7 +322,7 @@ def render_overture(
             if poster_path is not None and done == poster_index:
                 wrote_poster = media.write_poster(poster_path, frame, bgr=bgr)
             done += 1
-            if on_sent is not None:
+            if on_sent is not None and not writer.repeats_after_last(done - 1):
                 on_sent(done)
             encoded = writer.encoded
             report(done if encoded is None else min(encoded, done))

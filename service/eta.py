@@ -69,20 +69,20 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --configs all --fit`` to four quiet rounds of its four
-#: overtures of ``examples/garden.jpg`` (its 1280x720 one counted thrice).
+#: first), fitted by ``bench/eta.py --configs all --fit`` to five quiet rounds of its five
+#: overtures of ``examples/garden.jpg`` (the issue's 1510-frame job counted thrice).
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.45, reach=0.75, repeat=0.32, finish=0.5, ahead=0.50),
-    "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.60, finish=0.0, ahead=0.00),
-    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.04, finish=0.2, ahead=0.00),
-    "avi": FrameCosts(base=0.20, reach=0.00, repeat=0.08, finish=12.0, ahead=0.00),
-    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.00, finish=1.5, ahead=0.50),
-    "frames": FrameCosts(base=0.30, reach=0.50, repeat=0.04, finish=0.2, ahead=0.75),
-    "mov": FrameCosts(base=0.70, reach=0.50, repeat=0.92, finish=3.0, ahead=0.25),
-    "apng": FrameCosts(base=0.05, reach=0.00, repeat=0.12, finish=0.5, ahead=0.25),
-    "webp": FrameCosts(base=0.05, reach=0.50, repeat=0.08, finish=0.5, ahead=0.25),
-    "mp4/hevc": FrameCosts(base=0.60, reach=1.00, repeat=0.32, finish=0.5, ahead=0.25),
-    "mp4/av1": FrameCosts(base=1.00, reach=0.00, repeat=0.12, finish=2.0, ahead=0.00),
+    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=1.0, ahead=0.75),
+    "webm": FrameCosts(base=0.20, reach=0.50, repeat=0.60, finish=0.0, ahead=0.25),
+    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.08, finish=0.2, ahead=0.25),
+    "avi": FrameCosts(base=0.25, reach=0.25, repeat=0.40, finish=3.0, ahead=1.00),
+    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=3.0, ahead=0.25),
+    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=1.0, ahead=0.25),
+    "mov": FrameCosts(base=0.65, reach=0.50, repeat=0.80, finish=0.5, ahead=0.00),
+    "apng": FrameCosts(base=0.05, reach=0.25, repeat=0.12, finish=0.0, ahead=0.00),
+    "webp": FrameCosts(base=0.05, reach=0.75, repeat=0.08, finish=0.0, ahead=0.00),
+    "mp4/hevc": FrameCosts(base=0.45, reach=1.00, repeat=0.32, finish=0.0, ahead=0.25),
+    "mp4/av1": FrameCosts(base=0.30, reach=0.25, repeat=0.24, finish=2.0, ahead=0.75),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()

@@ -53,6 +53,11 @@ class FrameWriter:
         after the last frame is sent); None: every frame written is done."""
         return None
 
+    def repeats_after_last(self, k: int) -> bool:
+        """Frame ``k`` is one the encoder makes itself once the last frame is sent (ffmpeg
+        repeating a hold): not in its queue before then, so not handed to it."""
+        return False
+
     def write(self, frame: np.ndarray) -> None:
         raise NotImplementedError
 

@@ -384,6 +384,10 @@ class FfmpegWriter(FrameWriter):
                 with contextlib.suppress(ValueError):
                     self._encoded = int(line[6:])
 
+    def repeats_after_last(self, k: int) -> bool:
+        repeats = self._repeats
+        return repeats is not None and repeats.last > 0 and k >= repeats.total - repeats.last
+
     def write(self, frame: np.ndarray) -> None:
         k = self._count
         self._count += 1

@@ -142,6 +142,9 @@ class ThreadedWriter(FrameWriter):
         inner = self.inner.encoded
         return self._written if inner is None else inner
 
+    def repeats_after_last(self, k: int) -> bool:
+        return self.inner.repeats_after_last(k)
+
     @property
     def on_encoded(self) -> Callable[[int], None] | None:
         return self.inner.on_encoded

@@ -191,8 +191,13 @@ def test_the_frames_handed_to_the_encoder_are_told_one_by_one_ahead_of_its_count
             behind.append((done, sent[-1] if sent else 0))
 
     render_overture(foreground, tmp_path / name, spec, on_progress=on_progress, on_sent=sent.append)
-    assert sent == list(range(1, 35))  # repeats included, each in its turn
-    assert behind == []  # the encoder never counts a frame it was not handed
+    # ffmpeg repeats the hold's 8 frames itself after the last one sent: those are never in
+    # its queue before then (counted as under way, they made the ETA's rate jump at the hold);
+    # the lead's repeats count with the frame after them, each frame in its turn.
+    handed = 26 if name != "out.zip" else 34
+    assert sent == list(range(1, handed + 1))
+    # the encoder never counts a frame it was not handed, but for the hold it makes itself
+    assert all(done > 26 and was == handed for done, was in behind)
 
 
 @pytest.mark.parametrize("name", ["out.mp4", "out.zip", "frames"])
