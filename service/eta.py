@@ -69,8 +69,10 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --configs all --fit`` to five quiet rounds of its five
-#: overtures of ``examples/garden.jpg`` (the issue's 1510-frame job counted thrice).
+#: first), fitted by ``bench/eta.py --configs all --fit`` to quiet recordings of its five
+#: overtures of ``examples/garden.jpg``: five rounds of the issue's 1510-frame job (counted
+#: thrice), six of each other (AVI's: three and two, made once each render had a folder of
+#: its own; before, the close stalled replacing the last render's gigabytes).
 COSTS: dict[str, FrameCosts] = {
     "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=1.0, ahead=0.75),
     "webm": FrameCosts(base=0.20, reach=0.50, repeat=0.60, finish=0.0, ahead=0.25),
