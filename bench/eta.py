@@ -55,7 +55,7 @@ CONFIGS: dict[str, dict[str, Any]] = {
         "hold": 500,
         "lead": 10,
     },  # fmt: skip
-    # a ten-second overture at 24 fps: a render long enough for its ETA to matter
+    # a ten-second overture at 24 fps (rendered in 1 to 12 s, by format)
     "1280x720, 160 + 80 hold": {"width": 1280, "height": 720, "frames": 160, "hold": 80},
     "640x480, 48 + 24 hold": {"width": 640, "height": 480, "frames": 48, "hold": 24},
     "960x540 out, 120 + 60": {
