@@ -91,13 +91,12 @@ DEFAULT_COSTS = FrameCosts()
 #: The frame's width over its height when the job does not say (a 4:3 photograph).
 DEFAULT_ASPECT = 4 / 3
 #: The hold's repeats are measured on their own, over their latest reports that span at
-#: least this many seconds and frames and :data:`REPEATS_SHARE` of the time since the first,
-#: or while none do yet, over all of them once those span :data:`FIRST_MEASURE` (one report
-#: of ffmpeg's, a few frames).
-MEASURED_REPEATS = (0.3, 8)
-FIRST_MEASURE = (0.09, 4)
-#: ... or once they are this many frames, however short their time: a writer that reports
-#: each frame (PNG, AVI) makes a hold's repeats faster than ffmpeg's period.
+#: least this many seconds (ten of ffmpeg's reports: its first ones after the last frame
+#: still count frames it held, ProRes +30% over 0.3 s) and frames, and :data:`REPEATS_SHARE`
+#: of the time since the first; until they do, the weights say what they cost.
+MEASURED_REPEATS = (1.0, 8)
+#: ... or, while they do not yet span that time, all of them once they are this many frames:
+#: a writer that reports each frame (PNG, AVI) may make a whole hold faster.
 FIRST_MEASURE_FRAMES = 24
 #: The share of the repeats' time so far that their rate is measured over: the latest half,
 #: long enough to average out the encoder's unevenness over a long hold, and leaving out the
@@ -305,7 +304,7 @@ class RenderClock:
 
     def repeats_window(self) -> tuple[float, int] | None:
         """``(time, frames done)`` of the report of the hold's repeats that the time left is
-        measured from (:data:`MEASURED_REPEATS`, :data:`REPEATS_SHARE`, :data:`FIRST_MEASURE`,
+        measured from (:data:`MEASURED_REPEATS`, :data:`REPEATS_SHARE`,
         :data:`FIRST_MEASURE_FRAMES`); None while they do not span enough to measure by."""
         if not self._in_repeats or self._last is None:
             return None
@@ -316,9 +315,7 @@ class RenderClock:
             if at - since >= seconds and done - repeats_done >= frames:
                 return since, repeats_done
         since, repeats_done = self._in_repeats[0]
-        seconds, frames = FIRST_MEASURE
-        spans = at - since >= seconds or done - repeats_done >= FIRST_MEASURE_FRAMES
-        if spans and at > since and done - repeats_done >= frames:
+        if at > since and done - repeats_done >= FIRST_MEASURE_FRAMES:
             return since, repeats_done
         return None
 

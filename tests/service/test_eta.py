@@ -115,26 +115,30 @@ def test_a_render_that_costs_what_the_weights_say_gets_the_exact_eta(key):
 
 
 def test_repeats_that_cost_otherwise_than_assumed_are_measured_once_they_run():
-    spec = spec_of("mp4", frames=40, hold=200)
+    spec = spec_of("mp4", frames=40, hold=600)
     weights = list(frame_weights(spec))
-    true = [w if w != COSTS["mp4"].repeat else 0.5 for w in weights]  # hold 7x dearer
+    dearer = 3 * COSTS["mp4"].repeat
+    true = [w if w != COSTS["mp4"].repeat else dearer for w in weights]  # the hold 3x dearer
     times, end = simulate(true, start=1.0, rate=0.01, finish=COSTS["mp4"].finish * 0.01)
     clock = RenderClock.for_job(spec, len(weights), 0.0)
+    measured = 0
     for done in range(1, len(weights)):
         clock.report(done, times[done - 1])
         left = end - times[done - 1]
         since = times[done - 1] - times[clock.repeats_from]
         if done > clock.repeats_from + MEASURED_REPEATS[1] and since >= MEASURED_REPEATS[0]:
             assert clock.seconds_left() == pytest.approx(left, rel=0.02)
-    assert clock.repeats_from == 40
+            measured += 1
+    assert clock.repeats_from == 40 and measured > 300
 
 
 def test_a_keyframe_in_a_long_hold_does_not_throw_the_eta():
-    """An encoder makes a keyframe every so many frames (x264 every 250, VP9 every 128), which
-    in a hold of repeats costs as much as several of them: measured over a short window just
-    after one, the repeats looked several times dearer (hevc: +48% at frame 1250 of the
-    issue's 1510). Over the latest half of the repeats the ETA stays within 15%."""
-    spec = spec_of("mp4", frames=200, hold=1000)
+    """An encoder makes a keyframe every so many frames (x265 every 250, VP9 every 128), which
+    in a hold of repeats costs as much as many of them (here 19): measured over a short window
+    just after one, the repeats looked dearer (hevc: +48% at frame 1250 of the issue's 1510,
+    over the last 0.3 s; here 20% off). Over the latest half of the repeats, and at least a
+    second of them, the ETA stays within 15%."""
+    spec = spec_of("mp4", frames=200, hold=1500)
     weights = list(frame_weights(spec))
     clock = RenderClock.for_job(spec, len(weights), 0.0)
     held = clock.repeats_from
@@ -146,7 +150,7 @@ def test_a_keyframe_in_a_long_hold_does_not_throw_the_eta():
         left = end - times[done - 1]
         if done > held + 250 and left >= 1.0:
             worst = max(worst, abs(clock.seconds_left() / left - 1))
-    assert worst <= 0.15
+    assert 0 < worst <= 0.15
 
 
 def test_a_hold_repeated_faster_than_ffmpegs_period_is_measured_by_its_frames():
