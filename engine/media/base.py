@@ -25,7 +25,11 @@ class Repeats(NamedTuple):
 
     def repeated(self, k: int) -> bool:
         """Frame ``k`` is a repeat, not sent."""
-        return 1 <= k <= self.first or k >= self.total - self.last
+        return 1 <= k <= self.first or self.held(k)
+
+    def held(self, k: int) -> bool:
+        """Frame ``k`` is one of the last run's repeats (the hold)."""
+        return self.last > 0 and k >= self.total - self.last
 
 
 class FrameWriter:

@@ -385,8 +385,7 @@ class FfmpegWriter(FrameWriter):
                     self._encoded = int(line[6:])
 
     def repeats_after_last(self, k: int) -> bool:
-        repeats = self._repeats
-        return repeats is not None and repeats.last > 0 and k >= repeats.total - repeats.last
+        return self._repeats is not None and self._repeats.held(k)
 
     def write(self, frame: np.ndarray) -> None:
         k = self._count
