@@ -158,14 +158,18 @@ def clock_of(run: Run) -> eta.RenderClock:
     return eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
 
 
-def ours_at(run: Run, index: int, clock: eta.RenderClock) -> float:
-    """The clock's seconds left at report ``index``, fed every report up to it."""
+def ours_by_report(run: Run) -> list[float]:
+    """The service's seconds left at each of the run's reports: one clock fed the reports in
+    turn, as the worker feeds it."""
+    clock = clock_of(run)
     if run.first_sent is not None:
         clock.sent(1, run.first_sent)
-    for at, done, sent in run.marks[: index + 1]:
+    left = []
+    for at, done, sent in run.marks:
         clock.sent(sent, at)
         clock.report(done, at)
-    return clock.seconds_left() or 0.0
+        left.append(clock.seconds_left() or 0.0)
+    return left
 
 
 def index_at(run: Run, share: float) -> int | None:
@@ -175,17 +179,18 @@ def index_at(run: Run, share: float) -> int | None:
     )
 
 
-def errors_at(run: Run, share: float) -> tuple[float, float, float] | None:
+def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, float] | None:
     """At the report where ``share`` of the run's frames are done: the true time left, and
-    the errors of ours and of the frame count, as shares of it (None: no report there)."""
+    the errors of ours (``ours``: :func:`ours_by_report`) and of the frame count, as shares
+    of it (None: no report there)."""
     j = index_at(run, share)
     if j is None:
         return None
     at, done, _ = run.marks[j]
     true = run.end - at
-    ours = ours_at(run, j, clock_of(run))
+    ours_left = ours[j]
     by_count = (run.total - done) * at / done
-    return true, (ours - true) / true, (by_count - true) / true
+    return true, (ours_left - true) / true, (by_count - true) / true
 
 
 def report_rows(runs: list[Run]) -> tuple[float, int, int]:
@@ -199,8 +204,15 @@ def report_rows(runs: list[Run]) -> tuple[float, int, int]:
     for run in runs:
         groups.setdefault((run.config, run.key), []).append(run)
     for (config, key), group in groups.items():
+        ours = [ours_by_report(run) for run in group]
         for share in SHARES:
-            found = [e for e in (errors_at(run, share) for run in group) if e is not None]
+            found = [
+                e
+                for e in (
+                    errors_at(run, share, left) for run, left in zip(group, ours, strict=True)
+                )
+                if e is not None
+            ]
             if not found:
                 last = max(d for run in group for _, d, _ in run.marks if d < run.total)
                 print(
@@ -220,9 +232,9 @@ def report_rows(runs: list[Run]) -> tuple[float, int, int]:
                 f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
         largest = [
-            abs((ours_at(run, j, clock_of(run)) - (run.end - at)) / (run.end - at))
-            for run in group
-            for j, (at, done, _) in enumerate(run.marks)
+            abs((left - (run.end - at)) / (run.end - at))
+            for run, lefts in zip(group, ours, strict=True)
+            for (at, done, _), left in zip(run.marks, lefts, strict=True)
             if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
         ]
         if largest:
