@@ -1020,7 +1020,9 @@ def test_phone_shows_the_preview_first_and_render_in_reach(browser, server_url, 
 def test_phone_progress_in_view_after_render(browser, server_url, images, page_errors):
     page = new_page(browser, server_url, page_errors, width=375, height=812)
     choose_foreground(page, images["foreground"])
-    fill(page, frames=2, hold=0)
+    # a render that lasts while the bar is looked at: a 2-frame one could finish (and the bar
+    # give way to the result) before the check, and failed so under load
+    fill(page, frames=WATCHED_FRAMES, hold=0)
     render_button(page).click()
     expect(progress_bar(page).first, "no progress bar after Render").to_be_visible()
     check(
