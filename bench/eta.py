@@ -76,9 +76,9 @@ CONFIGS: dict[str, dict[str, Any]] = {
 }
 DEFAULT = next(iter(CONFIGS))
 SHARES = (0.25, 0.5, 0.75)
-#: The points ``--fit`` weighs: every 5% of the frames from a quarter to nine tenths, so that
-#: the costs fit the whole render from a quarter on, not three moments of it.
-FIT_SHARES = tuple(k / 20 for k in range(5, 19))
+#: The points ``--fit`` weighs: every 2.5% of the frames from a quarter on, so that the costs
+#: fit the whole render from a quarter on, the hold's end too, not three moments of it.
+FIT_SHARES = tuple(k / 40 for k in range(10, 40))
 #: Reports from a quarter on with less than this left are not in the "largest error" column.
 MIN_LEFT = 1.0
 #: The target: within 15% of the true time left, or within the period of ffmpeg's progress
@@ -193,11 +193,12 @@ def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, 
     return true, (ours_left - true) / true, (by_count - true) / true
 
 
-def report_rows(runs: list[Run]) -> tuple[float, int, int]:
+def report_rows(runs: list[Run], reports: list[int]) -> tuple[float, int, int]:
     """Print the errors of each overture and format, the median over its renders (when it
-    was rendered more than once: a noisy neighbour slows one render, not all); return the
-    largest at a quarter, half or three quarters, and how many of those points are on
-    target (:func:`tolerance`), of how many."""
+    was rendered more than once: a noisy neighbour slows one render, not all), and how often
+    ours is on target at every report from a quarter on (added to ``reports``: on target,
+    of how many); return the largest at a quarter, half or three quarters, and how many of
+    those points are on target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
     print("overture / format       done  true left  ETA error          frame count  renders")
     groups: dict[tuple[str, str], list[Run]] = {}
@@ -231,15 +232,30 @@ def report_rows(runs: list[Run]) -> tuple[float, int, int]:
                 f"{config[:14]:14} {key:9} {share:4.0%}  {true:7.2f} s  {error:+5.0%} "
                 f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
-        largest = [
-            abs((left - (run.end - at)) / (run.end - at))
-            for run, lefts in zip(group, ours, strict=True)
-            for (at, done, _), left in zip(run.marks, lefts, strict=True)
-            if done >= 0.25 * run.total and run.end - at >= MIN_LEFT
-        ]
-        if largest:
-            print(f"{'':14} {key:9} largest error at any report from 25%: {max(largest):.0%}")
+        hits, largest = every_report(group, ours)
+        reports[0] += sum(hits)
+        reports[1] += len(hits)
+        if hits:
+            print(
+                f"{'':14} {key:9} every report from 25%: {np.mean(hits):.0%} on target; "
+                f"largest error ({MIN_LEFT:.0f} s or more left): {largest:.0%}"
+            )
     return worst, on_target, points
+
+
+def every_report(group: list[Run], ours: list[list[float]]) -> tuple[list[bool], float]:
+    """Whether ours is on target at each report from a quarter of the frames on (all renders
+    of one overture and format; ``ours``: :func:`ours_by_report` of each), and its largest
+    error there while at least :data:`MIN_LEFT` is left."""
+    hits, largest = [], 0.0
+    for run, lefts in zip(group, ours, strict=True):
+        for (at, done, _), left in zip(run.marks, lefts, strict=True):
+            if 0.25 * run.total <= done < run.total:
+                true = run.end - at
+                hits.append(abs(left - true) <= tolerance(true))
+                if true >= MIN_LEFT:
+                    largest = max(largest, abs(left - true) / true)
+    return hits, largest
 
 
 def frame_kinds(run: Run) -> dict[str, Any]:
@@ -279,10 +295,10 @@ def fit(runs: list[Run]) -> None:
         list(
             itertools.product(
                 [b / 20 for b in range(1, 21)],
-                [0.0, 0.25, 0.5, 0.75, 1.0],
+                [m / 8 for m in range(9)],
                 [0.0, 0.01, 0.02, 0.03, *(r / 25 for r in range(1, 38))],
                 [0.0, 0.2, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
-                [0.0, 0.25, 0.5, 0.75, 1.0],
+                [a / 8 for a in range(9)],
             )
         )
     )
@@ -319,12 +335,16 @@ def fit(runs: list[Run]) -> None:
             into_repeats = next(
                 (j for j, (_, done, _) in enumerate(marks) if done > kinds["repeats_from"]), None
             )
-            # Where the clock measures the hold's repeats from, at each report (no weights).
-            windows = []
+            # Where the clock measures the hold's repeats from, at each report, and the frames
+            # it takes as in the encoder's hands (neither depends on the weights).
+            windows, handed = [], []
             clock = eta.RenderClock(run.total, 0.0, repeats_from=kinds["repeats_from"])
-            for at, done, _ in marks:
+            for at, done, sent in marks:
+                clock.sent(sent, at)
                 clock.report(done, at)
                 windows.append(clock.repeats_window())
+                handed.append(clock.last_report)
+            marks = [point or mark for point, mark in zip(handed, marks, strict=True)]
             since = run.first_sent or 0.0
 
             def rate_at(j: int, work=work, marks=marks, since=since) -> np.ndarray:
@@ -340,10 +360,14 @@ def fit(runs: list[Run]) -> None:
                 left = rate_at(j) * (total_weight - work(marks[j]) + finish)
                 window = windows[j]
                 if window is not None and into_repeats is not None:
-                    window_at, repeats_done = window
-                    per_frame = (at - window_at) / (done - repeats_done)
+                    # RenderClock._repeats_done at the window's start and now
+                    now = done + ahead * (marks[j][2] - done)
+                    measured = now - (window[1] + ahead * (window[2] - window[1]))
+                    to_go = np.where(measured > 1e-6, run.total - now, 0.0)
+                    measured = np.where(measured > 1e-6, measured, done - window[1])
+                    per_frame = (at - window[0]) / measured
                     entered = rate_at(into_repeats - 1) if into_repeats else 0.0
-                    left = per_frame * (run.total - done) + entered * finish
+                    left = per_frame * to_go + entered * finish
                 true = run.end - at
                 error = np.abs(left - true)
                 missed[run.config == DEFAULT] += error > tolerance(true)
@@ -390,11 +414,13 @@ def main() -> None:
     if args.fit:
         fit(runs)
         return
-    worst, on_target, points = report_rows(runs)
+    reports = [0, 0]
+    worst, on_target, points = report_rows(runs, reports)
     print(f"largest error at a quarter, half or three quarters: {worst:.0%}")
     print(
         f"on target (within {TARGET:.0%}, or {REPORT_PERIOD} s where that is more; '!' marks "
-        f"the others): {on_target} of {points} points"
+        f"the others): {on_target} of {points} points; at every report from a quarter on: "
+        f"{reports[0] / max(reports[1], 1):.1%} of {reports[1]}"
     )
 
 

@@ -23,9 +23,10 @@ seventy for AV1), and a frame in that queue is already partly done
 so the start is not taken for frame work (and while there is one report, from the first frame
 handed over: decoding the inputs and starting the encoder are not frame work either); once
 the hold's repeats run it is measured on them alone, over the latest half of them (an
-encoder's keyframe in a long hold costs as much as many repeats). The time left is that rate
-times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the
-muxer's last pass). The worker stores the end it expects (``eta_at``,
+encoder's keyframe in a long hold costs as much as many repeats), with the encoder's queue
+full of them to the end (ffmpeg makes them as fast as the encoder takes them). The time left
+is that rate times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the
+encoder's flush and the muxer's last pass). The worker stores the end it expects (``eta_at``,
 :meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
 """
 
@@ -95,9 +96,10 @@ DEFAULT_ASPECT = 4 / 3
 #: still count frames it held, ProRes +30% over 0.3 s) and frames, and :data:`REPEATS_SHARE`
 #: of the time since the first; until they do, the weights say what they cost.
 MEASURED_REPEATS = (1.0, 8)
-#: ... or, while they do not yet span that time, all of them once they are this many frames:
-#: a writer that reports each frame (PNG, AVI) may make a whole hold faster.
-FIRST_MEASURE_FRAMES = 24
+#: ... or, while they do not yet span that time, the latest :data:`REPEATS_SHARE` of them once
+#: that is this many reports: a writer that reports each frame (PNG, AVI) may make a whole
+#: hold faster (ffmpeg's reports, ten a second, span the second first).
+FIRST_MEASURE_REPORTS = 24
 #: The share of the repeats' time so far that their rate is measured over: the latest half,
 #: long enough to average out the encoder's unevenness over a long hold, and leaving out the
 #: first repeats, made while the encoder still held new frames.
@@ -211,10 +213,11 @@ class RenderClock:
         # Each report: (time, frames the encoder counts, frames handed to it by then).
         self._first: tuple[float, int, int] | None = None
         self._last: tuple[float, int, int] | None = None
-        self._in_repeats: collections.deque[tuple[float, int]] | None = None
+        self._in_repeats: collections.deque[tuple[float, int, int]] | None = None
         self._frame_rate = 0.0
         self._sent = 0
         self._first_sent_at: float | None = None
+        self._queue = 0  # the encoder's queue while frames are still being handed over
 
     @classmethod
     def for_job(
@@ -258,15 +261,33 @@ class RenderClock:
         if frames_done <= 0 or (self._last is not None and frames_done <= self._last[1]):
             return
         done = min(frames_done, self.frames_total)
-        point = (at, done, max(self._sent, done))
+        point = (at, done, self._handed(done))
         if self._first is None:
             self._first = point
-        if done > self.repeats_from and self._in_repeats is None:
+        if self._in_repeats is not None:
+            self._in_repeats.append(point)
+        elif done > self.repeats_from:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
+            # The repeats are measured from the report after their first: the time up to
+            # that one is the turn from new frames to the hold's (an encoder's count still
+            # holds some of its queue's new frames; a writer stalls once, AVI's 0.14 s).
             self._in_repeats = collections.deque(maxlen=4096)
         self._last = point
-        if self._in_repeats is not None:
-            self._in_repeats.append((at, done))
+
+    def _handed(self, done: int) -> int:
+        """The frames in the encoder's hands when it counts ``done``: those handed over, and
+        once every new frame is, as many more of the end's repeats as its queue held before
+        (ffmpeg makes them, ``tpad``, as fast as the encoder takes them: AV1's lookahead is
+        some seventy frames of the hold, already partly encoded when it counts the first)."""
+        if self._sent < self.repeats_from:
+            self._queue = max(self._sent - done, 0)
+            return max(self._sent, done)
+        return max(self._sent, min(done + self._queue, self.frames_total))
+
+    @property
+    def last_report(self) -> tuple[float, int, int] | None:
+        """The last report: ``(time, frames counted, frames in the encoder's hands)``."""
+        return self._last
 
     def _work(self, point: tuple[float, int, int]) -> float:
         """The weight done at a report: the frames counted, and :attr:`ahead` of those
@@ -293,30 +314,44 @@ class RenderClock:
         rate = self._rate()
         if rate is None or self._last is None:
             return None
-        at, done, _ = self._last
         left = rate * (self._done[-1] - self._work(self._last) + self.finish)
         window = self.repeats_window()
         if window is not None:
-            since, repeats_done = window
-            per_frame = (at - since) / (done - repeats_done)
-            left = per_frame * (self.frames_total - done) + self._frame_rate * self.finish
+            to_go = self.frames_total - self._repeats_done(self._last)
+            measured = self._repeats_done(self._last) - self._repeats_done(window)
+            if measured <= _LEAST_WORK:  # all in the encoder's hands, and that far done
+                measured, to_go = self._last[1] - window[1], 0.0
+            per_frame = (self._last[0] - window[0]) / measured
+            left = per_frame * to_go + self._frame_rate * self.finish
         return max(left, 0.0)
 
-    def repeats_window(self) -> tuple[float, int] | None:
-        """``(time, frames done)`` of the report of the hold's repeats that the time left is
+    def _repeats_done(self, point: tuple[float, int, int]) -> float:
+        """The hold's repeats done at a report, in frames: those counted, and :attr:`ahead`
+        of those in the encoder's hands (:meth:`_handed`); their rate is measured on these,
+        so that the queue's last frames, counted faster once no new frame comes to look
+        ahead at, are not taken for a faster encoder."""
+        _, done, handed = point
+        return done + self.ahead * (handed - done)
+
+    def repeats_window(self) -> tuple[float, int, int] | None:
+        """The report of the hold's repeats (:attr:`last_report`'s form) that the time left is
         measured from (:data:`MEASURED_REPEATS`, :data:`REPEATS_SHARE`,
-        :data:`FIRST_MEASURE_FRAMES`); None while they do not span enough to measure by."""
+        :data:`FIRST_MEASURE_REPORTS`); None while they do not span enough to measure by."""
         if not self._in_repeats or self._last is None:
             return None
         at, done, _ = self._last
         seconds, frames = MEASURED_REPEATS
         seconds = max(seconds, REPEATS_SHARE * (at - self._in_repeats[0][0]))
-        for since, repeats_done in reversed(self._in_repeats):
-            if at - since >= seconds and done - repeats_done >= frames:
-                return since, repeats_done
-        since, repeats_done = self._in_repeats[0]
-        if at > since and done - repeats_done >= FIRST_MEASURE_FRAMES:
-            return since, repeats_done
+        for point in reversed(self._in_repeats):
+            if at - point[0] >= seconds and done - point[1] >= frames:
+                return point
+        # Not a second of them yet: their latest share, once that is enough reports (the
+        # first come in a burst where a writer drains its queue: AVI's first twenty; and
+        # an encoder's count comes in lumps, AV1's of 30 to 60 frames of a hold).
+        seconds = REPEATS_SHARE * (at - self._in_repeats[0][0])
+        for later, point in enumerate(reversed(self._in_repeats)):
+            if at - point[0] >= seconds and later >= FIRST_MEASURE_REPORTS:
+                return point
         return None
 
     def ends_at(self) -> float | None:

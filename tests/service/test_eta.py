@@ -155,8 +155,8 @@ def test_a_keyframe_in_a_long_hold_does_not_throw_the_eta():
 
 def test_a_hold_repeated_faster_than_ffmpegs_period_is_measured_by_its_frames():
     """A writer that reports each frame (PNG, AVI) may make 500 repeats in 0.25 s: they are
-    measured once 24 of them are done, not after ffmpeg's 0.1 s period (at three quarters of
-    the issue's 1510 frames, 0.3 s before the end, the ETA said 0.05 s)."""
+    measured once the latest half of them is 24 reports, not after ffmpeg's 0.1 s period (at
+    three quarters of the issue's 1510 frames, 0.3 s before the end, the ETA said 0.05 s)."""
     spec = spec_of("zip", frames=1000, hold=500)
     weights = list(frame_weights(spec))
     clock = RenderClock.for_job(spec, len(weights), 0.0)
@@ -165,8 +165,27 @@ def test_a_hold_repeated_faster_than_ffmpegs_period_is_measured_by_its_frames():
     times, end = simulate(true, start=0.1, rate=0.033, finish=COSTS["zip"].finish * 0.033)
     for done in range(1, len(weights)):
         clock.report(done, times[done - 1])
-        if done > held + 24:
+        if done > held + 2 * 24:
             assert clock.seconds_left() == pytest.approx(end - times[done - 1], rel=0.02)
+
+
+def test_a_burst_of_repeats_as_a_writer_drains_its_queue_is_not_taken_for_their_rate():
+    """AVI's first twenty repeats of the issue's 1510-frame job came four times faster than
+    the rest (its writer draining its queue): measured from the first, the ETA said 0.96 s
+    with 2.05 s left. Measured on the latest half of them it is within 15% from 60 on."""
+    spec = spec_of("avi", frames=1000, hold=500)
+    weights = list(frame_weights(spec))
+    clock = RenderClock.for_job(spec, len(weights), 0.0)
+    held = clock.repeats_from
+    per_frame = [1.0 if held <= k < held + 20 else 4.0 for k in range(len(weights))]
+    true = [w if k < held else per_frame[k] / 10 for k, w in enumerate(weights)]
+    times, end = simulate(true, start=0.1, rate=0.01, finish=COSTS["avi"].finish * 0.01)
+    worst = 0.0
+    for done in range(1, len(weights)):
+        clock.report(done, times[done - 1])
+        if done >= held + 60:
+            worst = max(worst, abs(clock.seconds_left() / (end - times[done - 1]) - 1))
+    assert worst <= 0.15
 
 
 def test_nothing_reported_has_no_eta_and_a_plan_that_does_not_fit_counts_frames():
@@ -271,6 +290,36 @@ def test_frames_handed_over_and_not_counted_yet_are_partly_done():
     clock.report(3, 3.0)  # 3 counted and 2 more handed over: 3 + 0.5 * 2 = 4 units done
     assert clock.seconds_left() == pytest.approx((10 - 4) * (3.0 - 1.0) / (4 - 1))
     assert RenderClock.for_job(spec_of("mp4"), 36, 0.0).ahead == COSTS["mp4"].ahead
+
+
+def test_the_encoders_queue_refills_with_the_holds_repeats_once_every_frame_is_handed_over():
+    """AV1 counts a frame some seventy frames after it is handed over, and is ``ahead`` done
+    with it by then. Once the last new frame is handed over, ffmpeg's repeats of the hold
+    (``tpad``) fill the queue as fast as the encoder takes them, so its last seventy are as
+    far done when they are counted, and counted faster (no new frame to look ahead at): a
+    defect took them for work still to do (+40% to +60% in the hold's last second of the
+    issue's 1510-frame job). Here an encoder that does exactly that gets the exact ETA at
+    every report from a quarter on."""
+    spec = spec_of("mp4", "av1", frames=400, hold=300)
+    weights = frame_weights(spec)
+    total, queue, ahead, rate = len(weights), 70, 0.75, 0.01
+    held = RenderClock.for_job(spec, total, 0.0).repeats_from
+    clock = RenderClock(total, 0.0, weights=weights, finish=0.0, repeats_from=held, ahead=ahead)
+    # Counting frame k finishes it, (1 - ahead) of its cost, after the encoder's look at
+    # the frame ``queue`` behind, ahead of it.
+    times, at = [], 0.5
+    for k, w in enumerate(weights):
+        later = weights[k + queue] if k + queue < total else 0.0
+        at += rate * ((1 - ahead) * w + ahead * later)
+        times.append(at)
+    end = at
+    clock.sent(queue, 0.0)
+    for done in range(1, total):
+        clock.sent(min(done + queue, held), times[done - 1])
+        clock.report(done, times[done - 1])
+        if done >= total // 4 and clock.repeats_window() is not None or done == held:
+            assert clock.seconds_left() == pytest.approx(end - times[done - 1], rel=1e-6)
+    assert clock.repeats_window() is not None
 
 
 def test_the_progress_of_a_png_render_is_the_frames_written(tmp_path, make_image):
