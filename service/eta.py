@@ -75,17 +75,17 @@ class FrameCosts:
 #: thrice), six of each other (AVI's: three and two, made once each render had a folder of
 #: its own; before, the close stalled replacing the last render's gigabytes).
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=1.0, ahead=0.75),
-    "webm": FrameCosts(base=0.20, reach=0.50, repeat=0.60, finish=0.0, ahead=0.25),
-    "gif": FrameCosts(base=0.25, reach=0.00, repeat=0.08, finish=0.2, ahead=0.25),
-    "avi": FrameCosts(base=0.25, reach=0.25, repeat=0.40, finish=3.0, ahead=1.00),
-    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=3.0, ahead=0.25),
-    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=1.0, ahead=0.25),
-    "mov": FrameCosts(base=0.65, reach=0.50, repeat=0.80, finish=0.5, ahead=0.00),
-    "apng": FrameCosts(base=0.05, reach=0.25, repeat=0.12, finish=0.0, ahead=0.00),
-    "webp": FrameCosts(base=0.05, reach=0.75, repeat=0.08, finish=0.0, ahead=0.00),
-    "mp4/hevc": FrameCosts(base=0.45, reach=1.00, repeat=0.32, finish=0.0, ahead=0.25),
-    "mp4/av1": FrameCosts(base=0.30, reach=0.25, repeat=0.24, finish=2.0, ahead=0.75),
+    "mp4": FrameCosts(base=0.30, reach=0.12, repeat=0.16, finish=1.5, ahead=0.75),
+    "webm": FrameCosts(base=0.25, reach=0.50, repeat=0.72, finish=0.0, ahead=0.12),
+    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.2, ahead=0.12),
+    "avi": FrameCosts(base=0.25, reach=0.12, repeat=0.40, finish=0.2, ahead=0.00),
+    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
+    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
+    "mov": FrameCosts(base=0.65, reach=0.38, repeat=0.76, finish=1.0, ahead=0.12),
+    "apng": FrameCosts(base=0.05, reach=0.12, repeat=0.12, finish=0.0, ahead=0.12),
+    "webp": FrameCosts(base=0.05, reach=0.62, repeat=0.08, finish=1.0, ahead=0.12),
+    "mp4/hevc": FrameCosts(base=0.60, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38),
+    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=3.0, ahead=0.62),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
@@ -97,7 +97,7 @@ DEFAULT_ASPECT = 4 / 3
 #: of the time since the first; until they do, the weights say what they cost.
 MEASURED_REPEATS = (1.0, 8)
 #: ... or, while they do not yet span that time, the latest :data:`REPEATS_SHARE` of them once
-#: that is this many reports: a writer that reports each frame (PNG, AVI) may make a whole
+#: that holds this many reports: a writer that reports each frame (PNG, AVI) may make a whole
 #: hold faster (ffmpeg's reports, ten a second, span the second first).
 FIRST_MEASURE_REPORTS = 24
 #: The share of the repeats' time so far that their rate is measured over: the latest half,
@@ -345,13 +345,13 @@ class RenderClock:
         for point in reversed(self._in_repeats):
             if at - point[0] >= seconds and done - point[1] >= frames:
                 return point
-        # Not a second of them yet: their latest share, once that is enough reports (the
+        # Not a second of them yet: their latest share, once that holds enough reports (the
         # first come in a burst where a writer drains its queue: AVI's first twenty; and
         # an encoder's count comes in lumps, AV1's of 30 to 60 frames of a hold).
         seconds = REPEATS_SHARE * (at - self._in_repeats[0][0])
         for later, point in enumerate(reversed(self._in_repeats)):
-            if at - point[0] >= seconds and later >= FIRST_MEASURE_REPORTS:
-                return point
+            if at - point[0] >= seconds:
+                return point if later >= FIRST_MEASURE_REPORTS else None
         return None
 
     def ends_at(self) -> float | None:
