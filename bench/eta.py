@@ -14,8 +14,8 @@ rate so far times the frames left), from the same reports. Each is rendered ``--
 burst of load slows one render after its ETA was given, which no estimate can foresee.
 Printed: the error of each in per cent of the true time left (the target: within 15% from a
 quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports where that is
-more: :func:`tolerance`), and the largest error of ours at any report from a quarter on while
-at least a second is left.
+more: :func:`tolerance`); and for every report from a quarter on (not only those three), the
+share on target and the largest error of ours while at least a second is left.
 """
 
 from __future__ import annotations

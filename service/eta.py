@@ -70,22 +70,21 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --configs all --fit`` to quiet recordings of its five
-#: overtures of ``examples/garden.jpg``: five rounds of the issue's 1510-frame job (counted
-#: thrice), six of each other (AVI's: three and two, made once each render had a folder of
-#: its own; before, the close stalled replacing the last render's gigabytes).
+#: first), fitted by ``bench/eta.py --configs all --fit`` to three quiet recordings of its five
+#: overtures of ``examples/garden.jpg``, six renders of each (the issue's 1510-frame job
+#: counted thrice), at every 2.5% of the frames from a quarter on.
 COSTS: dict[str, FrameCosts] = {
     "mp4": FrameCosts(base=0.30, reach=0.12, repeat=0.16, finish=1.5, ahead=0.75),
     "webm": FrameCosts(base=0.25, reach=0.50, repeat=0.72, finish=0.0, ahead=0.12),
-    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.2, ahead=0.12),
+    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.0, ahead=0.12),
     "avi": FrameCosts(base=0.25, reach=0.12, repeat=0.40, finish=0.2, ahead=0.00),
     "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
     "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
-    "mov": FrameCosts(base=0.65, reach=0.38, repeat=0.76, finish=1.0, ahead=0.12),
+    "mov": FrameCosts(base=0.70, reach=0.50, repeat=0.80, finish=1.0, ahead=0.12),
     "apng": FrameCosts(base=0.05, reach=0.12, repeat=0.12, finish=0.0, ahead=0.12),
     "webp": FrameCosts(base=0.05, reach=0.62, repeat=0.08, finish=1.0, ahead=0.12),
-    "mp4/hevc": FrameCosts(base=0.60, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38),
-    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=3.0, ahead=0.62),
+    "mp4/hevc": FrameCosts(base=0.55, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38),
+    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=0.0, ahead=0.62),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
