@@ -14,8 +14,8 @@ rate so far times the frames left), from the same reports. Each is rendered ``--
 burst of load slows one render after its ETA was given, which no estimate can foresee.
 Printed: the error of each in per cent of the true time left (the target: within 15% from a
 quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports where that is
-more: :func:`tolerance`); and for every report from a quarter on (not only those three), the
-share on target and the largest error of ours while at least a second is left.
+more: :func:`tolerance`); and from a quarter on (every report, not only those three), the
+share of the time that ours is on target and its largest error while a second or more is left.
 """
 
 from __future__ import annotations
@@ -193,12 +193,12 @@ def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, 
     return true, (ours_left - true) / true, (by_count - true) / true
 
 
-def report_rows(runs: list[Run], reports: list[int]) -> tuple[float, int, int]:
+def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]:
     """Print the errors of each overture and format, the median over its renders (when it
-    was rendered more than once: a noisy neighbour slows one render, not all), and how often
-    ours is on target at every report from a quarter on (added to ``reports``: on target,
-    of how many); return the largest at a quarter, half or three quarters, and how many of
-    those points are on target (:func:`tolerance`), of how many."""
+    was rendered more than once: a noisy neighbour slows one render, not all), and how long
+    ours is on target from a quarter on (:func:`every_report`; added to ``reports``: the
+    seconds on target, of how many); return the largest error at a quarter, half or three
+    quarters, and how many of those points are on target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
     print("overture / format       done  true left  ETA error          frame count  renders")
     groups: dict[tuple[str, str], list[Run]] = {}
@@ -232,30 +232,34 @@ def report_rows(runs: list[Run], reports: list[int]) -> tuple[float, int, int]:
                 f"{config[:14]:14} {key:9} {share:4.0%}  {true:7.2f} s  {error:+5.0%} "
                 f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
-        hits, largest = every_report(group, ours)
-        reports[0] += sum(hits)
-        reports[1] += len(hits)
-        if hits:
+        hit, shown, largest = every_report(group, ours)
+        reports[0] += hit
+        reports[1] += shown
+        if shown:
             print(
-                f"{'':14} {key:9} every report from 25%: {np.mean(hits):.0%} on target; "
+                f"{'':14} {key:9} from 25% on, on target {hit / shown:.0%} of the time; "
                 f"largest error ({MIN_LEFT:.0f} s or more left): {largest:.0%}"
             )
     return worst, on_target, points
 
 
-def every_report(group: list[Run], ours: list[list[float]]) -> tuple[list[bool], float]:
-    """Whether ours is on target at each report from a quarter of the frames on (all renders
-    of one overture and format; ``ours``: :func:`ours_by_report` of each), and its largest
-    error there while at least :data:`MIN_LEFT` is left."""
-    hits, largest = [], 0.0
+def every_report(group: list[Run], ours: list[list[float]]) -> tuple[float, float, float]:
+    """How long ours is on target from the report where a quarter of the frames are done to
+    the end, of how long (all renders of one overture and format; ``ours``:
+    :func:`ours_by_report` of each; each report's ETA is shown until the next report: a
+    writer that reports each frame makes a 500-frame hold in 0.25 s), and its largest error
+    there while at least :data:`MIN_LEFT` is left."""
+    on_target = shown = largest = 0.0
     for run, lefts in zip(group, ours, strict=True):
-        for (at, done, _), left in zip(run.marks, lefts, strict=True):
+        until = [at for at, _, _ in run.marks[1:]] + [run.end]
+        for (at, done, _), left, next_at in zip(run.marks, lefts, until, strict=True):
             if 0.25 * run.total <= done < run.total:
                 true = run.end - at
-                hits.append(abs(left - true) <= tolerance(true))
+                shown += next_at - at
+                on_target += (next_at - at) * (abs(left - true) <= tolerance(true))
                 if true >= MIN_LEFT:
                     largest = max(largest, abs(left - true) / true)
-    return hits, largest
+    return on_target, shown, largest
 
 
 def frame_kinds(run: Run) -> dict[str, Any]:
@@ -414,13 +418,13 @@ def main() -> None:
     if args.fit:
         fit(runs)
         return
-    reports = [0, 0]
+    reports = [0.0, 0.0]
     worst, on_target, points = report_rows(runs, reports)
     print(f"largest error at a quarter, half or three quarters: {worst:.0%}")
     print(
         f"on target (within {TARGET:.0%}, or {REPORT_PERIOD} s where that is more; '!' marks "
-        f"the others): {on_target} of {points} points; at every report from a quarter on: "
-        f"{reports[0] / max(reports[1], 1):.1%} of {reports[1]}"
+        f"the others): {on_target} of {points} points; from a quarter on, "
+        f"{reports[0] / max(reports[1], 1e-9):.1%} of the {reports[1]:.0f} s"
     )
 
 
