@@ -260,6 +260,8 @@ class RenderClock:
         if frames_done <= 0 or (self._last is not None and frames_done <= self._last[1]):
             return
         done = min(frames_done, self.frames_total)
+        if self._sent < self.repeats_from:  # new frames still being handed over
+            self._queue = max(self._sent - done, 0)
         point = (at, done, self._handed(done))
         if self._first is None:
             self._first = point
@@ -279,7 +281,6 @@ class RenderClock:
         (ffmpeg makes them, ``tpad``, as fast as the encoder takes them: AV1's lookahead is
         some seventy frames of the hold, already partly encoded when it counts the first)."""
         if self._sent < self.repeats_from:
-            self._queue = max(self._sent - done, 0)
             return max(self._sent, done)
         return max(self._sent, min(done + self._queue, self.frames_total))
 
