@@ -196,7 +196,7 @@ def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, 
 def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]:
     """Print the errors of each overture and format, the median over its renders (when it
     was rendered more than once: a noisy neighbour slows one render, not all), and how long
-    ours is on target from a quarter on (:func:`every_report`; added to ``reports``: the
+    ours is on target from a quarter on (:func:`time_on_target`; added to ``reports``: the
     seconds on target, of how many); return the largest error at a quarter, half or three
     quarters, and how many of those points are on target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
@@ -232,7 +232,7 @@ def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]
                 f"{config[:14]:14} {key:9} {share:4.0%}  {true:7.2f} s  {error:+5.0%} "
                 f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
-        hit, shown, largest = every_report(group, ours)
+        hit, shown, largest = time_on_target(group, ours)
         reports[0] += hit
         reports[1] += shown
         if shown:
@@ -243,7 +243,7 @@ def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]
     return worst, on_target, points
 
 
-def every_report(group: list[Run], ours: list[list[float]]) -> tuple[float, float, float]:
+def time_on_target(group: list[Run], ours: list[list[float]]) -> tuple[float, float, float]:
     """How long ours is on target from the report where a quarter of the frames are done to
     the end, of how long (all renders of one overture and format; ``ours``:
     :func:`ours_by_report` of each; each report's ETA is shown until the next report: a
@@ -340,15 +340,17 @@ def fit(runs: list[Run]) -> None:
                 (j for j, (_, done, _) in enumerate(marks) if done > kinds["repeats_from"]), None
             )
             # Where the clock measures the hold's repeats from, at each report, and the frames
-            # it takes as in the encoder's hands (neither depends on the weights).
+            # it takes as in the encoder's hands (neither depends on the weights; a report it
+            # did not take, none rising, keeps the frames handed over).
             windows, handed = [], []
             clock = eta.RenderClock(run.total, 0.0, repeats_from=kinds["repeats_from"])
             for at, done, sent in marks:
                 clock.sent(sent, at)
                 clock.report(done, at)
                 windows.append(clock.repeats_window())
-                handed.append(clock.last_report)
-            marks = [point or mark for point, mark in zip(handed, marks, strict=True)]
+                taken = clock.last_report
+                handed.append((at, done, taken[2] if taken and taken[:2] == (at, done) else sent))
+            marks = handed
             since = run.first_sent or 0.0
 
             def rate_at(j: int, work=work, marks=marks, since=since) -> np.ndarray:
