@@ -15,7 +15,9 @@ burst of load slows one render after its ETA was given, which no estimate can fo
 Printed: the error of each in per cent of the true time left (the target: within 15% from a
 quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports where that is
 more: :func:`tolerance`); and from a quarter on (every report, not only those three), the
-share of the time that ours is on target and its largest error while a second or more is left.
+share of the time that ours is on target and its largest error while a second or more is left,
+and at how many steps of 2.5% of the frames the median of the renders is on target (as at the
+three checkpoints, at every step).
 """
 
 from __future__ import annotations
@@ -196,8 +198,10 @@ def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, 
 def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]:
     """Print the errors of each overture and format, the median over its renders (when it
     was rendered more than once: a noisy neighbour slows one render, not all), and how long
-    ours is on target from a quarter on (:func:`time_on_target`; added to ``reports``: the
-    seconds on target, of how many); return the largest error at a quarter, half or three
+    ours is on target from a quarter on (:func:`time_on_target`) and at every 2.5% of the
+    frames from a quarter on, the median of the renders (:func:`steps_on_target`); added to
+    ``reports``: the seconds on target, of how many, and the steps on target, of how many);
+    return the largest error at a quarter, half or three
     quarters, and how many of those points are on target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
     print("overture / format       done  true left  ETA error          frame count  renders")
@@ -233,14 +237,36 @@ def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]
                 f"{' ' if hit else '!'} (±{spread:3.0%})  {count_error:+6.0%}  {len(found)}"
             )
         hit, shown, largest = time_on_target(group, ours)
-        reports[0] += hit
-        reports[1] += shown
+        steps_hit, steps = steps_on_target(group, ours)
+        for k, value in enumerate((hit, shown, steps_hit, steps)):
+            reports[k] += value
         if shown:
             print(
-                f"{'':14} {key:9} from 25% on, on target {hit / shown:.0%} of the time; "
-                f"largest error ({MIN_LEFT:.0f} s or more left): {largest:.0%}"
+                f"{'':14} {key:9} from 25% on, on target {hit / shown:.0%} of the time, and "
+                f"at {steps_hit} of {steps} steps of 2.5% (median of the renders); largest "
+                f"error ({MIN_LEFT:.0f} s or more left): {largest:.0%}"
             )
     return worst, on_target, points
+
+
+def steps_on_target(group: list[Run], ours: list[list[float]]) -> tuple[int, int]:
+    """At how many of :data:`FIT_SHARES` (every 2.5% of the frames from a quarter on) the
+    median of the renders' errors is on target, of how many (``ours``:
+    :func:`ours_by_report` of each): as the three checkpoints, but at every step; the median,
+    as there, since a burst of load on this shared machine slows one render, not all."""
+    hit = steps = 0
+    for share in FIT_SHARES:
+        found = []
+        for run, lefts in zip(group, ours, strict=True):
+            j = index_at(run, share)
+            if j is not None:
+                true = run.end - run.marks[j][0]
+                found.append((lefts[j] - true, true))
+        if found:
+            error, true = (float(np.median(column)) for column in zip(*found, strict=True))
+            hit += abs(error) <= tolerance(true)
+            steps += 1
+    return hit, steps
 
 
 def time_on_target(group: list[Run], ours: list[list[float]]) -> tuple[float, float, float]:
@@ -288,106 +314,147 @@ def frame_kinds(run: Run) -> dict[str, Any]:
     return {"cum": cumulative, "repeats_from": clock.repeats_from}
 
 
+#: The grid ``--fit`` searches: base, reach, repeat, finish, ahead (and drain, in turn).
+GRID_BASE = [b / 20 for b in range(1, 21)]
+GRID_REACH = [m / 8 for m in range(9)]
+GRID_REPEAT = [0.0, 0.01, 0.02, 0.03, *(r / 25 for r in range(1, 38))]
+GRID_FINISH = [0.0, 0.2, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0]
+GRID_AHEAD = [a / 8 for a in range(9)]
+
+
 def fit(runs: list[Run]) -> None:
     """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the fewest points
     off target (:func:`tolerance`) at :data:`FIT_SHARES` of the frames (those of the
     benchmark's overture counted thrice), then the smallest mean error there (each capped at
     100%, so that no one noisy run decides). Vectorised over the grid: the clock's arithmetic
     (:meth:`RenderClock.seconds_left`) written with the weights' sums as functions of the
-    costs."""
-    grid = np.array(
-        list(
-            itertools.product(
-                [b / 20 for b in range(1, 21)],
-                [m / 8 for m in range(9)],
-                [0.0, 0.01, 0.02, 0.03, *(r / 25 for r in range(1, 38))],
-                [0.0, 0.2, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0],
-                [a / 8 for a in range(9)],
-            )
-        )
-    )
-    base, mix, repeat, finish, ahead = grid.T
+    costs. ``drain`` is fitted in turn with ``finish`` (the two the hold's end depends on),
+    the others held, and the grid of the other five searched again with it held."""
     by_key: dict[str, list[Run]] = {}
     for run in runs:
         by_key.setdefault(run.key, []).append(run)
     for key, group in by_key.items():
-        # points off target on the benchmark's overture and on the others, and how many
-        missed = {True: np.zeros(len(grid)), False: np.zeros(len(grid))}
-        counts = {True: 0, False: 0}
-        error_sum = np.zeros(len(grid))
-        for run in group:
-            kinds = frame_kinds(run)
-            cum = kinds["cum"]
-
-            def weight(n: int, cum: dict = cum) -> np.ndarray:  # frames 0..n-1, per grid row
-                shown = mix * cum["reach"][n] + (1 - mix) * cum["cover"][n]
-                return (
-                    repeat * cum["repeat"][n]
-                    + base * cum["lead"][n]
-                    + cum["whole"][n]
-                    + base * cum["skew"][n]
-                    + (1 - base) * shown
-                )
-
-            def work(mark: tuple[float, int, int], weight=weight) -> np.ndarray:
-                _, done, sent = mark
-                return weight(done) + ahead * (weight(max(sent, done)) - weight(done))
-
-            marks = run.marks
-            total_weight = weight(run.total)
-            points = [j for j in (index_at(run, s) for s in FIT_SHARES) if j is not None]
-            into_repeats = next(
-                (j for j, (_, done, _) in enumerate(marks) if done > kinds["repeats_from"]), None
-            )
-            # Where the clock measures the hold's repeats from, at each report, and the frames
-            # it takes as in the encoder's hands (neither depends on the weights; a report it
-            # did not take, none rising, keeps the frames handed over).
-            windows, handed = [], []
-            clock = eta.RenderClock(run.total, 0.0, repeats_from=kinds["repeats_from"])
-            for at, done, sent in marks:
-                clock.sent(sent, at)
-                clock.report(done, at)
-                windows.append(clock.repeats_window())
-                taken = clock.last_report
-                handed.append((at, done, taken[2] if taken and taken[:2] == (at, done) else sent))
-            marks = handed
-            since = run.first_sent or 0.0
-
-            def rate_at(j: int, work=work, marks=marks, since=since) -> np.ndarray:
-                at, first_at = marks[j][0], marks[0][0]
-                done_work = work(marks[j]) - work(marks[0])
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    if at > first_at:
-                        return np.where(done_work > 1e-6, (at - first_at) / done_work, np.inf)
-                    return (at - since) / np.maximum(work(marks[j]), 1e-6)
-
-            for j in points:
-                at, done, _ = marks[j]
-                left = rate_at(j) * (total_weight - work(marks[j]) + finish)
-                window = windows[j]
-                if window is not None and into_repeats is not None:
-                    # RenderClock._repeats_done at the window's start and now
-                    now = done + ahead * (marks[j][2] - done)
-                    measured = now - (window[1] + ahead * (window[2] - window[1]))
-                    to_go = np.where(measured > 1e-6, run.total - now, 0.0)
-                    measured = np.where(measured > 1e-6, measured, done - window[1])
-                    per_frame = (at - window[0]) / measured
-                    entered = rate_at(into_repeats - 1) if into_repeats else 0.0
-                    left = per_frame * to_go + entered * finish
-                true = run.end - at
-                error = np.abs(left - true)
-                missed[run.config == DEFAULT] += error > tolerance(true)
-                counts[run.config == DEFAULT] += 1
-                error_sum += np.minimum(error / true, 1.0)
-        # The benchmark's overture counts thrice: it is the one the target is stated for.
-        i = int(np.lexsort((error_sum, 3 * missed[True] + missed[False]))[0])
+        fitting = [_fitting(run) for run in group]
+        grid = np.array(
+            list(itertools.product(GRID_BASE, GRID_REACH, GRID_REPEAT, GRID_FINISH, GRID_AHEAD))
+        )
+        base, mix, repeat, finish, ahead = grid.T
+        drain = ahead  # the clock's drain when none is given
+        for _ in range(2):
+            i = _best(fitting, base, mix, repeat, finish, ahead, drain)
+            chosen = base[i], mix[i], repeat[i], ahead[i]
+            drain = np.broadcast_to(drain, base.shape)[i]
+            pairs = np.array(list(itertools.product(GRID_FINISH, GRID_AHEAD)))
+            b, m, r, a = (np.full(len(pairs), value) for value in chosen)
+            j = _best(fitting, b, m, r, pairs[:, 0], a, pairs[:, 1])
+            drain = pairs[j, 1]
+        i = _best(fitting, base, mix, repeat, finish, ahead, drain)
+        missed, counts, error = _misses(fitting, base, mix, repeat, finish, ahead, drain)
         count = counts[True] + counts[False]
         print(
             f'    "{key}": FrameCosts(base={base[i]:.2f}, reach={mix[i]:.2f}, '
-            f"repeat={repeat[i]:.2f}, finish={finish[i]:.1f}, ahead={ahead[i]:.2f}),"
-            f"  # off target: {missed[True][i]:.0f} of {counts[True]}, others "
-            f"{missed[False][i]:.0f} of {counts[False]}; mean error {error_sum[i] / count:.0%}"
+            f"repeat={repeat[i]:.2f}, finish={finish[i]:.1f}, ahead={ahead[i]:.2f}, "
+            f"drain={drain:.2f}),  # off target: {missed[True][i]:.0f} of {counts[True]}, "
+            f"others {missed[False][i]:.0f} of {counts[False]}; mean error "
+            f"{error[i] / count:.0%}"
         )
+
+
+def _fitting(run: Run) -> dict[str, Any]:
+    """What the fit needs of a run that does not depend on the costs: its frames' kinds, the
+    reports it weighs, where the clock measures the hold's repeats from at each report, and
+    the frames it takes as in the encoder's hands (a report it did not take, none rising,
+    keeps the frames handed over)."""
+    kinds = frame_kinds(run)
+    windows, handed = [], []
+    clock = eta.RenderClock(run.total, 0.0, repeats_from=kinds["repeats_from"])
+    for at, done, sent in run.marks:
+        clock.sent(sent, at)
+        clock.report(done, at)
+        windows.append(clock.repeats_window())
+        taken = clock.last_report
+        handed.append((at, done, taken[2] if taken and taken[:2] == (at, done) else sent))
+    return {
+        "run": run,
+        "cum": kinds["cum"],
+        "marks": handed,
+        "windows": windows,
+        "points": [j for j in (index_at(run, s) for s in FIT_SHARES) if j is not None],
+        "into_repeats": next(
+            (j for j, (_, done, _) in enumerate(run.marks) if done > kinds["repeats_from"]), None
+        ),
+    }
+
+
+def _best(fitting: list[dict[str, Any]], *costs: np.ndarray) -> int:
+    """The grid row with the fewest points off target (the benchmark's overture's thrice),
+    then the smallest mean error."""
+    missed, _, error = _misses(fitting, *costs)
+    return int(np.lexsort((error, 3 * missed[True] + missed[False]))[0])
+
+
+def _misses(
+    fitting: list[dict[str, Any]],
+    base: np.ndarray,
+    mix: np.ndarray,
+    repeat: np.ndarray,
+    finish: np.ndarray,
+    ahead: np.ndarray,
+    drain: np.ndarray | float,
+) -> tuple[dict[bool, np.ndarray], dict[bool, int], np.ndarray]:
+    """Per grid row: the points off target on the benchmark's overture and on the others,
+    how many points each has, and the sum of the errors (each capped at 100%)."""
+    missed = {True: np.zeros(len(base)), False: np.zeros(len(base))}
+    counts = {True: 0, False: 0}
+    error_sum = np.zeros(len(base))
+    for one in fitting:
+        run, cum, marks, windows = one["run"], one["cum"], one["marks"], one["windows"]
+
+        def weight(n: int, cum: dict = cum) -> np.ndarray:  # frames 0..n-1, per grid row
+            shown = mix * cum["reach"][n] + (1 - mix) * cum["cover"][n]
+            return (
+                repeat * cum["repeat"][n]
+                + base * cum["lead"][n]
+                + cum["whole"][n]
+                + base * cum["skew"][n]
+                + (1 - base) * shown
+            )
+
+        def work(mark: tuple[float, int, int], weight=weight) -> np.ndarray:
+            _, done, sent = mark
+            return weight(done) + ahead * (weight(max(sent, done)) - weight(done))
+
+        total_weight = weight(run.total)
+        since = run.first_sent or 0.0
+
+        def rate_at(j: int, work=work, marks=marks, since=since) -> np.ndarray:
+            at, first_at = marks[j][0], marks[0][0]
+            done_work = work(marks[j]) - work(marks[0])
+            with np.errstate(divide="ignore", invalid="ignore"):
+                if at > first_at:
+                    return np.where(done_work > 1e-6, (at - first_at) / done_work, np.inf)
+                return (at - since) / np.maximum(work(marks[j]), 1e-6)
+
+        into_repeats = one["into_repeats"]
+        for j in one["points"]:
+            at, done, _ = marks[j]
+            left = rate_at(j) * (total_weight - work(marks[j]) + finish)
+            window = windows[j]
+            if window is not None and into_repeats is not None:
+                # RenderClock._repeats_done at the window's start and now
+                now = done + drain * (marks[j][2] - done)
+                measured = now - (window[1] + drain * (window[2] - window[1]))
+                to_go = np.where(measured > 1e-6, run.total - now, 0.0)
+                measured = np.where(measured > 1e-6, measured, done - window[1])
+                per_frame = (at - window[0]) / measured
+                entered = rate_at(into_repeats - 1) if into_repeats else 0.0
+                left = per_frame * to_go + entered * finish
+            true = run.end - at
+            error = np.abs(left - true)
+            missed[run.config == DEFAULT] += error > tolerance(true)
+            counts[run.config == DEFAULT] += 1
+            error_sum += np.minimum(error / true, 1.0)
+    return missed, counts, error_sum
 
 
 def main() -> None:
@@ -420,13 +487,14 @@ def main() -> None:
     if args.fit:
         fit(runs)
         return
-    reports = [0.0, 0.0]
+    reports = [0.0, 0.0, 0.0, 0.0]
     worst, on_target, points = report_rows(runs, reports)
     print(f"largest error at a quarter, half or three quarters: {worst:.0%}")
     print(
         f"on target (within {TARGET:.0%}, or {REPORT_PERIOD} s where that is more; '!' marks "
         f"the others): {on_target} of {points} points; from a quarter on, "
-        f"{reports[0] / max(reports[1], 1e-9):.1%} of the {reports[1]:.0f} s"
+        f"{reports[0] / max(reports[1], 1e-9):.1%} of the {reports[1]:.0f} s, and "
+        f"{reports[2]:.0f} of {reports[3]:.0f} steps of 2.5% (median of the renders)"
     )
 
 

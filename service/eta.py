@@ -24,7 +24,8 @@ so the start is not taken for frame work (and while there is one report, from th
 handed over: decoding the inputs and starting the encoder are not frame work either); once
 the hold's repeats run it is measured on them alone, over the latest half of them (an
 encoder's keyframe in a long hold costs as much as many repeats), with the encoder's queue
-full of them to the end (ffmpeg makes them as fast as the encoder takes them). The time left
+full of them to the end (ffmpeg makes them as fast as the encoder takes them), those
+:attr:`FrameCosts.drain` done. The time left
 is that rate times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the
 encoder's flush and the muxer's last pass). The worker stores the end it expects (``eta_at``,
 :meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
@@ -54,7 +55,11 @@ class FrameCosts:
     (:func:`picture_cover`); ``repeat``: a frame the encoder repeats (the lead's and hold's);
     ``finish``: the close after the last frame (flush, muxing), in frames; ``ahead``: the
     share of a frame's cost spent before the encoder counts it (converting it, looking ahead
-    at it), so that a frame handed over and not yet counted is that far done.
+    at it), so that a frame handed over and not yet counted is that far done; ``drain``: the
+    same share for the hold's repeats in the encoder's queue once every new frame is handed
+    over, which the end then drains that much faster (AV1's lookahead has done most of its
+    work on them; x265's frame threads have not, and its last frames come as slowly as the
+    rest: ``ahead`` there was the ETA 30% short in the hold's last two seconds).
     """
 
     base: float = 0.35
@@ -62,6 +67,7 @@ class FrameCosts:
     repeat: float = 0.3
     finish: float = 1.0
     ahead: float = 0.0
+    drain: float = 0.0
 
     def skew(self, reach: float, cover: float) -> float:
         """A skew frame's weight, from the picture's reach and cover at its angle."""
@@ -74,17 +80,17 @@ class FrameCosts:
 #: overtures of ``examples/garden.jpg``, six renders of each (the issue's 1510-frame job
 #: counted thrice), at every 2.5% of the frames from a quarter on.
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.30, reach=0.12, repeat=0.16, finish=1.5, ahead=0.75),
-    "webm": FrameCosts(base=0.25, reach=0.50, repeat=0.72, finish=0.0, ahead=0.12),
-    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.0, ahead=0.12),
-    "avi": FrameCosts(base=0.25, reach=0.12, repeat=0.40, finish=0.2, ahead=0.00),
-    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
-    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25),
-    "mov": FrameCosts(base=0.70, reach=0.50, repeat=0.80, finish=1.0, ahead=0.12),
-    "apng": FrameCosts(base=0.05, reach=0.12, repeat=0.12, finish=0.0, ahead=0.12),
-    "webp": FrameCosts(base=0.05, reach=0.62, repeat=0.08, finish=1.0, ahead=0.12),
-    "mp4/hevc": FrameCosts(base=0.55, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38),
-    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=0.0, ahead=0.62),
+    "mp4": FrameCosts(base=0.30, reach=0.12, repeat=0.16, finish=1.5, ahead=0.75, drain=0.75),
+    "webm": FrameCosts(base=0.25, reach=0.50, repeat=0.72, finish=0.0, ahead=0.12, drain=0.12),
+    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.0, ahead=0.12, drain=0.12),
+    "avi": FrameCosts(base=0.25, reach=0.12, repeat=0.40, finish=0.2, ahead=0.00, drain=0.00),
+    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25, drain=0.25),
+    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25, drain=0.25),
+    "mov": FrameCosts(base=0.70, reach=0.50, repeat=0.80, finish=1.0, ahead=0.12, drain=0.12),
+    "apng": FrameCosts(base=0.05, reach=0.12, repeat=0.12, finish=0.0, ahead=0.12, drain=0.12),
+    "webp": FrameCosts(base=0.05, reach=0.62, repeat=0.08, finish=1.0, ahead=0.12, drain=0.12),
+    "mp4/hevc": FrameCosts(base=0.55, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38, drain=0.38),
+    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=0.0, ahead=0.62, drain=0.62),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
@@ -200,6 +206,7 @@ class RenderClock:
         finish: float = DEFAULT_COSTS.finish,
         repeats_from: int | None = None,
         ahead: float = DEFAULT_COSTS.ahead,
+        drain: float | None = None,
     ) -> None:
         if weights is None or len(weights) != frames_total:
             weights = (1.0,) * frames_total
@@ -207,6 +214,7 @@ class RenderClock:
         self.started = started
         self.finish = finish
         self.ahead = ahead
+        self.drain = ahead if drain is None else drain
         self.repeats_from = frames_total if repeats_from is None else repeats_from
         self._done = (0.0, *accumulate(weights))  # _done[n]: the weight of frames 0..n-1
         # Each report: (time, frames the encoder counts, frames handed to it by then).
@@ -247,6 +255,7 @@ class RenderClock:
             finish=costs.finish,
             repeats_from=repeats_from,
             ahead=costs.ahead,
+            drain=costs.drain,
         )
 
     def sent(self, frames_sent: int, at: float) -> None:
@@ -326,12 +335,12 @@ class RenderClock:
         return max(left, 0.0)
 
     def _repeats_done(self, point: tuple[float, int, int]) -> float:
-        """The hold's repeats done at a report, in frames: those counted, and :attr:`ahead`
+        """The hold's repeats done at a report, in frames: those counted, and :attr:`drain`
         of those in the encoder's hands (:meth:`_handed`); their rate is measured on these,
         so that the queue's last frames, counted faster once no new frame comes to look
-        ahead at, are not taken for a faster encoder."""
+        ahead at (AV1), are not taken for a faster encoder."""
         _, done, handed = point
-        return done + self.ahead * (handed - done)
+        return done + self.drain * (handed - done)
 
     def repeats_window(self) -> tuple[float, int, int] | None:
         """The report of the hold's repeats (:attr:`last_report`'s form) that the time left is

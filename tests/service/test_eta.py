@@ -5,6 +5,7 @@ worker's expected end stored with its heartbeat."""
 from __future__ import annotations
 
 import time
+from itertools import accumulate
 
 import pytest
 from waiting import wait_for
@@ -320,6 +321,42 @@ def test_the_encoders_queue_refills_with_the_holds_repeats_once_every_frame_is_h
         if done >= total // 4 and clock.repeats_window() is not None or done == held:
             assert clock.seconds_left() == pytest.approx(end - times[done - 1], rel=1e-6)
     assert clock.repeats_window() is not None
+
+
+def test_an_encoder_whose_queue_drains_no_faster_than_it_fills_gets_the_holds_end_right():
+    """x265 counts a frame some forty frames after it is handed over, but its frame threads
+    do the work in turn: the last frames of the hold come as slowly as the rest. A defect
+    counted the queue's repeats ``ahead`` done as AV1's (its lookahead has done most of
+    their work), and the ETA fell 30% short in the hold's last two seconds of the issue's
+    job; ``drain`` (the share of a queued repeat done) is HEVC's own. Here an encoder that
+    does just that gets the exact ETA at every report once the hold's rate is measured."""
+    spec = spec_of("mp4", "hevc", frames=400, hold=300)
+    weights = frame_weights(spec)
+    total, queue, rate = len(weights), 40, 0.01
+    held = RenderClock.for_job(spec, total, 0.0).repeats_from
+    # Frame k is counted once the frames up to it are done, ``queue`` frames behind those
+    # handed over.
+    times = [0.5 + rate * done for done in accumulate(weights)]
+    end = times[-1]
+
+    def clock_with(drain: float | None) -> list[float]:
+        clock = RenderClock(
+            total, 0.0, weights=weights, finish=0.0, repeats_from=held, ahead=0.5, drain=drain
+        )
+        clock.sent(queue, 0.0)
+        errors = []
+        for done in range(1, total):
+            clock.sent(min(done + queue, held), times[done - 1])
+            clock.report(done, times[done - 1])
+            if clock.repeats_window() is not None:
+                errors.append(clock.seconds_left() - (end - times[done - 1]))
+        return errors
+
+    measured = clock_with(drain=0.0)
+    assert len(measured) > total // 4
+    assert measured == pytest.approx([0.0] * len(measured), abs=1e-6)
+    assert min(clock_with(drain=None)) < -0.4 * queue * rate * weights[-1]  # ahead: short
+    assert RenderClock.for_job(spec, total, 0.0).drain == COSTS["mp4/hevc"].drain
 
 
 def test_the_progress_of_a_png_render_is_the_frames_written(tmp_path, make_image):
