@@ -81,6 +81,10 @@ SHARES = (0.25, 0.5, 0.75)
 #: The points ``--fit`` weighs: every 2.5% of the frames from a quarter on, so that the costs
 #: fit the whole render from a quarter on, the hold's end too, not three moments of it.
 FIT_SHARES = tuple(k / 40 for k in range(10, 40))
+#: How many times ``--fit`` counts a point of the benchmark's overture (the issue's job, which
+#: the target is stated for) against one of the others: those decide between costs that are
+#: as good on it (an AVI of 4 GB is slowed by the disk's writeback, its short ones are not).
+FIT_WEIGHT = 10
 #: Reports from a quarter on with less than this left are not in the "largest error" column.
 MIN_LEFT = 1.0
 #: The target: within 15% of the true time left, or within the period of ffmpeg's progress
@@ -325,11 +329,12 @@ GRID_AHEAD = [a / 8 for a in range(9)]
 def fit(runs: list[Run]) -> None:
     """Grid-fit each format's :class:`service.eta.FrameCosts` to the runs: the fewest points
     off target (:func:`tolerance`) at :data:`FIT_SHARES` of the frames (those of the
-    benchmark's overture counted thrice), then the smallest mean error there (each capped at
-    100%, so that no one noisy run decides). Vectorised over the grid: the clock's arithmetic
-    (:meth:`RenderClock.seconds_left`) written with the weights' sums as functions of the
-    costs. ``drain`` is fitted in turn with ``finish`` (the two the hold's end depends on),
-    the others held, and the grid of the other five searched again with it held."""
+    benchmark's overture counted :data:`FIT_WEIGHT` times), then the smallest mean error there
+    (each capped at 100%, so that no one noisy run decides). Vectorised over the grid: the
+    clock's arithmetic (:meth:`RenderClock.seconds_left`) written with the weights' sums as
+    functions of the costs. The grid of the five others is searched with ``drain`` as
+    ``ahead``, then ``drain`` with ``finish`` (the two the hold's end depends on), the rest
+    held, and the grid once more with that ``drain``."""
     by_key: dict[str, list[Run]] = {}
     for run in runs:
         by_key.setdefault(run.key, []).append(run)
@@ -340,16 +345,11 @@ def fit(runs: list[Run]) -> None:
         )
         base, mix, repeat, finish, ahead = grid.T
         drain = ahead  # the clock's drain when none is given
-        for _ in range(2):
-            i = _best(fitting, base, mix, repeat, finish, ahead, drain)
-            chosen = base[i], mix[i], repeat[i], ahead[i]
-            drain = np.broadcast_to(drain, base.shape)[i]
-            pairs = np.array(list(itertools.product(GRID_FINISH, GRID_AHEAD)))
-            b, m, r, a = (np.full(len(pairs), value) for value in chosen)
-            j = _best(fitting, b, m, r, pairs[:, 0], a, pairs[:, 1])
-            drain = pairs[j, 1]
-        i = _best(fitting, base, mix, repeat, finish, ahead, drain)
-        missed, counts, error = _misses(fitting, base, mix, repeat, finish, ahead, drain)
+        i = _best(fitting, base, mix, repeat, finish, ahead, drain)[0]
+        pairs = np.array(list(itertools.product(GRID_FINISH, GRID_AHEAD)))
+        b, m, r, a = (np.full(len(pairs), value[i]) for value in (base, mix, repeat, ahead))
+        drain = pairs[_best(fitting, b, m, r, pairs[:, 0], a, pairs[:, 1])[0], 1]
+        i, missed, counts, error = _best(fitting, base, mix, repeat, finish, ahead, drain)
         count = counts[True] + counts[False]
         print(
             f'    "{key}": FrameCosts(base={base[i]:.2f}, reach={mix[i]:.2f}, '
@@ -386,11 +386,14 @@ def _fitting(run: Run) -> dict[str, Any]:
     }
 
 
-def _best(fitting: list[dict[str, Any]], *costs: np.ndarray) -> int:
-    """The grid row with the fewest points off target (the benchmark's overture's thrice),
-    then the smallest mean error."""
-    missed, _, error = _misses(fitting, *costs)
-    return int(np.lexsort((error, 3 * missed[True] + missed[False]))[0])
+def _best(
+    fitting: list[dict[str, Any]], *costs: np.ndarray | float
+) -> tuple[int, dict[bool, np.ndarray], dict[bool, int], np.ndarray]:
+    """The grid row with the fewest points off target (the benchmark's overture's
+    :data:`FIT_WEIGHT` times), then the smallest mean error; and :func:`_misses`."""
+    missed, counts, error = _misses(fitting, *costs)
+    off = FIT_WEIGHT * missed[True] + missed[False]
+    return int(np.lexsort((error, off))[0]), missed, counts, error
 
 
 def _misses(

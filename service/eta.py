@@ -76,21 +76,25 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --configs all --fit`` to three quiet recordings of its five
-#: overtures of ``examples/garden.jpg``, six renders of each (the issue's 1510-frame job
-#: counted thrice), at every 2.5% of the frames from a quarter on.
+#: first), fitted by ``bench/eta.py --configs all --fit`` to a quiet recording of its five
+#: overtures of ``examples/garden.jpg``, two renders of each (HEVC's and AV1's 1510-frame job
+#: five), at every 2.5% of the frames from a quarter on, the issue's 1510-frame job counted ten
+#: times (AV1's thrice: ten times, it gained 2 of its 147 points and lost 53 of the other
+#: overtures' 187). They are this machine's (2 AMD EPYC cores): the shares differ from one
+#: machine to another (the costs before, fitted on one that rendered twice as fast, were on
+#: target 96% of the time there on the issue's job, 85% here).
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.30, reach=0.12, repeat=0.16, finish=1.5, ahead=0.75, drain=0.75),
-    "webm": FrameCosts(base=0.25, reach=0.50, repeat=0.72, finish=0.0, ahead=0.12, drain=0.12),
-    "gif": FrameCosts(base=0.25, reach=0.25, repeat=0.08, finish=0.0, ahead=0.12, drain=0.12),
-    "avi": FrameCosts(base=0.25, reach=0.12, repeat=0.40, finish=0.2, ahead=0.00, drain=0.00),
-    "zip": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25, drain=0.25),
-    "frames": FrameCosts(base=0.25, reach=0.50, repeat=0.01, finish=0.0, ahead=0.25, drain=0.25),
-    "mov": FrameCosts(base=0.70, reach=0.50, repeat=0.80, finish=1.0, ahead=0.12, drain=0.12),
-    "apng": FrameCosts(base=0.05, reach=0.12, repeat=0.12, finish=0.0, ahead=0.12, drain=0.12),
-    "webp": FrameCosts(base=0.05, reach=0.62, repeat=0.08, finish=1.0, ahead=0.12, drain=0.12),
-    "mp4/hevc": FrameCosts(base=0.55, reach=1.00, repeat=0.40, finish=1.0, ahead=0.38, drain=0.38),
-    "mp4/av1": FrameCosts(base=0.35, reach=0.88, repeat=0.32, finish=0.0, ahead=0.62, drain=0.62),
+    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=2.0, ahead=0.75, drain=0.38),
+    "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.88, finish=0.0, ahead=0.12, drain=0.00),
+    "gif": FrameCosts(base=0.30, reach=0.00, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
+    "avi": FrameCosts(base=0.25, reach=0.00, repeat=0.32, finish=12.0, ahead=0.75, drain=1.00),
+    "zip": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=2.0, ahead=0.25, drain=0.00),
+    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=1.5, ahead=0.62, drain=0.00),
+    "mov": FrameCosts(base=0.90, reach=0.88, repeat=1.00, finish=0.0, ahead=0.12, drain=0.00),
+    "apng": FrameCosts(base=0.05, reach=0.50, repeat=0.12, finish=0.2, ahead=0.12, drain=0.00),
+    "webp": FrameCosts(base=0.15, reach=0.75, repeat=0.12, finish=2.0, ahead=0.12, drain=0.00),
+    "mp4/hevc": FrameCosts(base=0.50, reach=0.88, repeat=0.44, finish=6.0, ahead=0.50, drain=0.00),
+    "mp4/av1": FrameCosts(base=0.40, reach=0.88, repeat=0.36, finish=0.0, ahead=0.62, drain=0.38),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()

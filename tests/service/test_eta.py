@@ -178,8 +178,11 @@ def test_a_burst_of_repeats_as_a_writer_drains_its_queue_is_not_taken_for_their_
     weights = list(frame_weights(spec))
     clock = RenderClock.for_job(spec, len(weights), 0.0)
     held = clock.repeats_from
-    per_frame = [1.0 if held <= k < held + 20 else 4.0 for k in range(len(weights))]
-    true = [w if k < held else per_frame[k] / 10 for k, w in enumerate(weights)]
+    # the repeats cost what the weights say, the first twenty a quarter of it
+    repeat = COSTS["avi"].repeat
+    true = [
+        w if k < held else repeat / 4 if k < held + 20 else repeat for k, w in enumerate(weights)
+    ]
     times, end = simulate(true, start=0.1, rate=0.01, finish=COSTS["avi"].finish * 0.01)
     worst = 0.0
     for done in range(1, len(weights)):
