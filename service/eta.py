@@ -25,10 +25,10 @@ handed over: decoding the inputs and starting the encoder are not frame work eit
 the hold's repeats run it is measured on them alone, over the latest half of them (an
 encoder's keyframe in a long hold costs as much as many repeats), with the encoder's queue
 full of them to the end (ffmpeg makes them as fast as the encoder takes them), those
-:attr:`FrameCosts.drain` done. The time left
-is that rate times the weight still to go, plus the close (:attr:`FrameCosts.finish`: the
-encoder's flush and the muxer's last pass). The worker stores the end it expects (``eta_at``,
-:meth:`service.store.JobStore.heartbeat`), and the API answers the seconds until then.
+:attr:`FrameCosts.drain` done. The time left is that rate times the weight still to go,
+plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the muxer's last pass).
+The worker stores the end it expects (``eta_at``, :meth:`service.store.JobStore.heartbeat`),
+and the API answers the seconds until then.
 """
 
 from __future__ import annotations
