@@ -80,9 +80,10 @@ class FrameCosts:
 #: overtures of ``examples/garden.jpg``, two renders of each (HEVC's and AV1's 1510-frame job
 #: five), at every 2.5% of the frames from a quarter on, the issue's 1510-frame job counted ten
 #: times (AV1's thrice: ten times, it gained 2 of its 147 points and lost 53 of the other
-#: overtures' 187). They are this machine's (2 AMD EPYC cores): the shares differ from one
-#: machine to another (the costs before, fitted on one that rendered twice as fast, were on
-#: target 96% of the time there on the issue's job, 85% here).
+#: overtures' 187). They are this machine's (2 AMD EPYC cores), which renders half as fast as
+#: the one the costs before were fitted on, and whose speed drifts within a render: on a
+#: recording that neither was fitted to, both were on target 89% of the time from a quarter
+#: of the issue's job on (the costs before, 96% on the machine they were fitted on).
 COSTS: dict[str, FrameCosts] = {
     "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=2.0, ahead=0.75, drain=0.38),
     "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.88, finish=0.0, ahead=0.12, drain=0.00),
