@@ -65,8 +65,17 @@ def test_three_deliveries_after_two_500s_each_signed_under_one_id(start_service)
         # A tampered body is refused by the verifier: the signature covers it.
         with pytest.raises(Exception, match="(?i)signature"):
             Webhook(secret).verify(receipts[2].body.replace(b"gif", b"mp4"), receipts[2].headers)
-        listed = service.client.get(f"/v1/jobs/{job['id']}/webhooks").json()["items"]
-        assert len(listed) == 1 and listed[0]["state"] == "delivered"
+        # The delivery is recorded once the receiver's 200 is read, a moment after it is sent.
+        listed = wait_for(
+            lambda: (
+                (items := service.client.get(f"/v1/jobs/{job['id']}/webhooks").json()["items"])
+                and items[0]["state"] == "delivered"
+                and items
+            ),
+            timeout=10,
+            what="the delivery recorded as delivered",
+        )
+        assert len(listed) == 1
         assert listed[0]["id"] == receipts[0].headers["webhook-id"]
         assert [a["status_code"] for a in listed[0]["attempts"]] == [500, 500, 200]
         assert listed[0]["attempts"][0]["error"] == "the receiver answered 500"
