@@ -205,8 +205,8 @@ def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]
     ours is on target from a quarter on (:func:`time_on_target`) and at every 2.5% of the
     frames from a quarter on, the median of the renders (:func:`steps_on_target`); added to
     ``reports``: the seconds on target, of how many, and the steps on target, of how many);
-    return the largest error at a quarter, half or three
-    quarters, and how many of those points are on target (:func:`tolerance`), of how many."""
+    return the largest error at a quarter, half or three quarters, and how many of those
+    points are on target (:func:`tolerance`), of how many."""
     worst, on_target, points = 0.0, 0, 0
     print("overture / format       done  true left  ETA error          frame count  renders")
     groups: dict[tuple[str, str], list[Run]] = {}
@@ -260,12 +260,12 @@ def steps_on_target(group: list[Run], ours: list[list[float]]) -> tuple[int, int
     as there, since a burst of load on this shared machine slows one render, not all."""
     hit = steps = 0
     for share in FIT_SHARES:
-        found = []
-        for run, lefts in zip(group, ours, strict=True):
-            j = index_at(run, share)
-            if j is not None:
-                true = run.end - run.marks[j][0]
-                found.append((lefts[j] - true, true))
+        found = [
+            (error * true, true)  # in seconds
+            for true, error, _ in filter(
+                None, (errors_at(run, share, left) for run, left in zip(group, ours, strict=True))
+            )
+        ]
         if found:
             error, true = (float(np.median(column)) for column in zip(*found, strict=True))
             hit += abs(error) <= tolerance(true)
@@ -335,18 +335,18 @@ def fit(runs: list[Run]) -> None:
     functions of the costs. The grid of the five others is searched with ``drain`` as
     ``ahead``, then ``drain`` with ``finish`` (the two the hold's end depends on), the rest
     held, and the grid once more with that ``drain``."""
+    grid = np.array(
+        list(itertools.product(GRID_BASE, GRID_REACH, GRID_REPEAT, GRID_FINISH, GRID_AHEAD))
+    )
+    base, mix, repeat, finish, ahead = grid.T
+    pairs = np.array(list(itertools.product(GRID_FINISH, GRID_AHEAD)))
     by_key: dict[str, list[Run]] = {}
     for run in runs:
         by_key.setdefault(run.key, []).append(run)
     for key, group in by_key.items():
         fitting = [_fitting(run) for run in group]
-        grid = np.array(
-            list(itertools.product(GRID_BASE, GRID_REACH, GRID_REPEAT, GRID_FINISH, GRID_AHEAD))
-        )
-        base, mix, repeat, finish, ahead = grid.T
         drain = ahead  # the clock's drain when none is given
         i = _best(fitting, base, mix, repeat, finish, ahead, drain)[0]
-        pairs = np.array(list(itertools.product(GRID_FINISH, GRID_AHEAD)))
         b, m, r, a = (np.full(len(pairs), value[i]) for value in (base, mix, repeat, ahead))
         drain = pairs[_best(fitting, b, m, r, pairs[:, 0], a, pairs[:, 1])[0], 1]
         i, missed, counts, error = _best(fitting, base, mix, repeat, finish, ahead, drain)
