@@ -460,6 +460,7 @@ def run_worker(settings: Settings, *, workers: int | None = None, migrate: bool 
     queue = JobQueue(settings, handler=runner.run)
     queue.huey.signal(SIGNAL_INTERRUPTED)(runner.on_interrupted)
     queue.huey.on_startup("overture-worker-name")(_worker_started)
+    queue.huey.on_startup("overture-interrupt-latch")(runner.latch_interrupts)
 
     sweeper = Sweeper(settings)
     requeue_queued(sweeper.store, sweeper.queue)

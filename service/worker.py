@@ -22,7 +22,9 @@ A render that raises ends the job failed with ``{"type", "detail"}``
 running.
 A worker interrupted by SIGTERM (huey raises KeyboardInterrupt in the task and sends
 ``SIGNAL_INTERRUPTED``) gives the job back with :meth:`JobStore.release` and enqueues it
-again at once; a worker killed outright is recovered by the sweeper when its lease expires.
+again at once (an interrupt Python dropped is raised again by the render's stop check:
+:class:`InterruptLatch`); a worker killed outright is recovered by the sweeper when its lease
+expires.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import logging
 import os
 import resource
 import shutil
+import signal
 import socket
 import threading
 import time
@@ -256,6 +259,7 @@ class JobRunner:
         self._pid = os.getpid()
         # job id -> lease owner of the attempt running here (read by on_interrupted).
         self.running: dict[str, str] = {}
+        self.interrupt = InterruptLatch()
 
     # -- resources, per process -------------------------------------------------------------
 
@@ -298,6 +302,7 @@ class JobRunner:
         owner = worker_name()
         store = self.store
         self.running[job_id] = owner
+        self.interrupt.arm()
         interrupted = False
         try:
             job = store.claim(job_id, owner, self.settings.lease_seconds)
@@ -326,7 +331,7 @@ class JobRunner:
         )
         attempt = work_dir / f"attempt-{job.attempts}-{owner.rsplit(':', 1)[-1]}"
         heartbeat = Heartbeat(self.store, job.id, owner, self.settings)
-        stop = _StopCheck(self.store, job.id, owner, heartbeat)
+        stop = _StopCheck(self.store, job.id, owner, heartbeat, self.interrupt)
         started = time.monotonic()
         published = False
         heartbeat.start()
@@ -517,6 +522,11 @@ class JobRunner:
 
     # -- huey hooks -------------------------------------------------------------------------
 
+    def latch_interrupts(self) -> None:
+        """A worker process's startup hook (after huey set its SIGTERM handler): see
+        :class:`InterruptLatch`."""
+        self.interrupt.install()
+
     def on_interrupted(self, signal: str, task: Any) -> None:
         """huey's ``SIGNAL_INTERRUPTED`` (the worker got SIGTERM mid-task): give the job back
         without counting the attempt and enqueue it again, so another worker starts it now."""
@@ -533,18 +543,64 @@ class JobRunner:
             logger.exception("could not release job %s", job_id)
 
 
+class InterruptLatch:
+    """Keeps huey's interrupt of the running job until the render sees it.
+
+    huey's SIGTERM handler in a worker process raises KeyboardInterrupt in the running task.
+    Python drops an exception raised where nothing can catch it: in an at-fork hook (the
+    encoder is started with a ``preexec_fn``, so logging's hook runs in this process as it
+    forks) or in a ``__del__``. The render then went on to its end while the consumer waited,
+    and was killed at the shutdown's bound. :meth:`install` wraps huey's handler to note the
+    signal; the render's stop check (:class:`_StopCheck`) raises it again. :meth:`arm` forgets
+    a signal from before the job (huey's handler raises nothing between tasks either).
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def install(self) -> None:
+        """Note every SIGTERM, then run the handler there was (huey's)."""
+        previous = signal.getsignal(signal.SIGTERM)
+
+        def on_sigterm(signum: int, frame: Any) -> None:
+            self.requested = True
+            if callable(previous):
+                previous(signum, frame)
+
+        signal.signal(signal.SIGTERM, on_sigterm)
+
+    def arm(self) -> None:
+        """A job starts: only a signal from now on interrupts it."""
+        self.requested = False
+
+    def raise_if_requested(self) -> None:
+        """Raise the interrupt again if a SIGTERM came since :meth:`arm`."""
+        if self.requested:
+            raise KeyboardInterrupt
+
+
 class _StopCheck:
     """``should_stop`` for the render: the heartbeat's verdict, or a cheap read of the lease
-    at most every :data:`STOP_CHECK_SECONDS`."""
+    at most every :data:`STOP_CHECK_SECONDS`; an interrupt Python dropped is raised again
+    (:class:`InterruptLatch`)."""
 
-    def __init__(self, store: JobStore, job_id: str, owner: str, heartbeat: Heartbeat) -> None:
+    def __init__(
+        self,
+        store: JobStore,
+        job_id: str,
+        owner: str,
+        heartbeat: Heartbeat,
+        interrupt: InterruptLatch,
+    ) -> None:
         self.store = store
         self.job_id = job_id
         self.owner = owner
         self.heartbeat = heartbeat
+        self.interrupt = interrupt
         self._checked = time.monotonic()
 
     def __call__(self) -> bool:
+        self.interrupt.raise_if_requested()
         if self.heartbeat.lost.is_set():
             return True
         now = time.monotonic()

@@ -3,6 +3,9 @@ progress, outputs renamed into place, succeeded; failures with a reason; cancel.
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -11,6 +14,7 @@ import imageio_ffmpeg
 import numpy as np
 import pytest
 from PIL import Image
+from service_process import REPO
 
 from service.files import JobFiles
 from service.queue import JobQueue
@@ -243,4 +247,31 @@ def test_a_worker_that_lost_its_lease_stops_without_touching_the_job(
     taken = store.get(job.id)
     assert taken is not None
     assert (taken.status, taken.lease_owner) == ("running", "other:2:y")
+    assert not JobFiles(settings.files_path, job.id).video_path("mp4").exists()
+
+
+def test_an_interrupt_python_drops_as_the_encoder_starts_still_gives_the_job_back(
+    store: JobStore, settings: Settings, make_job: Any, make_image: Any
+) -> None:
+    # In CI, SIGTERM came as the render forked its ffmpeg: huey's KeyboardInterrupt was
+    # raised in logging's at-fork hook, Python dropped it, and the render went on until the
+    # consumer killed it at the shutdown's bound (a stop that took the whole bound).
+    job = _big_job(make_job, make_image)
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(Path(__file__).with_name("interrupted_render.py")),
+            str(settings.data_dir),
+            job.id,
+        ],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert "Exception ignored" in done.stderr, done.stderr  # the interrupt was dropped
+    assert done.stdout.split() == ["interrupted", "1"], done.stderr
+    back = store.get(job.id)
+    assert back is not None
+    assert (back.status, back.attempts, back.lease_owner) == ("queued", 0, None)
     assert not JobFiles(settings.files_path, job.id).video_path("mp4").exists()
