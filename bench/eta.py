@@ -17,7 +17,10 @@ quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports wh
 more: :func:`tolerance`); and from a quarter on (every report, not only those three), the
 share of the time that ours is on target and its largest error while a second or more is left,
 and at how many steps of 2.5% of the frames the median of the renders is on target (as at the
-three checkpoints, at every step).
+three checkpoints, at every step). All of it twice: with :data:`service.eta.COSTS` alone (each
+render as a worker's first of its format), and as one worker renders them, in the order they
+were rendered, each with the costs its format's renders before it measured
+(:class:`service.eta.LearnedCosts`, as the worker does).
 """
 
 from __future__ import annotations
@@ -159,15 +162,20 @@ def _record(config: str, key: str, folder: Path) -> Run:
     return Run(config, key, marks, time.monotonic() - start, spec.total_frames, first_sent)
 
 
-def clock_of(run: Run) -> eta.RenderClock:
-    """The service's clock for the run, as the worker makes it."""
-    return eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect)
+def clock_of(run: Run, costs: eta.FrameCosts | None = None) -> eta.RenderClock:
+    """The service's clock for the run, as the worker makes it (with ``costs``: the format's
+    :data:`service.eta.COSTS` when None)."""
+    return eta.RenderClock.for_job(run.mapping, run.total, 0.0, aspect=run.aspect, costs=costs)
 
 
-def ours_by_report(run: Run) -> list[float]:
+def ours_by_report(run: Run, costs: eta.FrameCosts | None = None) -> list[float]:
     """The service's seconds left at each of the run's reports: one clock fed the reports in
     turn, as the worker feeds it."""
-    clock = clock_of(run)
+    return _fed(run, costs)[1]
+
+
+def _fed(run: Run, costs: eta.FrameCosts | None) -> tuple[eta.RenderClock, list[float]]:
+    clock = clock_of(run, costs)
     if run.first_sent is not None:
         clock.sent(1, run.first_sent)
     left = []
@@ -175,7 +183,20 @@ def ours_by_report(run: Run) -> list[float]:
         clock.sent(sent, at)
         clock.report(done, at)
         left.append(clock.seconds_left() or 0.0)
-    return left
+    return clock, left
+
+
+def ours_as_a_worker(runs: list[Run], *, learning: bool = True) -> dict[int, list[float]]:
+    """:func:`ours_by_report` of every run (by ``id``), the runs taken in the order they were
+    rendered, as one worker renders them in turn: each with the costs its format's renders
+    before it measured (:class:`service.eta.LearnedCosts`), or with ``learning`` False, each
+    with :data:`service.eta.COSTS` (as a worker's first render of its format)."""
+    learned = eta.LearnedCosts()
+    ours = {}
+    for run in runs:
+        clock, ours[id(run)] = _fed(run, learned.costs_of(run.mapping) if learning else None)
+        learned.learn(run.mapping, clock, run.end)
+    return ours
 
 
 def index_at(run: Run, share: float) -> int | None:
@@ -199,7 +220,9 @@ def errors_at(run: Run, share: float, ours: list[float]) -> tuple[float, float, 
     return true, (ours_left - true) / true, (by_count - true) / true
 
 
-def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]:
+def report_rows(
+    runs: list[Run], reports: list[float], ours_of: dict[int, list[float]]
+) -> tuple[float, int, int]:
     """Print the errors of each overture and format, the median over its renders (when it
     was rendered more than once: a noisy neighbour slows one render, not all), and how long
     ours is on target from a quarter on (:func:`time_on_target`) and at every 2.5% of the
@@ -213,7 +236,7 @@ def report_rows(runs: list[Run], reports: list[float]) -> tuple[float, int, int]
     for run in runs:
         groups.setdefault((run.config, run.key), []).append(run)
     for (config, key), group in groups.items():
-        ours = [ours_by_report(run) for run in group]
+        ours = [ours_of[id(run)] for run in group]
         for share in SHARES:
             found = [
                 e
@@ -475,6 +498,8 @@ def main() -> None:
         runs = [Run(**row) for row in json.loads(args.load.read_text())]
         for run in runs:  # recorded before the frames handed over were: as many as done
             run.marks = [(m[0], m[1], m[2] if len(m) > 2 else m[1]) for m in run.marks]
+        # as a worker would have rendered them all, whichever are reported
+        worker, alone = ours_as_a_worker(runs), ours_as_a_worker(runs, learning=False)
         runs = [r for r in runs if r.key in keys and r.config in configs]
     else:
         runs = []
@@ -485,20 +510,26 @@ def main() -> None:
                     for key in keys:
                         runs.append(record(config, key, Path(folder)))
                         print(f"rendered {config}, {key}: {runs[-1].end:.1f} s", file=sys.stderr)
+        worker, alone = ours_as_a_worker(runs), ours_as_a_worker(runs, learning=False)
     if args.save:
         args.save.write_text(json.dumps([run.__dict__ for run in runs]))
     if args.fit:
         fit(runs)
         return
-    reports = [0.0, 0.0, 0.0, 0.0]
-    worst, on_target, points = report_rows(runs, reports)
-    print(f"largest error at a quarter, half or three quarters: {worst:.0%}")
-    print(
-        f"on target (within {TARGET:.0%}, or {REPORT_PERIOD} s where that is more; '!' marks "
-        f"the others): {on_target} of {points} points; from a quarter on, "
-        f"{reports[0] / max(reports[1], 1e-9):.1%} of the {reports[1]:.0f} s, and "
-        f"{reports[2]:.0f} of {reports[3]:.0f} steps of 2.5% (median of the renders)"
-    )
+    for ours, what in (
+        (alone, "with COSTS alone (each render as a worker's first of its format)"),
+        (worker, "as one worker renders them in turn, learning (service.eta.LearnedCosts)"),
+    ):
+        print(f"\n== ours {what}")
+        reports = [0.0, 0.0, 0.0, 0.0]
+        worst, on_target, points = report_rows(runs, reports, ours)
+        print(f"largest error at a quarter, half or three quarters: {worst:.0%}")
+        print(
+            f"on target (within {TARGET:.0%}, or {REPORT_PERIOD} s where that is more; '!' "
+            f"marks the others): {on_target} of {points} points; from a quarter on, "
+            f"{reports[0] / max(reports[1], 1e-9):.1%} of the {reports[1]:.0f} s, and "
+            f"{reports[2]:.0f} of {reports[3]:.0f} steps of 2.5% (median of the renders)"
+        )
 
 
 if __name__ == "__main__":

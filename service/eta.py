@@ -35,12 +35,14 @@ from __future__ import annotations
 
 import collections
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+import statistics
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
 from itertools import accumulate
 from typing import Any
 
 from engine.errors import EngineError
+from engine.media.formats import OUTPUT_FORMATS
 from engine.plan import frame_plan, repeated_ends
 from engine.spec import OvertureSpec
 
@@ -155,41 +157,73 @@ def _steps(spec: Mapping[str, Any], images: int) -> list[OvertureSpec]:
     return overture.step_specs(images)
 
 
+@dataclass(frozen=True)
+class FrameParts:
+    """Each frame of a job by what its cost depends on, in showing order: ``kinds``
+    ``repeat`` (the encoder repeats it: the lead's and hold's), ``lead`` (the background
+    alone), ``whole`` (a new frame that shows the whole picture, or is made over an image) or
+    ``skew``, whose picture's ``reach`` and ``cover`` (0 for the others) are those at its
+    angle (:func:`picture_reach`, :func:`picture_cover`)."""
+
+    kinds: tuple[str, ...]
+    reach: tuple[float, ...]
+    cover: tuple[float, ...]
+
+    def weights(self, costs: FrameCosts) -> tuple[float, ...]:
+        """Each frame's weight with a format's ``costs``."""
+        fixed = {"repeat": costs.repeat, "lead": costs.base, "whole": 1.0}
+        return tuple(
+            fixed[kind] if kind in fixed else costs.skew(reach, cover)
+            for kind, reach, cover in zip(self.kinds, self.reach, self.cover, strict=True)
+        )
+
+
+def frame_parts(
+    spec: Mapping[str, Any],
+    *,
+    images: int = 1,
+    aspect: float = DEFAULT_ASPECT,
+    background: bool = False,
+) -> FrameParts:
+    """The :class:`FrameParts` of a job (its stored spec mapping): a sequence of ``images``
+    is its steps' plans one after the other; ``background``: the frames are made over a
+    background image, whose every pixel costs like the picture's."""
+    steps = _steps(spec, images)
+    first, last = repeated_ends(steps[0])[0], repeated_ends(steps[-1])[1]
+    kinds: list[str] = []
+    reach: list[float] = []
+    cover: list[float] = []
+    for k, step in enumerate(steps):
+        # Over an image (the background, or the sequence's last picture) no frame is flat.
+        over_image = background or k > 0
+        for frame in frame_plan(step):
+            angle = frame.angle or 0.0
+            skew = not over_image and frame.kind not in ("hold", "lead")
+            kinds.append(
+                "skew" if skew else "whole" if frame.kind != "lead" or over_image else "lead"
+            )
+            reach.append(picture_reach(angle, step.axis, aspect) if skew else 0.0)
+            cover.append(picture_cover(angle, step.axis, aspect) if skew else 0.0)
+    total = len(kinds)
+    for k in range(total):
+        if 1 <= k <= first or k >= total - last:
+            kinds[k] = "repeat"
+    return FrameParts(tuple(kinds), tuple(reach), tuple(cover))
+
+
 def frame_weights(
     spec: Mapping[str, Any],
     *,
     images: int = 1,
     aspect: float = DEFAULT_ASPECT,
     background: bool = False,
+    costs: FrameCosts | None = None,
 ) -> tuple[float, ...]:
-    """The cost of each frame of a job (its stored spec mapping), in showing order: a
-    sequence of ``images`` is its steps' plans one after the other. ``background``: the
-    frames are made over a background image, whose every pixel costs like the picture's."""
-    costs = costs_of(spec)
-    steps = _steps(spec, images)
-    first, last = repeated_ends(steps[0])[0], repeated_ends(steps[-1])[1]
-    weights: list[float] = []
-    for k, step in enumerate(steps):
-        # Over an image (the background, or the sequence's last picture) no frame is flat.
-        over_image = background or k > 0
-        for frame in frame_plan(step):
-            if over_image or frame.kind == "hold":
-                weights.append(1.0)
-            elif frame.kind == "lead":
-                weights.append(costs.base)
-            else:
-                angle = frame.angle or 0.0
-                weights.append(
-                    costs.skew(
-                        picture_reach(angle, step.axis, aspect),
-                        picture_cover(angle, step.axis, aspect),
-                    )
-                )
-    total = len(weights)
-    for k in range(total):
-        if 1 <= k <= first or k >= total - last:
-            weights[k] = costs.repeat
-    return tuple(weights)
+    """The cost of each frame of a job (its stored spec mapping), in showing order
+    (:func:`frame_parts`, weighed with ``costs``: the format's, :func:`costs_of`, when
+    None)."""
+    parts = frame_parts(spec, images=images, aspect=aspect, background=background)
+    return parts.weights(costs_of(spec) if costs is None else costs)
 
 
 class RenderClock:
@@ -212,9 +246,13 @@ class RenderClock:
         repeats_from: int | None = None,
         ahead: float = DEFAULT_COSTS.ahead,
         drain: float | None = None,
+        parts: FrameParts | None = None,
     ) -> None:
         if weights is None or len(weights) != frames_total:
             weights = (1.0,) * frames_total
+            parts = None
+        #: What the frames' weights were made of (:class:`LearnedCosts` fits them again).
+        self.parts = parts
         self.frames_total = frames_total
         self.started = started
         self.finish = finish
@@ -226,6 +264,7 @@ class RenderClock:
         self._first: tuple[float, int, int] | None = None
         self._last: tuple[float, int, int] | None = None
         self._in_repeats: collections.deque[tuple[float, int, int]] | None = None
+        self._before_repeats: list[tuple[float, int, int]] = []
         self._frame_rate = 0.0
         self._sent = 0
         self._first_sent_at: float | None = None
@@ -241,18 +280,22 @@ class RenderClock:
         images: int = 1,
         aspect: float = DEFAULT_ASPECT,
         background: bool = False,
+        costs: FrameCosts | None = None,
     ) -> RenderClock:
-        """The clock of a job's render (its stored spec mapping); frames counted alike when
-        the spec's plan is not the one rendered (another shape: no weights)."""
+        """The clock of a job's render (its stored spec mapping) with its format's costs
+        (:func:`costs_of` when ``costs`` is None); frames counted alike when the spec's plan
+        is not the one rendered (another shape: no weights)."""
+        costs = costs_of(spec) if costs is None else costs
+        parts: FrameParts | None = None
         try:
-            weights = frame_weights(spec, images=images, aspect=aspect, background=background)
+            parts = frame_parts(spec, images=images, aspect=aspect, background=background)
+            weights: tuple[float, ...] | None = parts.weights(costs)
             # the last step's hold, which the encoder repeats after the last frame sent
             repeats_from = frames_total - repeated_ends(_steps(spec, images)[-1])[1]
         except (EngineError, ValueError, TypeError):
             weights, repeats_from = None, None
         if weights is None or len(weights) != frames_total:
             repeats_from = None
-        costs = costs_of(spec)
         return cls(
             frames_total,
             started,
@@ -261,6 +304,7 @@ class RenderClock:
             repeats_from=repeats_from,
             ahead=costs.ahead,
             drain=costs.drain,
+            parts=parts,
         )
 
     def sent(self, frames_sent: int, at: float) -> None:
@@ -281,6 +325,8 @@ class RenderClock:
             self._first = point
         if self._in_repeats is not None:
             self._in_repeats.append(point)
+        elif done <= self.repeats_from:
+            self._before_repeats.append(point)
         elif done > self.repeats_from:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
             # The repeats are measured from the report after their first: the time up to
@@ -368,9 +414,139 @@ class RenderClock:
                 return point if later >= FIRST_MEASURE_REPORTS else None
         return None
 
+    def measured_end(self, ended_at: float) -> tuple[float, float, float] | None:
+        """What the render's end took, once it ended at ``ended_at``: the seconds a repeat of
+        the hold (over all of them the clock measured), the seconds of the close (after the
+        last report, less the repeats still to go then) and the new frames' seconds a unit of
+        weight (as the clock measured them when the repeats began). None without a hold of
+        :data:`MEASURED_REPEATS`."""
+        if not self._in_repeats or self._last is None or self._frame_rate <= 0:
+            return None
+        first, last = self._in_repeats[0], self._last
+        frames = self._repeats_done(last) - self._repeats_done(first)
+        seconds, least_frames = MEASURED_REPEATS
+        if frames < least_frames or last[0] - first[0] < seconds / 2:
+            return None
+        per_frame = (last[0] - first[0]) / frames
+        close = ended_at - last[0] - per_frame * (self.frames_total - self._repeats_done(last))
+        return per_frame, max(close, 0.0), self._frame_rate
+
+    @property
+    def new_frame_reports(self) -> list[tuple[float, int, int]]:
+        """The reports (:attr:`last_report`'s form) before the hold's repeats began."""
+        return list(self._before_repeats)
+
     def ends_at(self) -> float | None:
         """When the render should end, on the reports' clock; None before the first report."""
         left = self.seconds_left()
         if left is None or self._last is None:
             return None
         return self._last[0] + left
+
+
+#: How many of a format's latest renders :class:`LearnedCosts` takes the median of (on a
+#: shared machine a burst of load slows one render: one render's measure alone was worse
+#: than none; see ``bench/eta.py``).
+LEARNED_RENDERS = 5
+#: The ``base`` and ``reach`` that :func:`fit_new_frames` tries.
+FIT_BASES = tuple(k / 20 for k in range(1, 21))
+FIT_REACHES = tuple(k / 8 for k in range(9))
+#: Fewer reports of new frames than this, or spanning fewer seconds, fit nothing: in a
+#: render shorter than that the start and the encoder's queue outweigh the frames' costs.
+FIT_LEAST = (10, 5.0)
+
+
+def cost_key(spec: Mapping[str, Any]) -> str:
+    """What a job's renders are learned by (its stored spec mapping): the format, as
+    :data:`COSTS` names it with a codec that is not the format's first (``mp4/hevc``, not
+    ``mp4/h264``), and the encoder's preset when one is asked for (``mp4@veryslow``)."""
+    fmt, codec, preset = str(spec.get("format")), spec.get("codec"), spec.get("preset")
+    kind = OUTPUT_FORMATS.get(fmt)
+    key = f"{fmt}/{codec}" if codec and (kind is None or codec != kind.codecs[0]) else fmt
+    return f"{key}@{preset}" if preset else key
+
+
+def fit_new_frames(
+    parts: FrameParts, reports: Sequence[tuple[float, int, int]], costs: FrameCosts
+) -> tuple[float, float, float] | None:
+    """The ``base`` and ``reach`` (of :data:`FIT_BASES`, :data:`FIT_REACHES`) with which a
+    finished render's reports of new frames (``(time, frames counted, frames handed over)``)
+    lie nearest a straight line in the work done (least squares, the start its intercept),
+    and that line's seconds a unit of weight; the rest of ``costs`` as they are. None when
+    the reports are too few (:data:`FIT_LEAST`) or no skew frame shows a flat background
+    (over an image every new frame weighs alike)."""
+    import numpy as np  # here only: the API process never needs it for the ETA
+
+    least_reports, least_seconds = FIT_LEAST
+    if len(reports) < least_reports or reports[-1][0] - reports[0][0] < least_seconds:
+        return None
+    kinds = np.array(parts.kinds)
+    skew = kinds == "skew"
+    if not skew.any():
+        return None
+    base, mix = (a.ravel()[:, None] for a in np.meshgrid(FIT_BASES, FIT_REACHES))
+    shown = mix * np.array(parts.reach) + (1 - mix) * np.array(parts.cover)
+    weights = (
+        costs.repeat * (kinds == "repeat")
+        + base * (kinds == "lead")
+        + (kinds == "whole")
+        + skew * (base + (1 - base) * shown)
+    )
+    done_by = np.concatenate([np.zeros((len(weights), 1)), np.cumsum(weights, axis=1)], axis=1)
+    times, counted, handed = (np.array(column) for column in zip(*reports, strict=True))
+    work = done_by[:, counted] + costs.ahead * (done_by[:, handed] - done_by[:, counted])
+    times = times - times.mean()
+    work = work - work.mean(axis=1, keepdims=True)
+    along = (work * times).sum(axis=1)
+    spread = (work * work).sum(axis=1)
+    residual = (times * times).sum() - along**2 / np.maximum(spread, 1e-12)
+    best = int(np.argmin(residual))
+    if spread[best] <= 1e-12 or along[best] <= 0:
+        return None
+    return float(base[best, 0]), float(mix[best, 0]), float(along[best] / spread[best])
+
+
+class LearnedCosts:
+    """The costs of each format as this worker's own renders measure them.
+
+    What a format's frames cost beside each other depends on the machine: the fitted
+    :data:`COSTS` belong to the one they were fitted on (fitted again on a machine twice as
+    fast, WebP's ``base`` went from 0.15 to 0.05, and its ETA at a quarter of the frames from
+    31% short to on target), and it drifts with the load. So each finished render is measured
+    (:meth:`learn`): its new frames' ``base`` and ``reach`` (:func:`fit_new_frames`), and its
+    hold's ``repeat`` and close's ``finish`` in units of that fit's seconds a unit of weight
+    (:meth:`RenderClock.measured_end`). A format's next render takes the median of its latest
+    :data:`LEARNED_RENDERS` of each; ``ahead`` and ``drain`` (the encoder's queue) stay as
+    fitted. A format not rendered yet takes :data:`COSTS`. In memory, one per worker process.
+    """
+
+    def __init__(self, keep: int = LEARNED_RENDERS) -> None:
+        self._keep = keep
+        self._seen: dict[str, dict[str, collections.deque[float]]] = {}
+
+    def costs_of(self, spec: Mapping[str, Any]) -> FrameCosts:
+        """The costs for a job's next render (its stored spec mapping)."""
+        fitted = costs_of(spec)
+        seen = self._seen.get(cost_key(spec))
+        if not seen:
+            return fitted
+        return replace(fitted, **{name: statistics.median(kept) for name, kept in seen.items()})
+
+    def learn(self, spec: Mapping[str, Any], clock: RenderClock, ended_at: float) -> None:
+        """Keep what a finished render measured (its job's spec mapping, its clock, when it
+        ended on the clock's time)."""
+        costs = self.costs_of(spec)
+        learned: dict[str, float] = {}
+        shape = None
+        if clock.parts is not None:
+            shape = fit_new_frames(clock.parts, clock.new_frame_reports, costs)
+        if shape is not None:
+            learned["base"], learned["reach"] = shape[0], shape[1]
+        end = clock.measured_end(ended_at)
+        if end is not None:
+            per_repeat, close, rate = end
+            rate = shape[2] if shape is not None else rate
+            learned["repeat"], learned["finish"] = per_repeat / rate, close / rate
+        kept = self._seen.setdefault(cost_key(spec), {})
+        for name, value in learned.items():
+            kept.setdefault(name, collections.deque(maxlen=self._keep)).append(value)

@@ -50,7 +50,7 @@ import sqlalchemy as sa
 from engine.errors import EngineError, RenderCanceled
 from engine.media.formats import poster_format
 from service.errors import job_error
-from service.eta import DEFAULT_ASPECT, RenderClock
+from service.eta import DEFAULT_ASPECT, LearnedCosts, RenderClock
 from service.files import JobFiles, job_key, job_prefix
 from service.jobspec import JobRequest
 from service.media_types import content_disposition, media_type_of, video_filename
@@ -260,6 +260,8 @@ class JobRunner:
         # job id -> lease owner of the attempt running here (read by on_interrupted).
         self.running: dict[str, str] = {}
         self.interrupt = InterruptLatch()
+        # What this process's renders measured of each format's costs (for the ETA).
+        self.costs = LearnedCosts()
 
     # -- resources, per process -------------------------------------------------------------
 
@@ -351,13 +353,14 @@ class JobRunner:
                 local(name) for name in (job.inputs["foreground"], *job.inputs.get("sequence", ()))
             ]
             background = local(job.inputs["background"]) if job.inputs.get("background") else None
-            heartbeat.clock = RenderClock.for_job(
+            clock = heartbeat.clock = RenderClock.for_job(
                 job.spec,
                 job.frames_total,
                 started,
                 images=len(foregrounds),
                 aspect=frame_aspect(request.spec, foregrounds[0], background),
                 background=background is not None,
+                costs=self.costs.costs_of(job.spec),
             )
             result = render_overture(
                 foregrounds,
@@ -372,6 +375,7 @@ class JobRunner:
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )
+            self.costs.learn(job.spec, clock, time.monotonic())
             output = self._publish(job.id, attempt, result, job.inputs.get("foreground_name"))
             published = True
             render_seconds = time.monotonic() - started

@@ -5,6 +5,7 @@ worker's expected end stored with its heartbeat."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from itertools import accumulate
 
 import pytest
@@ -16,7 +17,9 @@ from engine.spec import OvertureSpec
 from service.eta import (
     COSTS,
     MEASURED_REPEATS,
+    LearnedCosts,
     RenderClock,
+    cost_key,
     costs_of,
     frame_weights,
     picture_reach,
@@ -131,6 +134,67 @@ def test_repeats_that_cost_otherwise_than_assumed_are_measured_once_they_run():
             assert clock.seconds_left() == pytest.approx(left, rel=0.02)
             measured += 1
     assert clock.repeats_from == 40 and measured > 300
+
+
+def _render_of(spec, clock, world, *, rate):
+    """Feed ``clock`` a render of ``spec`` whose frames cost what ``world`` (FrameCosts)
+    says, ``rate`` seconds a unit of weight; returns the reports' ETA errors (as shares of
+    the true time left) from a quarter of the frames on, and the end."""
+    true = frame_weights(spec, costs=world)
+    times, end = simulate(true, start=1.0, rate=rate, finish=world.finish * rate)
+    errors = []
+    for done in range(1, len(true)):
+        clock.report(done, times[done - 1])
+        if done >= len(true) // 4:
+            errors.append(
+                abs(clock.seconds_left() - (end - times[done - 1])) / (end - times[done - 1])
+            )
+    return errors, end
+
+
+def test_a_worker_learns_what_its_machines_frames_cost_from_its_own_renders():
+    """The costs in COSTS are the machine's they were fitted on: here the background alone
+    costs 0.4 of a whole frame (not 0.15), the picture's reach counts a quarter (not three),
+    a hold's repeat costs twice as much and the close takes three times as long. The first
+    render's ETA is off; the next render of the format takes what the first measured and is
+    right from a quarter on, at its own rate."""
+    spec = spec_of("webp", frames=400, hold=200, lead=4)
+    fitted = COSTS["webp"]
+    world = replace(
+        fitted, base=0.4, reach=0.25, repeat=2 * fitted.repeat, finish=3 * fitted.finish + 4
+    )
+    learned = LearnedCosts()
+    assert learned.costs_of(spec) is fitted
+    first = RenderClock.for_job(spec, 604, 0.0, costs=learned.costs_of(spec))
+    errors, end = _render_of(spec, first, world, rate=0.05)
+    assert max(errors) > 0.15
+    learned.learn(spec, first, end)
+    costs = learned.costs_of(spec)
+    assert (costs.base, costs.reach) == (world.base, world.reach)
+    assert costs.repeat == pytest.approx(world.repeat, rel=0.05)
+    assert costs.finish == pytest.approx(world.finish, rel=0.05)
+    assert (costs.ahead, costs.drain) == (fitted.ahead, fitted.drain)  # the encoder's queue
+    second = RenderClock.for_job(spec, 604, 0.0, costs=costs)
+    errors, _ = _render_of(spec, second, world, rate=0.08)  # a slower render: rates are its own
+    assert max(errors) < 0.02
+    # A render with no hold measures its new frames, and no repeat or close.
+    still = spec_of("webp", frames=400, hold=0)
+    clock = RenderClock.for_job(still, 400, 0.0, costs=fitted)
+    _, end = _render_of(still, clock, replace(world, base=0.6), rate=0.05)
+    learned.learn(still, clock, end)
+    both = learned.costs_of(spec)
+    assert both.base == pytest.approx(0.5)  # the median of the two renders'
+    assert (both.reach, both.repeat, both.finish) == (costs.reach, costs.repeat, costs.finish)
+    # A render too short to measure (its start outweighs its frames) teaches nothing.
+    short = spec_of("webp", frames=40, hold=20)
+    clock = RenderClock.for_job(short, 60, 0.0, costs=fitted)
+    _, end = _render_of(short, clock, replace(world, base=1.0), rate=0.05)
+    learned.learn(short, clock, end)
+    assert learned.costs_of(spec).base == both.base
+    # Each format (with its codec and preset) learns on its own.
+    assert learned.costs_of(spec_of("mp4")) is COSTS["mp4"]
+    assert cost_key(spec_of("mp4", "h264")) == cost_key(spec_of("mp4")) == "mp4"
+    assert cost_key({**spec_of("mp4", "hevc"), "preset": "slow"}) == "mp4/hevc@slow"
 
 
 def test_a_keyframe_in_a_long_hold_does_not_throw_the_eta():

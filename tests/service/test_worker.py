@@ -16,6 +16,7 @@ import pytest
 from PIL import Image
 from service_process import REPO
 
+from service.eta import COSTS
 from service.files import JobFiles
 from service.queue import JobQueue
 from service.settings import Settings
@@ -85,6 +86,23 @@ def test_job_runs_to_succeeded_with_outputs_in_place(
     with Image.open(files.thumbnails_dir / "sprite.jpg") as sprite:
         assert sprite.size == (8 * 160, 120)
     assert not files.work_dir.exists()
+
+
+def test_the_worker_takes_its_next_eta_of_a_format_from_what_its_renders_measured(
+    runner: JobRunner, make_job: Any, make_image: Any
+) -> None:
+    # A hold long enough to measure (half a second of the encoder's reports at least: ProRes
+    # encodes each repeat whole, 240 of them take 2 s here).
+    spec = {"frames": 24, "hold": 240, "lead": 2, "format": "mov"}
+    job = make_job(make_image("fg.png", 640, 360), spec)
+    fitted = COSTS["mov"]
+    assert runner.costs.costs_of(job.spec) is fitted
+    assert runner.run(job.id) == "succeeded"
+    learned = runner.costs.costs_of(job.spec)
+    # The hold and the close as this machine made them (as fitted, they would be equal).
+    assert (learned.repeat, learned.finish) != (fitted.repeat, fitted.finish)
+    assert learned.repeat > 0 and (learned.base, learned.reach) == (fitted.base, fitted.reach)
+    assert runner.costs.costs_of({**job.spec, "format": "mp4"}) is COSTS["mp4"]
 
 
 def test_a_second_claim_of_a_finished_job_does_nothing(
