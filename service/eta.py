@@ -29,6 +29,10 @@ full of them to the end (ffmpeg makes them as fast as the encoder takes them), t
 plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the muxer's last pass).
 The worker stores the end it expects (``eta_at``, :meth:`service.store.JobStore.heartbeat`),
 and the API answers the seconds until then.
+
+What the frames cost beside each other is the machine's: :data:`COSTS` are fitted on one, and
+once a worker process has rendered a format it takes that format's costs from what its own
+renders measured (:class:`LearnedCosts`).
 """
 
 from __future__ import annotations
@@ -87,17 +91,17 @@ class FrameCosts:
 #: recording that neither was fitted to, both were on target 89% of the time from a quarter
 #: of the issue's job on (the costs before, 96% on the machine they were fitted on).
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=2.0, ahead=0.75, drain=0.38),
-    "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.88, finish=0.0, ahead=0.12, drain=0.00),
-    "gif": FrameCosts(base=0.30, reach=0.00, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
-    "avi": FrameCosts(base=0.25, reach=0.00, repeat=0.32, finish=12.0, ahead=0.75, drain=1.00),
-    "zip": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=2.0, ahead=0.25, drain=0.00),
-    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=1.5, ahead=0.62, drain=0.00),
-    "mov": FrameCosts(base=0.90, reach=0.88, repeat=1.00, finish=0.0, ahead=0.12, drain=0.00),
-    "apng": FrameCosts(base=0.05, reach=0.50, repeat=0.12, finish=0.2, ahead=0.12, drain=0.00),
-    "webp": FrameCosts(base=0.15, reach=0.75, repeat=0.12, finish=2.0, ahead=0.12, drain=0.00),
-    "mp4/hevc": FrameCosts(base=0.50, reach=0.88, repeat=0.44, finish=6.0, ahead=0.50, drain=0.00),
-    "mp4/av1": FrameCosts(base=0.40, reach=0.88, repeat=0.36, finish=0.0, ahead=0.62, drain=0.38),
+    "mp4": FrameCosts(base=0.40, reach=0.38, repeat=0.20, finish=0.2, ahead=0.75, drain=0.00),
+    "webm": FrameCosts(base=0.25, reach=0.75, repeat=0.72, finish=0.0, ahead=0.12, drain=0.00),
+    "gif": FrameCosts(base=0.20, reach=0.50, repeat=0.08, finish=0.5, ahead=0.00, drain=0.00),
+    "avi": FrameCosts(base=0.20, reach=0.50, repeat=0.36, finish=0.5, ahead=0.12, drain=0.00),
+    "zip": FrameCosts(base=0.30, reach=0.62, repeat=0.01, finish=0.2, ahead=0.12, drain=0.00),
+    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=0.2, ahead=0.00, drain=0.00),
+    "mov": FrameCosts(base=0.80, reach=0.88, repeat=1.00, finish=0.5, ahead=0.25, drain=0.00),
+    "apng": FrameCosts(base=0.05, reach=0.62, repeat=0.12, finish=0.5, ahead=0.12, drain=0.25),
+    "webp": FrameCosts(base=0.05, reach=0.38, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
+    "mp4/hevc": FrameCosts(base=0.50, reach=0.25, repeat=0.44, finish=6.0, ahead=0.75, drain=0.00),
+    "mp4/av1": FrameCosts(base=0.30, reach=0.88, repeat=0.36, finish=2.0, ahead=0.62, drain=0.38),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
@@ -327,7 +331,7 @@ class RenderClock:
             self._in_repeats.append(point)
         elif done <= self.repeats_from:
             self._before_repeats.append(point)
-        elif done > self.repeats_from:
+        else:
             self._frame_rate = self._rate() or 0.0  # of the frames sent, for the finish
             # The repeats are measured from the report after their first: the time up to
             # that one is the turn from new frames to the hold's (an encoder's count still

@@ -375,7 +375,7 @@ class JobRunner:
                 should_stop=stop,
                 max_image_pixels=self.settings.max_image_pixels,
             )
-            self.costs.learn(job.spec, clock, time.monotonic())
+            self._learn_costs(job, clock)
             output = self._publish(job.id, attempt, result, job.inputs.get("foreground_name"))
             published = True
             render_seconds = time.monotonic() - started
@@ -419,6 +419,14 @@ class JobRunner:
             heartbeat.stop()
             shutil.rmtree(attempt, ignore_errors=True)
             _remove_if_empty(work_dir)
+
+    def _learn_costs(self, job: JobRecord, clock: RenderClock) -> None:
+        """Keep what the finished render measured of its format's costs (for the next ETA);
+        a measure that fails is logged, never the job's failure."""
+        try:
+            self.costs.learn(job.spec, clock, time.monotonic())
+        except Exception:
+            logger.exception("job %s: its render's costs could not be measured", job.id)
 
     def _record(
         self, job_id: str, heartbeat: Heartbeat, what: str, write: Callable[[], bool]
