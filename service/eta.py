@@ -89,19 +89,23 @@ class FrameCosts:
 #: overtures' 187). They are this machine's (2 AMD EPYC cores), which renders half as fast as
 #: the one the costs before were fitted on, and whose speed drifts within a render: on a
 #: recording that neither was fitted to, both were on target 89% of the time from a quarter
-#: of the issue's job on (the costs before, 96% on the machine they were fitted on).
+#: of the issue's job on (the costs before, 96% on the machine they were fitted on). A worker
+#: takes them for its first render of a format only: then :class:`LearnedCosts`. Fitted again
+#: on the next session's machine (twice as fast), they were on target less often on a
+#: recording they were not fitted to than these (91.9% of the time from a quarter on, 291 of
+#: 329 steps, against 92.8% and 305), and these learned 93.6% and 318.
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.40, reach=0.38, repeat=0.20, finish=0.2, ahead=0.75, drain=0.00),
-    "webm": FrameCosts(base=0.25, reach=0.75, repeat=0.72, finish=0.0, ahead=0.12, drain=0.00),
-    "gif": FrameCosts(base=0.20, reach=0.50, repeat=0.08, finish=0.5, ahead=0.00, drain=0.00),
-    "avi": FrameCosts(base=0.20, reach=0.50, repeat=0.36, finish=0.5, ahead=0.12, drain=0.00),
-    "zip": FrameCosts(base=0.30, reach=0.62, repeat=0.01, finish=0.2, ahead=0.12, drain=0.00),
-    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=0.2, ahead=0.00, drain=0.00),
-    "mov": FrameCosts(base=0.80, reach=0.88, repeat=1.00, finish=0.5, ahead=0.25, drain=0.00),
-    "apng": FrameCosts(base=0.05, reach=0.62, repeat=0.12, finish=0.5, ahead=0.12, drain=0.25),
-    "webp": FrameCosts(base=0.05, reach=0.38, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
-    "mp4/hevc": FrameCosts(base=0.50, reach=0.25, repeat=0.44, finish=6.0, ahead=0.75, drain=0.00),
-    "mp4/av1": FrameCosts(base=0.30, reach=0.88, repeat=0.36, finish=2.0, ahead=0.62, drain=0.38),
+    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=2.0, ahead=0.75, drain=0.38),
+    "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.88, finish=0.0, ahead=0.12, drain=0.00),
+    "gif": FrameCosts(base=0.30, reach=0.00, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
+    "avi": FrameCosts(base=0.25, reach=0.00, repeat=0.32, finish=12.0, ahead=0.75, drain=1.00),
+    "zip": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=2.0, ahead=0.25, drain=0.00),
+    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=1.5, ahead=0.62, drain=0.00),
+    "mov": FrameCosts(base=0.90, reach=0.88, repeat=1.00, finish=0.0, ahead=0.12, drain=0.00),
+    "apng": FrameCosts(base=0.05, reach=0.50, repeat=0.12, finish=0.2, ahead=0.12, drain=0.00),
+    "webp": FrameCosts(base=0.15, reach=0.75, repeat=0.12, finish=2.0, ahead=0.12, drain=0.00),
+    "mp4/hevc": FrameCosts(base=0.50, reach=0.88, repeat=0.44, finish=6.0, ahead=0.50, drain=0.00),
+    "mp4/av1": FrameCosts(base=0.40, reach=0.88, repeat=0.36, finish=0.0, ahead=0.62, drain=0.38),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
