@@ -525,12 +525,42 @@ class LearnedCosts:
     hold's ``repeat`` and close's ``finish`` in units of that fit's seconds a unit of weight
     (:meth:`RenderClock.measured_end`). A format's next render takes the median of its latest
     :data:`LEARNED_RENDERS` of each; ``ahead`` and ``drain`` (the encoder's queue) stay as
-    fitted. A format not rendered yet takes :data:`COSTS`. In memory, one per worker process.
+    fitted. A format not rendered yet takes :data:`COSTS`. One per worker process, kept by the
+    worker in its host's scratch folder between runs (:meth:`to_mapping`, :meth:`from_mapping`).
     """
 
     def __init__(self, keep: int = LEARNED_RENDERS) -> None:
         self._keep = keep
         self._seen: dict[str, dict[str, collections.deque[float]]] = {}
+
+    def to_mapping(self) -> dict[str, dict[str, list[float]]]:
+        """What was learned, as JSON can hold it: ``{key: {cost: [latest values]}}``."""
+        return {
+            key: {name: list(kept) for name, kept in seen.items()}
+            for key, seen in self._seen.items()
+        }
+
+    @classmethod
+    def from_mapping(cls, data: object, keep: int = LEARNED_RENDERS) -> LearnedCosts:
+        """The :meth:`to_mapping` of an earlier process; what is not a finite, non-negative
+        value of a cost of :class:`FrameCosts` is left out."""
+        learned = cls(keep)
+        names = {f.name for f in fields(FrameCosts)}
+        for key, seen in data.items() if isinstance(data, dict) else ():
+            for name, values in seen.items() if isinstance(seen, dict) else ():
+                kept = [
+                    float(v)
+                    for v in (values if isinstance(values, list) else ())
+                    if isinstance(v, int | float)
+                    and not isinstance(v, bool)
+                    and math.isfinite(v)
+                    and v >= 0
+                ]
+                if name in names and kept:
+                    learned._seen.setdefault(str(key), {})[name] = collections.deque(
+                        kept[-keep:], maxlen=keep
+                    )
+        return learned
 
     def costs_of(self, spec: Mapping[str, Any]) -> FrameCosts:
         """The costs for a job's next render (its stored spec mapping)."""

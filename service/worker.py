@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import json
 import logging
 import os
 import resource
@@ -260,8 +261,7 @@ class JobRunner:
         # job id -> lease owner of the attempt running here (read by on_interrupted).
         self.running: dict[str, str] = {}
         self.interrupt = InterruptLatch()
-        # What this process's renders measured of each format's costs (for the ETA).
-        self.costs = LearnedCosts()
+        self._costs: LearnedCosts | None = None
 
     # -- resources, per process -------------------------------------------------------------
 
@@ -271,6 +271,7 @@ class JobRunner:
             self._store = None
             self._queue = None
             self._storage = None
+            self._costs = None
             self.running = {}
 
     @property
@@ -293,6 +294,15 @@ class JobRunner:
         if self._storage is None:
             self._storage = open_storage(self.settings)
         return self._storage
+
+    @property
+    def costs(self) -> LearnedCosts:
+        """What this host's renders measured of each format's costs (for the ETA): read from
+        :data:`LEARNED_COSTS` in the scratch folder at the first job, written after each."""
+        self._fresh()
+        if self._costs is None:
+            self._costs = read_learned_costs(self.settings.scratch_path / LEARNED_COSTS)
+        return self._costs
 
     # -- one job ----------------------------------------------------------------------------
 
@@ -425,6 +435,9 @@ class JobRunner:
         a measure that fails is logged, never the job's failure."""
         try:
             self.costs.learn(job.spec, clock, time.monotonic())
+            write_learned_costs(self.settings.scratch_path / LEARNED_COSTS, self.costs)
+        except OSError as exc:  # a full disk: the job goes on to be published or fail as such
+            logger.warning("job %s: the learned ETA costs could not be kept: %s", job.id, exc)
         except Exception:
             logger.exception("job %s: its render's costs could not be measured", job.id)
 
@@ -553,6 +566,35 @@ class JobRunner:
         except Exception:
             # The sweeper re-queues it when the lease expires.
             logger.exception("could not release job %s", job_id)
+
+
+#: The file in the scratch folder (never shared between hosts) that keeps what the host's
+#: renders measured of the formats' costs (:class:`service.eta.LearnedCosts`) between runs.
+LEARNED_COSTS = "eta-costs.json"
+
+
+def read_learned_costs(path: Path) -> LearnedCosts:
+    """The costs learned by earlier worker processes of this host; none (the fitted ones)
+    when the file is missing or unreadable."""
+    try:
+        return LearnedCosts.from_mapping(json.loads(path.read_text(encoding="utf-8")))
+    except FileNotFoundError:
+        return LearnedCosts()
+    except (OSError, ValueError) as exc:
+        logger.warning("ignoring the learned ETA costs in %s: %s", path, exc)
+        return LearnedCosts()
+
+
+def write_learned_costs(path: Path, costs: LearnedCosts) -> None:
+    """Replace the file of learned costs at once (another worker process of the host may be
+    reading it, or writing its own: the last one written is kept)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(f".{path.name}.{os.getpid()}")
+    try:
+        partial.write_text(json.dumps(costs.to_mapping()), encoding="utf-8")
+        os.replace(partial, path)
+    finally:
+        partial.unlink(missing_ok=True)
 
 
 class InterruptLatch:

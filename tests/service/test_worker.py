@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import threading
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from service.files import JobFiles
 from service.queue import JobQueue
 from service.settings import Settings
 from service.store import JobStore, jobs
-from service.worker import JobRunner
+from service.worker import LEARNED_COSTS, JobRunner
 
 
 def decode_video(path: Path) -> tuple[int, tuple[int, int]]:
@@ -89,7 +90,7 @@ def test_job_runs_to_succeeded_with_outputs_in_place(
 
 
 def test_the_worker_takes_its_next_eta_of_a_format_from_what_its_renders_measured(
-    runner: JobRunner, make_job: Any, make_image: Any
+    runner: JobRunner, settings: Settings, make_job: Any, make_image: Any
 ) -> None:
     # A hold long enough to measure (half a second of the encoder's reports at least: ProRes
     # encodes each repeat whole, 240 of them take 2 s here).
@@ -103,6 +104,17 @@ def test_the_worker_takes_its_next_eta_of_a_format_from_what_its_renders_measure
     assert (learned.repeat, learned.finish) != (fitted.repeat, fitted.finish)
     assert learned.repeat > 0 and (learned.base, learned.reach) == (fitted.base, fitted.reach)
     assert runner.costs.costs_of({**job.spec, "format": "mp4"}) is COSTS["mp4"]
+    # The host's next worker process starts with them (kept in its scratch folder) ...
+    kept = settings.scratch_path / LEARNED_COSTS
+    assert JobRunner(settings).costs.costs_of(job.spec) == learned
+    # ... unless the file is damaged: then with the fitted costs, and a job still renders.
+    kept.write_text('{"mov": {"repeat": [NaN, "x"], "finish": 3}, "webm": [')
+    fresh = JobRunner(settings)
+    assert fresh.costs.costs_of(job.spec) is fitted
+    small = make_job(make_image("small.png", 64, 48), {"frames": 5, "hold": 2, "format": "mov"})
+    assert fresh.run(small.id) == "succeeded"
+    kept.write_text('{"mov": {"repeat": [-1, "x", true], "finish": [0.5], "nope": [1]}}')
+    assert JobRunner(settings).costs.costs_of(job.spec) == replace(fitted, finish=0.5)
 
 
 def test_a_second_claim_of_a_finished_job_does_nothing(
