@@ -20,6 +20,7 @@ from alembic.script import ScriptDirectory
 from PIL import Image
 
 from service.migrate import alembic_config
+from service.worker import LEARNED_COSTS
 
 from .conftest import (
     REDIS_HOST,
@@ -214,12 +215,17 @@ def every_job_rendered_exactly_once(cluster: Cluster, pg_schema: PgSchema, queue
         assert ("huey_task",) in tables, tables
 
     # One output per job in the shared folder or the bucket, and no attempt's scratch space
-    # left behind (nor, with a bucket, any file in a host's own folders).
+    # left behind (nor, with a bucket, any file of a job in a host's own folders: a worker's
+    # host keeps only the costs its renders measured, for the next ETA).
     assert len(stored_outputs(cluster)) == JOBS
     files = Path(cluster.env["OVERTURE_FILES_DIR"])
     if cluster.isolated:
         assert not files.exists(), "no shared folder"
-        kept = [p for p in cluster.host_files() if {"scratch", "files"} & set(p.parts)]
+        kept = [
+            p
+            for p in cluster.host_files()
+            if {"scratch", "files"} & set(p.parts) and p.name != LEARNED_COSTS
+        ]
         assert kept == [], kept
     else:
         assert not list(files.glob("*/*/work"))

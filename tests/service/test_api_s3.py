@@ -24,6 +24,7 @@ from PIL import Image
 
 from service.storage.s3 import MULTIPART_BYTES
 from service.webvtt import track_of
+from service.worker import LEARNED_COSTS
 
 SPEC = {"frames": 4, "hold": 1, "fps": 10, "format": "gif", "thumbnail_width": 16}
 FG_SIZE = (40, 24)
@@ -139,7 +140,8 @@ def test_outputs_are_objects_with_their_headers_and_the_worker_leaves_no_scratch
     assert names["thumbnails.vtt"]["ContentType"].startswith("text/vtt")
     assert names["poster.jpg"]["ContentType"] == "image/jpeg"
     settings = client.settings  # type: ignore[attr-defined]
-    left = [p for p in settings.scratch_path.rglob("*") if p.name != "jobs"]
+    # What stays is the host's own: the costs its renders measured, for the next ETA.
+    left = [p for p in settings.scratch_path.rglob("*") if p.name not in ("jobs", LEARNED_COSTS)]
     assert left == [], "an attempt's scratch space is gone"
 
 
