@@ -495,24 +495,25 @@ def main() -> None:
     keys = args.formats.split(",")
     configs = list(CONFIGS) if args.configs == "all" else [DEFAULT]
     if args.load:
-        runs = [Run(**row) for row in json.loads(args.load.read_text())]
-        for run in runs:  # recorded before the frames handed over were: as many as done
+        rendered = [Run(**row) for row in json.loads(args.load.read_text())]
+        for run in rendered:  # recorded before the frames handed over were: as many as done
             run.marks = [(m[0], m[1], m[2] if len(m) > 2 else m[1]) for m in run.marks]
-        # as a worker would have rendered them all, whichever are reported
-        worker, alone = ours_as_a_worker(runs), ours_as_a_worker(runs, learning=False)
-        runs = [r for r in runs if r.key in keys and r.config in configs]
     else:
-        runs = []
+        rendered = []
         with tempfile.TemporaryDirectory() as folder:
             # the repeats outermost, so that a burst of load falls on one render of each
             for _ in range(args.repeat):
                 for config in configs:
                     for key in keys:
-                        runs.append(record(config, key, Path(folder)))
-                        print(f"rendered {config}, {key}: {runs[-1].end:.1f} s", file=sys.stderr)
-        worker, alone = ours_as_a_worker(runs), ours_as_a_worker(runs, learning=False)
+                        rendered.append(record(config, key, Path(folder)))
+                        print(
+                            f"rendered {config}, {key}: {rendered[-1].end:.1f} s", file=sys.stderr
+                        )
     if args.save:
-        args.save.write_text(json.dumps([run.__dict__ for run in runs]))
+        args.save.write_text(json.dumps([run.__dict__ for run in rendered]))
+    # as a worker would have rendered them all, whichever are reported
+    worker, alone = ours_as_a_worker(rendered), ours_as_a_worker(rendered, learning=False)
+    runs = [r for r in rendered if r.key in keys and r.config in configs]
     if args.fit:
         fit(runs)
         return

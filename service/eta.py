@@ -459,6 +459,8 @@ LEARNED_RENDERS = 5
 #: The ``base`` and ``reach`` that :func:`fit_new_frames` tries.
 FIT_BASES = tuple(k / 20 for k in range(1, 21))
 FIT_REACHES = tuple(k / 8 for k in range(9))
+#: The costs :class:`LearnedCosts` measures (``ahead`` and ``drain`` stay as fitted).
+LEARNED = ("base", "reach", "repeat", "finish")
 #: Fewer reports of new frames than this, or spanning fewer seconds, fit nothing: in a
 #: render shorter than that the start and the encoder's queue outweigh the frames' costs.
 FIT_LEAST = (10, 5.0)
@@ -543,9 +545,8 @@ class LearnedCosts:
     @classmethod
     def from_mapping(cls, data: object, keep: int = LEARNED_RENDERS) -> LearnedCosts:
         """The :meth:`to_mapping` of an earlier process; what is not a finite, non-negative
-        value of a cost of :class:`FrameCosts` is left out."""
+        value of a cost of :data:`LEARNED` is left out."""
         learned = cls(keep)
-        names = {f.name for f in fields(FrameCosts)}
         for key, seen in data.items() if isinstance(data, dict) else ():
             for name, values in seen.items() if isinstance(seen, dict) else ():
                 kept = [
@@ -556,7 +557,7 @@ class LearnedCosts:
                     and math.isfinite(v)
                     and v >= 0
                 ]
-                if name in names and kept:
+                if name in LEARNED and kept:
                     learned._seen.setdefault(str(key), {})[name] = collections.deque(
                         kept[-keep:], maxlen=keep
                     )
@@ -570,9 +571,9 @@ class LearnedCosts:
             return fitted
         return replace(fitted, **{name: statistics.median(kept) for name, kept in seen.items()})
 
-    def learn(self, spec: Mapping[str, Any], clock: RenderClock, ended_at: float) -> None:
+    def learn(self, spec: Mapping[str, Any], clock: RenderClock, ended_at: float) -> bool:
         """Keep what a finished render measured (its job's spec mapping, its clock, when it
-        ended on the clock's time)."""
+        ended on the clock's time); whether it measured anything."""
         costs = self.costs_of(spec)
         learned: dict[str, float] = {}
         shape = None
@@ -585,6 +586,8 @@ class LearnedCosts:
             per_repeat, close, rate = end
             rate = shape[2] if shape is not None else rate
             learned["repeat"], learned["finish"] = per_repeat / rate, close / rate
-        kept = self._seen.setdefault(cost_key(spec), {})
-        for name, value in learned.items():
-            kept.setdefault(name, collections.deque(maxlen=self._keep)).append(value)
+        if learned:
+            kept = self._seen.setdefault(cost_key(spec), {})
+            for name, value in learned.items():
+                kept.setdefault(name, collections.deque(maxlen=self._keep)).append(value)
+        return bool(learned)

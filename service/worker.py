@@ -434,8 +434,8 @@ class JobRunner:
         """Keep what the finished render measured of its format's costs (for the next ETA);
         a measure that fails is logged, never the job's failure."""
         try:
-            self.costs.learn(job.spec, clock, time.monotonic())
-            write_learned_costs(self.settings.scratch_path / LEARNED_COSTS, self.costs)
+            if self.costs.learn(job.spec, clock, time.monotonic()):
+                write_learned_costs(self.settings.scratch_path / LEARNED_COSTS, self.costs)
         except OSError as exc:  # a full disk: the job goes on to be published or fail as such
             logger.warning("job %s: the learned ETA costs could not be kept: %s", job.id, exc)
         except Exception:
