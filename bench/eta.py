@@ -10,8 +10,10 @@ three quarters of the frames are done, the ETA the service would answer (a
 :class:`service.eta.RenderClock` fed those reports, as the worker feeds it) is compared with
 the time the render really still took; the baseline is the estimate by frame count alone (the
 rate so far times the frames left), from the same reports. Each is rendered ``--repeat`` times
-(3), one round of every format after the other, and the median taken: on a shared machine a
-burst of load slows one render after its ETA was given, which no estimate can foresee.
+(5: as many renders as a worker's learned costs are the median of,
+:data:`service.eta.LEARNED_RENDERS`), one round of every format after the other, and the
+median taken: on a shared machine a burst of load slows one render after its ETA was given,
+which no estimate can foresee.
 Printed: the error of each in per cent of the true time left (the target: within 15% from a
 quarter of the frames on, or within the 0.1 s between two of ffmpeg's reports where that is
 more: :func:`tolerance`); and from a quarter on (every report, not only those three), the
@@ -490,7 +492,9 @@ def main() -> None:
     parser.add_argument("--save", type=Path, help="write the recorded reports to this file")
     parser.add_argument("--load", type=Path, help="read recorded reports instead of rendering")
     parser.add_argument("--fit", action="store_true", help="fit service.eta.COSTS to the runs")
-    parser.add_argument("--repeat", type=int, default=3, help="renders of each (median)")
+    parser.add_argument(
+        "--repeat", type=int, default=eta.LEARNED_RENDERS, help="renders of each (median)"
+    )
     args = parser.parse_args()
     keys = args.formats.split(",")
     configs = list(CONFIGS) if args.configs == "all" else [DEFAULT]

@@ -454,7 +454,10 @@ class RenderClock:
 
 #: How many of a format's latest renders :class:`LearnedCosts` takes the median of (on a
 #: shared machine a burst of load slows one render: one render's measure alone was worse
-#: than none; see ``bench/eta.py``).
+#: than none; see ``bench/eta.py``). Five renders of each format of the issue's job, one
+#: worker learning in turn: the renders' median on target at a quarter, half and three
+#: quarters of the frames for every format, and at 659 of 660 steps of 2.5% from a quarter
+#: on (two recordings; the miss AV1's at 95%, 0.12 s off with 0.4 s left).
 LEARNED_RENDERS = 5
 #: The ``base`` and ``reach`` that :func:`fit_new_frames` tries.
 FIT_BASES = tuple(k / 20 for k in range(1, 21))
