@@ -1,7 +1,8 @@
 """Benchmark: how right a running job's ETA is, for every format, against the frame count.
 
 Run: ``.venv/bin/python bench/eta.py`` (``--configs all`` for five overtures instead of one;
-``--save F`` / ``--load F`` keep the recorded renders; ``--fit`` fits :data:`service.eta.COSTS`)
+``--save F`` / ``--load F`` keep the recorded renders; ``--measure`` prints
+:data:`service.eta.COSTS` as a worker learns them, ``--fit`` fits them to the renders)
 
 Each format's overture of ``examples/garden.jpg`` is rendered in this process by
 :func:`engine.pipeline.render_overture`, recording every progress report (the encoder's own
@@ -33,7 +34,7 @@ import json
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -199,6 +200,25 @@ def ours_as_a_worker(runs: list[Run], *, learning: bool = True) -> dict[int, lis
         clock, ours[id(run)] = _fed(run, learned.costs_of(run.mapping) if learning else None)
         learned.learn(run.mapping, clock, run.end)
     return ours
+
+
+def measure(runs: list[Run]) -> None:
+    """Print each format's :class:`service.eta.FrameCosts` as a worker of this machine would
+    learn them: for each of :data:`service.eta.LEARNED`, the median over the runs of what
+    :class:`service.eta.LearnedCosts` measured of each alone (its clock with
+    :data:`service.eta.COSTS`, as a worker's first render); the rest, and a cost no run
+    measured (a hold too fast to time: PNG's), as they are."""
+    seen: dict[str, dict[str, list[float]]] = {}
+    for run in runs:
+        one = eta.LearnedCosts(keep=1)
+        one.learn(run.mapping, _fed(run, None)[0], run.end)
+        for name, values in one.to_mapping().get(eta.cost_key(run.mapping), {}).items():
+            seen.setdefault(run.key, {}).setdefault(name, []).extend(values)
+    for key, measured in seen.items():
+        costs = eta.COSTS.get(key, eta.DEFAULT_COSTS)
+        costs = replace(costs, **{n: round(float(np.median(v)), 2) for n, v in measured.items()})
+        renders = max(len(v) for v in measured.values())
+        print(f'    "{key}": {costs!r},  # the median of {renders} renders')
 
 
 def index_at(run: Run, share: float) -> int | None:
@@ -493,6 +513,9 @@ def main() -> None:
     parser.add_argument("--load", type=Path, help="read recorded reports instead of rendering")
     parser.add_argument("--fit", action="store_true", help="fit service.eta.COSTS to the runs")
     parser.add_argument(
+        "--measure", action="store_true", help="service.eta.COSTS as a worker learns them"
+    )
+    parser.add_argument(
         "--repeat", type=int, default=eta.LEARNED_RENDERS, help="renders of each (median)"
     )
     args = parser.parse_args()
@@ -520,6 +543,9 @@ def main() -> None:
     runs = [r for r in rendered if r.key in keys and r.config in configs]
     if args.fit:
         fit(runs)
+        return
+    if args.measure:
+        measure(runs)
         return
     for ours, what in (
         (alone, "with COSTS alone (each render as a worker's first of its format)"),

@@ -30,7 +30,7 @@ plus the close (:attr:`FrameCosts.finish`: the encoder's flush and the muxer's l
 The worker stores the end it expects (``eta_at``, :meth:`service.store.JobStore.heartbeat`),
 and the API answers the seconds until then.
 
-What the frames cost beside each other is the machine's: :data:`COSTS` are fitted on one, and
+What the frames cost beside each other is the machine's: :data:`COSTS` are measured on one, and
 once a worker process has rendered a format it takes that format's costs from what its own
 renders measured (:class:`LearnedCosts`).
 """
@@ -82,30 +82,29 @@ class FrameCosts:
 
 
 #: Each format's costs (``format`` or ``format/codec`` for a codec that is not the format's
-#: first), fitted by ``bench/eta.py --configs all --fit`` to a quiet recording of its five
-#: overtures of ``examples/garden.jpg``, two renders of each (HEVC's and AV1's 1510-frame job
-#: five), at every 2.5% of the frames from a quarter on, the issue's 1510-frame job counted ten
-#: times (AV1's thrice: ten times, it gained 2 of its 147 points and lost 53 of the other
-#: overtures' 187). They are this machine's (2 AMD EPYC cores), which renders half as fast as
-#: the one the costs before were fitted on, and whose speed drifts within a render: on a
-#: recording that neither was fitted to, both were on target 89% of the time from a quarter
-#: of the issue's job on (the costs before, 96% on the machine they were fitted on). A worker
-#: takes them for its first render of a format only: then :class:`LearnedCosts`. Fitted again
-#: on the next session's machine (twice as fast), they were on target less often on a
-#: recording they were not fitted to than these (91.9% of the time from a quarter on, 291 of
-#: 329 steps, against 92.8% and 305), and these learned 93.6% and 318.
+#: first) as a worker learns them (:class:`LearnedCosts`): the median of what ten renders of
+#: the issue's job measured (``bench/eta.py --measure``, two recordings of five renders of
+#: each) on the machine this project is most often on (2 AMD EPYC cores, HEVC's job in 21 to
+#: 25 s); ``ahead`` and ``drain``, which a render does not measure, and zip's and frames'
+#: ``repeat`` and ``finish`` (their holds are too fast to time) as ``bench/eta.py --fit``
+#: fitted them before. Taken from one recording and scored on the other, a worker's first
+#: render of a format was on target at 65 of 66 checkpoints and 653 of 660 steps of 2.5% from
+#: a quarter on, against 61 and 613 with the costs ``--fit`` fitted before on a machine half
+#: as fast (a grid fit to one recording of 2 renders generalised worse than these medians: on
+#: a recording of the same machine that it was not fitted to it was on target less often than
+#: costs fitted elsewhere). A worker takes them for its first render of a format only.
 COSTS: dict[str, FrameCosts] = {
-    "mp4": FrameCosts(base=0.30, reach=0.00, repeat=0.16, finish=2.0, ahead=0.75, drain=0.38),
-    "webm": FrameCosts(base=0.20, reach=1.00, repeat=0.88, finish=0.0, ahead=0.12, drain=0.00),
-    "gif": FrameCosts(base=0.30, reach=0.00, repeat=0.08, finish=0.2, ahead=0.12, drain=0.00),
-    "avi": FrameCosts(base=0.25, reach=0.00, repeat=0.32, finish=12.0, ahead=0.75, drain=1.00),
-    "zip": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=2.0, ahead=0.25, drain=0.00),
-    "frames": FrameCosts(base=0.25, reach=0.62, repeat=0.01, finish=1.5, ahead=0.62, drain=0.00),
-    "mov": FrameCosts(base=0.90, reach=0.88, repeat=1.00, finish=0.0, ahead=0.12, drain=0.00),
-    "apng": FrameCosts(base=0.05, reach=0.50, repeat=0.12, finish=0.2, ahead=0.12, drain=0.00),
-    "webp": FrameCosts(base=0.15, reach=0.75, repeat=0.12, finish=2.0, ahead=0.12, drain=0.00),
-    "mp4/hevc": FrameCosts(base=0.50, reach=0.88, repeat=0.44, finish=6.0, ahead=0.50, drain=0.00),
-    "mp4/av1": FrameCosts(base=0.40, reach=0.88, repeat=0.36, finish=0.0, ahead=0.62, drain=0.38),
+    "mp4": FrameCosts(base=0.35, reach=0.12, repeat=0.16, finish=4.2, ahead=0.75, drain=0.38),
+    "webm": FrameCosts(base=0.25, reach=0.25, repeat=0.6, finish=1.84, ahead=0.12, drain=0.0),
+    "gif": FrameCosts(base=0.25, reach=0.0, repeat=0.07, finish=0.66, ahead=0.12, drain=0.0),
+    "avi": FrameCosts(base=0.2, reach=0.0, repeat=0.35, finish=5.88, ahead=0.75, drain=1.0),
+    "zip": FrameCosts(base=0.25, reach=1.0, repeat=0.01, finish=2.0, ahead=0.25, drain=0.0),
+    "frames": FrameCosts(base=0.25, reach=0.75, repeat=0.01, finish=1.5, ahead=0.62, drain=0.0),
+    "mov": FrameCosts(base=0.7, reach=0.31, repeat=0.79, finish=1.15, ahead=0.12, drain=0.0),
+    "apng": FrameCosts(base=0.05, reach=0.25, repeat=0.12, finish=0.67, ahead=0.12, drain=0.0),
+    "webp": FrameCosts(base=0.05, reach=0.75, repeat=0.09, finish=1.36, ahead=0.12, drain=0.0),
+    "mp4/hevc": FrameCosts(base=0.57, reach=0.25, repeat=0.37, finish=3.44, ahead=0.5, drain=0.0),
+    "mp4/av1": FrameCosts(base=0.4, reach=0.31, repeat=0.27, finish=3.56, ahead=0.62, drain=0.38),
 }
 #: A format not measured yet.
 DEFAULT_COSTS = FrameCosts()
@@ -455,9 +454,9 @@ class RenderClock:
 #: How many of a format's latest renders :class:`LearnedCosts` takes the median of (on a
 #: shared machine a burst of load slows one render: one render's measure alone was worse
 #: than none; see ``bench/eta.py``). Five renders of each format of the issue's job, one
-#: worker learning in turn: the renders' median on target at a quarter, half and three
-#: quarters of the frames for every format, and at 659 of 660 steps of 2.5% from a quarter
-#: on (two recordings; the miss AV1's at 95%, 0.12 s off with 0.4 s left).
+#: worker learning in turn from :data:`COSTS` taken from another recording: the renders'
+#: median on target at a quarter, half and three quarters of the frames for every format,
+#: and at every step of 2.5% from a quarter on (660 of 660, two recordings).
 LEARNED_RENDERS = 5
 #: The ``base`` and ``reach`` that :func:`fit_new_frames` tries.
 FIT_BASES = tuple(k / 20 for k in range(1, 21))
@@ -522,10 +521,10 @@ def fit_new_frames(
 class LearnedCosts:
     """The costs of each format as this worker's own renders measure them.
 
-    What a format's frames cost beside each other depends on the machine: the fitted
-    :data:`COSTS` belong to the one they were fitted on (fitted again on a machine twice as
-    fast, WebP's ``base`` went from 0.15 to 0.05, and its ETA at a quarter of the frames from
-    31% short to on target), and it drifts with the load. So each finished render is measured
+    What a format's frames cost beside each other depends on the machine: :data:`COSTS`
+    belong to the one they were measured on (WebP's ``base`` was 0.15 on a machine half as
+    fast as the one it is 0.05 on, and there its ETA at a quarter of the frames was 26%
+    short), and it drifts with the load. So each finished render is measured
     (:meth:`learn`): its new frames' ``base`` and ``reach`` (:func:`fit_new_frames`), and its
     hold's ``repeat`` and close's ``finish`` in units of that fit's seconds a unit of weight
     (:meth:`RenderClock.measured_end`). A format's next render takes the median of its latest
