@@ -206,17 +206,21 @@ def measure(runs: list[Run]) -> None:
     """Print each format's :class:`service.eta.FrameCosts` as a worker of this machine would
     learn them: for each of :data:`service.eta.LEARNED`, the median over the runs of what
     :class:`service.eta.LearnedCosts` measured of each alone (its clock with
-    :data:`service.eta.COSTS`, as a worker's first render); the rest, and a cost no run
-    measured (a hold too fast to time: PNG's), as they are."""
+    :data:`service.eta.COSTS`, as a worker's first render: the fit weighs the lead's repeats
+    with their ``repeat``, so run again once they are set it moves a little, webm's ``reach``
+    0.25 to 0.19); the rest, and a cost no run measured (a hold too fast to time: PNG's), as
+    they are."""
     seen: dict[str, dict[str, list[float]]] = {}
+    mappings: dict[str, dict[str, Any]] = {}
     for run in runs:
         one = eta.LearnedCosts(keep=1)
         one.learn(run.mapping, _fed(run, None)[0], run.end)
+        mappings[run.key] = run.mapping
         for name, values in one.to_mapping().get(eta.cost_key(run.mapping), {}).items():
             seen.setdefault(run.key, {}).setdefault(name, []).extend(values)
     for key, measured in seen.items():
-        costs = eta.COSTS.get(key, eta.DEFAULT_COSTS)
-        costs = replace(costs, **{n: round(float(np.median(v)), 2) for n, v in measured.items()})
+        medians = {n: round(float(np.median(v)), 2) for n, v in measured.items()}
+        costs = replace(eta.costs_of(mappings[key]), **medians)
         renders = max(len(v) for v in measured.values())
         print(f'    "{key}": {costs!r},  # the median of {renders} renders')
 
@@ -538,8 +542,6 @@ def main() -> None:
                         )
     if args.save:
         args.save.write_text(json.dumps([run.__dict__ for run in rendered]))
-    # as a worker would have rendered them all, whichever are reported
-    worker, alone = ours_as_a_worker(rendered), ours_as_a_worker(rendered, learning=False)
     runs = [r for r in rendered if r.key in keys and r.config in configs]
     if args.fit:
         fit(runs)
@@ -547,6 +549,8 @@ def main() -> None:
     if args.measure:
         measure(runs)
         return
+    # as a worker would have rendered them all, whichever are reported
+    worker, alone = ours_as_a_worker(rendered), ours_as_a_worker(rendered, learning=False)
     for ours, what in (
         (alone, "with COSTS alone (each render as a worker's first of its format)"),
         (worker, "as one worker renders them in turn, learning (service.eta.LearnedCosts)"),
